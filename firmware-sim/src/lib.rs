@@ -1,0 +1,1 @@
+//! The particle world of the paper's MPE fork, and the firmware runner.

@@ -1,0 +1,1 @@
+//! MASAC and MAMBPO training for decentralized multi-robot policies.

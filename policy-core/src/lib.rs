@@ -1,0 +1,3 @@
+//! Onboard actor inference for one robot, and the policy blob format.
+#![no_std]
+#![forbid(unsafe_code)]
