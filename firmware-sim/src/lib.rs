@@ -1,1 +1,6 @@
 //! The particle world of the paper's MPE fork, and the firmware runner.
+//!
+//! - [`world`]: the two scenarios (`simple_spread`, `simple_tag_coop`) behind one [`world::Env`]
+//!   interface shared by the trainer, the firmware runner, replay and the benchmark.
+
+pub mod world;
