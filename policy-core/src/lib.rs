@@ -1,3 +1,53 @@
 //! Onboard actor inference for one robot, and the policy blob format.
+//!
+//! This crate is what runs on each robot: `#![no_std]`, no heap, no `unsafe`. It has three
+//! layers:
+//! * [`actor`]: the decentralised actor of SPEC §5 (`obs → 128 → ReLU → 128 → ReLU → mean,
+//!   log-std`, tanh-Gaussian head) with sizes as const generics, behind the [`Policy`] trait
+//!   (deterministic [`Policy::act`], reproducible [`Policy::act_with_eps`], sampled
+//!   [`Policy::sample`] with a caller-supplied `rand_core` generator and [`normal`]).
+//! * [`blob`]: the versioned, CRC-checked weight file the trainer writes and the firmware reads
+//!   (byte layout in `FORMAT.md`), decoded either into an owned [`Actor`] in place or as a
+//!   zero-copy [`blob::ActorView`] over the bytes, plus the boot [`blob::self_test`].
+//! * small leaves: [`crc`], [`normal`], [`error`].
+//!
+//! # Memory budget (scenario sizes 18-128-128-2; tag's 16-128-128-2 is 1 KiB smaller)
+//! * Weights: 19,460 f32 = 77,840 bytes. In an owned [`Actor`] (77,848 bytes with the two
+//!   log-std bounds; checked by a `size_of` test) kept in a `static`/`Box`/caller buffer and
+//!   filled in place, or not in RAM at all with [`blob::ActorView`] reading flash.
+//! * Stack per action: the two hidden activations, `4·(128+128)` = 1 KiB, plus a few scalars;
+//!   the budget is 2 KiB. Decoding copies at most [`blob::MAX_GOLDEN`] golden pairs
+//!   (8·20·4 = 640 bytes) into the returned [`blob::BlobInfo`].
+//!
+//! # Features
+//! `alloc` (default) adds [`blob::encode`] and [`Actor::boxed_zeroed`]; firmware builds with
+//! `--no-default-features` (the no-allocation [`blob::encode_into`] is always there).
 #![no_std]
 #![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
+pub mod actor;
+pub mod blob;
+pub mod crc;
+pub mod error;
+pub mod normal;
+
+pub use actor::{Actor, Heads, Policy, Sampled};
+pub use blob::{BlobInfo, BlobMeta, GoldenPair};
+pub use error::{BlobError, SelfTestError};
+
+/// Owned weights struct; the same type as [`Actor`] (the name the issue uses for it).
+pub type ActorWeights<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> =
+    Actor<OBS, H1, H2, ACT>;
+
+/// The simple_spread actor: observation 18, hidden 128/128, action 2.
+pub type SpreadActor = Actor<18, 128, 128, 2>;
+/// The simple_tag_coop predator actor: observation 16, hidden 128/128, action 2.
+pub type TagActor = Actor<16, 128, 128, 2>;
+/// Zero-copy simple_spread actor over blob bytes.
+pub type SpreadActorView<'a> = blob::ActorView<'a, 18, 128, 128, 2>;
+/// Zero-copy simple_tag_coop actor over blob bytes.
+pub type TagActorView<'a> = blob::ActorView<'a, 16, 128, 128, 2>;

@@ -1,0 +1,749 @@
+//! The policy blob: a versioned, CRC-checked, fixed-width binary file holding one robot's actor
+//! (see `policy-core/FORMAT.md` for the byte-by-byte layout).
+//!
+//! Layers of this module, top to bottom:
+//! * metadata types ([`BlobMeta`], [`Scenario`], [`Algorithm`], [`LayerSizes`], golden pairs);
+//! * the fixed 76-byte header, a serde struct whose fields are all fixed-width under postcard
+//!   (`u8`, byte arrays, `f32`), so the header is postcard-encoded yet has constant offsets;
+//! * [`inspect`]: full validation without knowing the actor type (tools, firmware dispatch);
+//! * [`decode_into`] (fills an owned [`Actor`] in place) and [`view`] (zero-copy [`ActorView`]
+//!   over the bytes, for blobs kept in flash);
+//! * [`self_test`]: the boot check against the trainer's golden pairs;
+//! * the encoder ([`encode_into`], and [`encode`] with the `alloc` feature).
+//!
+//! Decoding never panics and never reads out of bounds: every length is computed with checked
+//! arithmetic from the header and compared with the slice before anything is sliced.
+
+use crate::actor::{param_count, Actor, Heads, Policy};
+use crate::crc::crc32;
+use crate::error::{BlobError, SelfTestError};
+use serde::{Deserialize, Serialize};
+
+/// The first eight bytes of every blob.
+pub const MAGIC: [u8; 8] = *b"MAMBPOpb";
+/// The format version this code reads and writes.
+pub const FORMAT_VERSION: u16 = 1;
+/// Length of the fixed header in bytes.
+pub const HEADER_LEN: usize = 76;
+/// Length of the CRC-32 trailer in bytes.
+pub const CRC_LEN: usize = 4;
+/// Most golden pairs a blob may carry (bounded so decoding needs no heap).
+pub const MAX_GOLDEN: usize = 8;
+/// Absolute tolerance on each action component for the boot self-test. The trainer's burn
+/// forward pass and this one sum in different orders; f32 rounding differences on 128-term sums
+/// are ~1e-6 on the pre-tanh mean and tanh only shrinks them.
+pub const SELF_TEST_TOLERANCE: f32 = 1e-5;
+
+/// Which task the policy was trained on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scenario {
+    /// simple_spread (id 0): observation 18, action scale 5.0.
+    SimpleSpread,
+    /// simple_tag_coop (id 1): observation 16, action scale 3.0.
+    SimpleTagCoop,
+}
+
+impl Scenario {
+    /// The id stored in the blob.
+    pub const fn id(self) -> u8 {
+        match self {
+            Self::SimpleSpread => 0,
+            Self::SimpleTagCoop => 1,
+        }
+    }
+    /// Parses a stored id.
+    pub const fn from_id(id: u8) -> Result<Self, BlobError> {
+        match id {
+            0 => Ok(Self::SimpleSpread),
+            1 => Ok(Self::SimpleTagCoop),
+            other => Err(BlobError::UnknownScenario(other)),
+        }
+    }
+    /// Per-agent observation size (SPEC §11).
+    pub const fn obs_dim(self) -> usize {
+        match self {
+            Self::SimpleSpread => 18,
+            Self::SimpleTagCoop => 16,
+        }
+    }
+    /// The env force sensitivity: force = scale · action (SPEC §11).
+    pub const fn action_scale(self) -> f32 {
+        match self {
+            Self::SimpleSpread => 5.0,
+            Self::SimpleTagCoop => 3.0,
+        }
+    }
+}
+
+/// Which training algorithm produced the weights.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Algorithm {
+    /// Model-free MASAC (id 0).
+    Masac,
+    /// Model-based MAMBPO (id 1).
+    Mambpo,
+}
+
+impl Algorithm {
+    /// The id stored in the blob.
+    pub const fn id(self) -> u8 {
+        match self {
+            Self::Masac => 0,
+            Self::Mambpo => 1,
+        }
+    }
+    /// Parses a stored id.
+    pub const fn from_id(id: u8) -> Result<Self, BlobError> {
+        match id {
+            0 => Ok(Self::Masac),
+            1 => Ok(Self::Mambpo),
+            other => Err(BlobError::UnknownAlgorithm(other)),
+        }
+    }
+}
+
+/// Layer sizes `obs → h1 → h2 → (act, act)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LayerSizes {
+    /// Observation (input) size.
+    pub obs: u16,
+    /// First hidden layer width.
+    pub h1: u16,
+    /// Second hidden layer width.
+    pub h2: u16,
+    /// Action size (each head's width).
+    pub act: u16,
+}
+
+impl LayerSizes {
+    /// Number of f32 parameters these sizes imply.
+    pub const fn param_count(self) -> usize {
+        param_count(
+            self.obs as usize,
+            self.h1 as usize,
+            self.h2 as usize,
+            self.act as usize,
+        )
+    }
+}
+
+/// Everything a blob records besides weights and golden pairs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlobMeta {
+    /// Task.
+    pub scenario: Scenario,
+    /// Which robot (learning agent) of the team this actor belongs to.
+    pub agent_index: u8,
+    /// Training algorithm.
+    pub algorithm: Algorithm,
+    /// Network sizes.
+    pub sizes: LayerSizes,
+    /// Lower log-std clamp (SPEC: −20).
+    pub log_std_min: f32,
+    /// Upper log-std clamp (SPEC: 2).
+    pub log_std_max: f32,
+    /// Force per unit action (5.0 spread, 3.0 tag); the actor itself outputs a ∈ (−1, 1).
+    pub action_scale: f32,
+    /// Training seed.
+    pub seed: u64,
+    /// Episodes trained when the weights were exported.
+    pub episodes_trained: u64,
+    /// Opaque run identifier (e.g. 16 bytes of a hash or ASCII, zero-padded).
+    pub run_id: [u8; 16],
+}
+
+/// One self-test pair: an observation and the trainer's deterministic action tanh(μ) for it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GoldenPair<const OBS: usize, const ACT: usize> {
+    /// Observation fed to the actor.
+    pub obs: [f32; OBS],
+    /// Deterministic action the trainer computed.
+    pub action: [f32; ACT],
+}
+
+/// A golden pair by reference, for the encoder (sizes known only at run time).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GoldenRef<'a> {
+    /// Observation, length `sizes.obs`.
+    pub obs: &'a [f32],
+    /// Deterministic action, length `sizes.act`.
+    pub action: &'a [f32],
+}
+
+/// What decoding returns besides the weights: metadata and the golden pairs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlobInfo<const OBS: usize, const ACT: usize> {
+    /// Metadata.
+    pub meta: BlobMeta,
+    /// Golden pairs, in blob order.
+    pub golden: heapless::Vec<GoldenPair<OBS, ACT>, MAX_GOLDEN>,
+}
+
+/// The header exactly as stored. Postcard writes `u8` as one byte, byte arrays without a length
+/// prefix and `f32` as 4 little-endian bytes, so this struct is always [`HEADER_LEN`] bytes; wider
+/// integers are kept as little-endian byte arrays to avoid postcard's varints.
+#[derive(Serialize, Deserialize)]
+struct RawHeader {
+    magic: [u8; 8],
+    version: [u8; 2],
+    scenario: u8,
+    agent_index: u8,
+    algorithm: u8,
+    activation: u8,
+    head: u8,
+    reserved: u8,
+    obs: [u8; 2],
+    h1: [u8; 2],
+    h2: [u8; 2],
+    act: [u8; 2],
+    log_std_min: f32,
+    log_std_max: f32,
+    action_scale: f32,
+    seed: [u8; 8],
+    episodes_trained: [u8; 8],
+    run_id: [u8; 16],
+    weight_count: [u8; 4],
+    golden_count: [u8; 4],
+}
+
+/// Activation id 0: ReLU after both hidden layers.
+const ACTIVATION_RELU: u8 = 0;
+/// Head id 0: tanh-Gaussian (mean, clamped log-std, action = tanh).
+const HEAD_TANH_GAUSSIAN: u8 = 0;
+
+impl RawHeader {
+    fn from_meta(meta: &BlobMeta, weight_count: u32, golden_count: u32) -> Self {
+        Self {
+            magic: MAGIC,
+            version: FORMAT_VERSION.to_le_bytes(),
+            scenario: meta.scenario.id(),
+            agent_index: meta.agent_index,
+            algorithm: meta.algorithm.id(),
+            activation: ACTIVATION_RELU,
+            head: HEAD_TANH_GAUSSIAN,
+            reserved: 0,
+            obs: meta.sizes.obs.to_le_bytes(),
+            h1: meta.sizes.h1.to_le_bytes(),
+            h2: meta.sizes.h2.to_le_bytes(),
+            act: meta.sizes.act.to_le_bytes(),
+            log_std_min: meta.log_std_min,
+            log_std_max: meta.log_std_max,
+            action_scale: meta.action_scale,
+            seed: meta.seed.to_le_bytes(),
+            episodes_trained: meta.episodes_trained.to_le_bytes(),
+            run_id: meta.run_id,
+            weight_count: weight_count.to_le_bytes(),
+            golden_count: golden_count.to_le_bytes(),
+        }
+    }
+
+    fn sizes(&self) -> LayerSizes {
+        LayerSizes {
+            obs: u16::from_le_bytes(self.obs),
+            h1: u16::from_le_bytes(self.h1),
+            h2: u16::from_le_bytes(self.h2),
+            act: u16::from_le_bytes(self.act),
+        }
+    }
+
+    /// Checks every field that has a meaning of its own and returns the metadata.
+    fn meta(&self) -> Result<BlobMeta, BlobError> {
+        let scenario = Scenario::from_id(self.scenario)?;
+        let algorithm = Algorithm::from_id(self.algorithm)?;
+        if self.activation != ACTIVATION_RELU {
+            return Err(BlobError::UnknownActivation(self.activation));
+        }
+        if self.head != HEAD_TANH_GAUSSIAN {
+            return Err(BlobError::UnknownHead(self.head));
+        }
+        if self.reserved != 0 {
+            return Err(BlobError::ReservedNotZero);
+        }
+        let sizes = self.sizes();
+        if sizes.obs == 0 || sizes.h1 == 0 || sizes.h2 == 0 || sizes.act == 0 {
+            return Err(BlobError::ZeroLayerSize);
+        }
+        if sizes.obs as usize != scenario.obs_dim() {
+            return Err(BlobError::ScenarioObsMismatch {
+                scenario: self.scenario,
+                obs: sizes.obs,
+            });
+        }
+        let bounds_ok = self.log_std_min.is_finite()
+            && self.log_std_max.is_finite()
+            && self.log_std_min < self.log_std_max;
+        let scale_ok = self.action_scale.is_finite() && self.action_scale > 0.0;
+        if !(bounds_ok && scale_ok) {
+            return Err(BlobError::BadHeadConstants);
+        }
+        let declared = u32::from_le_bytes(self.weight_count);
+        // In u64 the product of u16 sizes cannot overflow on any target.
+        let s = |v: u16| v as u64;
+        let implied = s(sizes.h1) * s(sizes.obs)
+            + s(sizes.h1)
+            + s(sizes.h2) * s(sizes.h1)
+            + s(sizes.h2)
+            + 2 * (s(sizes.act) * s(sizes.h2) + s(sizes.act));
+        if implied != declared as u64 {
+            return Err(BlobError::WeightCountMismatch {
+                declared,
+                implied: usize::try_from(implied).unwrap_or(usize::MAX),
+            });
+        }
+        Ok(BlobMeta {
+            scenario,
+            agent_index: self.agent_index,
+            algorithm,
+            sizes,
+            log_std_min: self.log_std_min,
+            log_std_max: self.log_std_max,
+            action_scale: self.action_scale,
+            seed: u64::from_le_bytes(self.seed),
+            episodes_trained: u64::from_le_bytes(self.episodes_trained),
+            run_id: self.run_id,
+        })
+    }
+}
+
+/// Byte lengths of the variable sections, computed in u32 so that the limit (a blob is at most
+/// 4 GiB − 1) and overflow behave the same on 32- and 64-bit targets.
+struct SectionLengths {
+    weights: usize,
+    golden: usize,
+    total: usize,
+}
+
+fn section_lengths(
+    weight_count: u32,
+    golden_count: u32,
+    obs: u16,
+    act: u16,
+) -> Result<SectionLengths, BlobError> {
+    let weights = weight_count
+        .checked_mul(4)
+        .ok_or(BlobError::LengthOverflow)?;
+    let pair_floats = obs as u32 + act as u32;
+    let golden = golden_count
+        .checked_mul(pair_floats)
+        .and_then(|n| n.checked_mul(4))
+        .ok_or(BlobError::LengthOverflow)?;
+    let total = (HEADER_LEN as u32 + CRC_LEN as u32)
+        .checked_add(weights)
+        .and_then(|n| n.checked_add(golden))
+        .ok_or(BlobError::LengthOverflow)?;
+    let to_usize = |n: u32| usize::try_from(n).map_err(|_| BlobError::LengthOverflow);
+    Ok(SectionLengths {
+        weights: to_usize(weights)?,
+        golden: to_usize(golden)?,
+        total: to_usize(total)?,
+    })
+}
+
+/// A fully validated blob: metadata plus the raw weight and golden sections.
+struct Parsed<'a> {
+    meta: BlobMeta,
+    weights: &'a [u8],
+    golden: &'a [u8],
+}
+
+fn read_f32(chunk: &[u8]) -> f32 {
+    let mut b = [0u8; 4];
+    b.copy_from_slice(chunk);
+    f32::from_le_bytes(b)
+}
+
+fn le_f32s(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
+    bytes.chunks_exact(4).map(read_f32)
+}
+
+/// Structure, CRC, field and finiteness checks, in that order.
+fn parse(bytes: &[u8]) -> Result<Parsed<'_>, BlobError> {
+    let header_bytes = bytes.get(..HEADER_LEN).ok_or(BlobError::Truncated {
+        needed: HEADER_LEN,
+        available: bytes.len(),
+    })?;
+    // Every field is fixed-width, so postcard cannot fail on HEADER_LEN bytes; map it anyway.
+    let header: RawHeader = postcard::from_bytes(header_bytes).map_err(|_| BlobError::Truncated {
+        needed: HEADER_LEN,
+        available: bytes.len(),
+    })?;
+    if header.magic != MAGIC {
+        return Err(BlobError::BadMagic {
+            found: header.magic,
+        });
+    }
+    let version = u16::from_le_bytes(header.version);
+    if version != FORMAT_VERSION {
+        return Err(BlobError::UnsupportedVersion {
+            found: version,
+            supported: FORMAT_VERSION,
+        });
+    }
+    let golden_count = u32::from_le_bytes(header.golden_count);
+    if golden_count as usize > MAX_GOLDEN {
+        return Err(BlobError::TooManyGoldenPairs {
+            count: golden_count,
+            max: MAX_GOLDEN,
+        });
+    }
+    let sizes = header.sizes();
+    let lengths = section_lengths(
+        u32::from_le_bytes(header.weight_count),
+        golden_count,
+        sizes.obs,
+        sizes.act,
+    )?;
+    if bytes.len() < lengths.total {
+        return Err(BlobError::Truncated {
+            needed: lengths.total,
+            available: bytes.len(),
+        });
+    }
+    if bytes.len() > lengths.total {
+        return Err(BlobError::TrailingBytes {
+            expected: lengths.total,
+            available: bytes.len(),
+        });
+    }
+    let (covered, crc_bytes) = bytes.split_at(lengths.total - CRC_LEN);
+    let mut stored = [0u8; 4];
+    stored.copy_from_slice(crc_bytes);
+    let stored = u32::from_le_bytes(stored);
+    let computed = crc32(covered);
+    if stored != computed {
+        return Err(BlobError::CrcMismatch { stored, computed });
+    }
+    let meta = header.meta()?;
+    let (weights, golden) = covered[HEADER_LEN..].split_at(lengths.weights);
+    debug_assert_eq!(golden.len(), lengths.golden);
+    if let Some(index) = le_f32s(weights).position(|w| !w.is_finite()) {
+        return Err(BlobError::NonFiniteWeight { index });
+    }
+    let pair_bytes = 4 * (sizes.obs as usize + sizes.act as usize);
+    for (pair, chunk) in golden.chunks_exact(pair_bytes.max(1)).enumerate() {
+        if le_f32s(chunk).any(|v| !v.is_finite()) {
+            return Err(BlobError::NonFiniteGolden { pair });
+        }
+    }
+    Ok(Parsed {
+        meta,
+        weights,
+        golden,
+    })
+}
+
+/// Validates a blob completely (structure, CRC, fields, finite values) without knowing the actor
+/// type, and returns its metadata: use it to pick the `Actor` type before decoding.
+pub fn inspect(bytes: &[u8]) -> Result<BlobMeta, BlobError> {
+    parse(bytes).map(|p| p.meta)
+}
+
+fn check_sizes<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
+    sizes: LayerSizes,
+) -> Result<(), BlobError> {
+    for (field, expected, found) in [
+        ("obs", OBS, sizes.obs),
+        ("h1", H1, sizes.h1),
+        ("h2", H2, sizes.h2),
+        ("act", ACT, sizes.act),
+    ] {
+        if expected != found as usize {
+            return Err(BlobError::SizeMismatch {
+                field,
+                expected,
+                found: found as usize,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn golden_pairs<const OBS: usize, const ACT: usize>(
+    golden: &[u8],
+) -> heapless::Vec<GoldenPair<OBS, ACT>, MAX_GOLDEN> {
+    let mut out = heapless::Vec::new();
+    for chunk in golden.chunks_exact(4 * (OBS + ACT)) {
+        let mut values = le_f32s(chunk);
+        let mut next = || values.next().unwrap_or(f32::NAN);
+        let obs = core::array::from_fn(|_| next());
+        let action = core::array::from_fn(|_| next());
+        // parse() bounded the count by MAX_GOLDEN, so this push cannot fail.
+        let _ = out.push(GoldenPair { obs, action });
+    }
+    out
+}
+
+fn parse_typed<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
+    bytes: &[u8],
+) -> Result<(Parsed<'_>, BlobInfo<OBS, ACT>), BlobError> {
+    let parsed = parse(bytes)?;
+    check_sizes::<OBS, H1, H2, ACT>(parsed.meta.sizes)?;
+    let info = BlobInfo {
+        meta: parsed.meta,
+        golden: golden_pairs(parsed.golden),
+    };
+    Ok((parsed, info))
+}
+
+/// Validates `bytes` and fills `weights` in place (no 77 KB temporary), setting its log-std
+/// bounds from the blob. On error `weights` is left untouched.
+pub fn decode_into<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
+    bytes: &[u8],
+    weights: &mut Actor<OBS, H1, H2, ACT>,
+) -> Result<BlobInfo<OBS, ACT>, BlobError> {
+    let (parsed, info) = parse_typed::<OBS, H1, H2, ACT>(bytes)?;
+    let mut values = le_f32s(parsed.weights);
+    // parse_typed checked the count against the type, so `next` never runs dry.
+    weights.fill_in_blob_order(|| values.next().unwrap_or(f32::NAN));
+    weights.set_log_std_bounds(info.meta.log_std_min, info.meta.log_std_max);
+    Ok(info)
+}
+
+/// Validates `bytes` and returns an actor that reads its weights in place from them.
+pub fn view<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
+    bytes: &[u8],
+) -> Result<(ActorView<'_, OBS, H1, H2, ACT>, BlobInfo<OBS, ACT>), BlobError> {
+    let (parsed, info) = parse_typed::<OBS, H1, H2, ACT>(bytes)?;
+    let w = parsed.weights;
+    let (w1, w) = w.split_at(4 * H1 * OBS);
+    let (b1, w) = w.split_at(4 * H1);
+    let (w2, w) = w.split_at(4 * H2 * H1);
+    let (b2, w) = w.split_at(4 * H2);
+    let (w_mean, w) = w.split_at(4 * ACT * H2);
+    let (b_mean, w) = w.split_at(4 * ACT);
+    let (w_log_std, b_log_std) = w.split_at(4 * ACT * H2);
+    let actor = ActorView {
+        w1,
+        b1,
+        w2,
+        b2,
+        w_mean,
+        b_mean,
+        w_log_std,
+        b_log_std,
+        log_std_min: info.meta.log_std_min,
+        log_std_max: info.meta.log_std_max,
+    };
+    Ok((actor, info))
+}
+
+/// An actor whose weights are the validated blob bytes themselves (e.g. in flash), read in the
+/// blob's `[out][in]` order; only activations use RAM. Built by [`view`].
+#[derive(Clone, Copy, Debug)]
+pub struct ActorView<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> {
+    w1: &'a [u8],
+    b1: &'a [u8],
+    w2: &'a [u8],
+    b2: &'a [u8],
+    w_mean: &'a [u8],
+    b_mean: &'a [u8],
+    w_log_std: &'a [u8],
+    b_log_std: &'a [u8],
+    log_std_min: f32,
+    log_std_max: f32,
+}
+
+/// `out[j] = b[j] + W[j]·x` with W `[out][in]` little-endian bytes.
+fn dense_le<const IN: usize, const OUT: usize>(
+    w: &[u8],
+    b: &[u8],
+    x: &[f32; IN],
+    out: &mut [f32; OUT],
+) {
+    for ((o, row), bias) in out
+        .iter_mut()
+        .zip(w.chunks_exact(4 * IN))
+        .zip(b.chunks_exact(4))
+    {
+        *o = read_f32(bias) + dot_le(row, x);
+    }
+}
+
+/// Dot product of little-endian f32 bytes with `x`, four independent accumulators.
+fn dot_le(row: &[u8], x: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 4];
+    let rows = row.chunks_exact(16);
+    let xs = x.chunks_exact(4);
+    let (row_tail, x_tail) = (rows.remainder(), xs.remainder());
+    for (r, xc) in rows.zip(xs) {
+        for k in 0..4 {
+            acc[k] += read_f32(&r[4 * k..4 * k + 4]) * xc[k];
+        }
+    }
+    let mut total = acc.iter().sum::<f32>();
+    for (r, &xi) in row_tail.chunks_exact(4).zip(x_tail) {
+        total += read_f32(r) * xi;
+    }
+    total
+}
+
+impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
+    ActorView<'_, OBS, H1, H2, ACT>
+{
+    fn hidden(&self, obs: &[f32; OBS]) -> [f32; H2] {
+        let mut h1 = [0.0f32; H1];
+        dense_le(self.w1, self.b1, obs, &mut h1);
+        h1.iter_mut().for_each(|v| *v = v.max(0.0));
+        let mut h2 = [0.0f32; H2];
+        dense_le(self.w2, self.b2, &h1, &mut h2);
+        h2.iter_mut().for_each(|v| *v = v.max(0.0));
+        h2
+    }
+}
+
+impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> Policy<OBS, ACT>
+    for ActorView<'_, OBS, H1, H2, ACT>
+{
+    fn mean(&self, obs: &[f32; OBS]) -> [f32; ACT] {
+        let h2 = self.hidden(obs);
+        let mut mean = [0.0; ACT];
+        dense_le(self.w_mean, self.b_mean, &h2, &mut mean);
+        mean
+    }
+
+    fn heads(&self, obs: &[f32; OBS]) -> Heads<ACT> {
+        let h2 = self.hidden(obs);
+        let mut mean = [0.0; ACT];
+        dense_le(self.w_mean, self.b_mean, &h2, &mut mean);
+        let mut log_std = [0.0; ACT];
+        dense_le(self.w_log_std, self.b_log_std, &h2, &mut log_std);
+        log_std
+            .iter_mut()
+            .for_each(|v| *v = v.clamp(self.log_std_min, self.log_std_max));
+        Heads { mean, log_std }
+    }
+}
+
+/// Result of a passing self-test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelfTestReport {
+    /// Golden pairs checked.
+    pub pairs: usize,
+    /// Largest |onboard − golden| over all pairs and action components.
+    pub max_abs_error: f32,
+}
+
+/// The boot self-test: runs `policy` deterministically on each golden observation and compares
+/// with the golden action. Fails on the first pair whose max abs error exceeds `tolerance`
+/// (normally [`SELF_TEST_TOLERANCE`]) or is NaN. Zero pairs pass with `pairs == 0`; firmware that
+/// insists on a check should test that.
+pub fn self_test<const OBS: usize, const ACT: usize, P: Policy<OBS, ACT>>(
+    policy: &P,
+    golden: &[GoldenPair<OBS, ACT>],
+    tolerance: f32,
+) -> Result<SelfTestReport, SelfTestError> {
+    let mut worst = 0.0f32;
+    for (pair, g) in golden.iter().enumerate() {
+        let action = policy.act(&g.obs);
+        let mut err = 0.0f32;
+        for (a, b) in action.iter().zip(&g.action) {
+            let e = libm::fabsf(a - b);
+            // NaN must fail, so it is propagated instead of being lost by max().
+            err = if e.is_nan() || err.is_nan() {
+                f32::NAN
+            } else {
+                err.max(e)
+            };
+        }
+        if !(err <= tolerance) {
+            return Err(SelfTestError {
+                pair,
+                max_abs_error: err,
+                tolerance,
+            });
+        }
+        worst = worst.max(err);
+    }
+    Ok(SelfTestReport {
+        pairs: golden.len(),
+        max_abs_error: worst,
+    })
+}
+
+/// Exact byte length of a blob with these sizes and this many golden pairs.
+pub fn encoded_len(sizes: LayerSizes, golden_count: usize) -> Result<usize, BlobError> {
+    let weight_count = u32::try_from(sizes.param_count()).map_err(|_| BlobError::LengthOverflow)?;
+    let golden_count = u32::try_from(golden_count).map_err(|_| BlobError::LengthOverflow)?;
+    section_lengths(weight_count, golden_count, sizes.obs, sizes.act).map(|l| l.total)
+}
+
+/// Encodes a blob into `out` and returns the number of bytes written. `weights_flat` is in the
+/// blob order (W1, b1, W2, b2, W_mean, b_mean, W_logstd, b_logstd; `[out][in]` row-major). The
+/// metadata, weights and golden pairs are checked by the same rules as decoding, so a blob this
+/// function writes always decodes.
+pub fn encode_into(
+    meta: &BlobMeta,
+    weights_flat: &[f32],
+    golden: &[GoldenRef<'_>],
+    out: &mut [u8],
+) -> Result<usize, BlobError> {
+    let expected = meta.sizes.param_count();
+    if weights_flat.len() != expected {
+        return Err(BlobError::WeightsLength {
+            expected,
+            found: weights_flat.len(),
+        });
+    }
+    if golden.len() > MAX_GOLDEN {
+        return Err(BlobError::TooManyGoldenPairs {
+            count: u32::try_from(golden.len()).unwrap_or(u32::MAX),
+            max: MAX_GOLDEN,
+        });
+    }
+    for (pair, g) in golden.iter().enumerate() {
+        if g.obs.len() != meta.sizes.obs as usize || g.action.len() != meta.sizes.act as usize {
+            return Err(BlobError::GoldenShape { pair });
+        }
+        if g.obs.iter().chain(g.action).any(|v| !v.is_finite()) {
+            return Err(BlobError::NonFiniteGolden { pair });
+        }
+    }
+    if let Some(index) = weights_flat.iter().position(|w| !w.is_finite()) {
+        return Err(BlobError::NonFiniteWeight { index });
+    }
+    let total = encoded_len(meta.sizes, golden.len())?;
+    if out.len() < total {
+        return Err(BlobError::BufferTooSmall {
+            needed: total,
+            available: out.len(),
+        });
+    }
+    // Both counts fit in u32: encoded_len succeeded.
+    let header = RawHeader::from_meta(meta, expected as u32, golden.len() as u32);
+    header.meta()?;
+    let available = out.len();
+    let written = postcard::to_slice(&header, &mut out[..HEADER_LEN])
+        .map_err(|_| BlobError::BufferTooSmall {
+            needed: HEADER_LEN,
+            available,
+        })?
+        .len();
+    debug_assert_eq!(written, HEADER_LEN);
+    // The f32 runs are written exactly as postcard writes a fixed-length f32 tuple: 4 LE bytes
+    // each, no length prefix (the header carries the counts).
+    let values = weights_flat
+        .iter()
+        .chain(golden.iter().flat_map(|g| g.obs.iter().chain(g.action)));
+    for (slot, v) in out[HEADER_LEN..total - CRC_LEN]
+        .chunks_exact_mut(4)
+        .zip(values)
+    {
+        slot.copy_from_slice(&v.to_le_bytes());
+    }
+    let crc = crc32(&out[..total - CRC_LEN]);
+    out[total - CRC_LEN..total].copy_from_slice(&crc.to_le_bytes());
+    Ok(total)
+}
+
+/// Encodes a blob into a new `Vec` (see [`encode_into`]).
+#[cfg(feature = "alloc")]
+pub fn encode(
+    meta: &BlobMeta,
+    weights_flat: &[f32],
+    golden: &[GoldenRef<'_>],
+) -> Result<alloc::vec::Vec<u8>, BlobError> {
+    let total = encoded_len(meta.sizes, golden.len())?;
+    let mut out = alloc::vec![0u8; total];
+    encode_into(meta, weights_flat, golden, &mut out)?;
+    Ok(out)
+}
