@@ -3,4 +3,7 @@
 //! - [`world`]: the two scenarios (`simple_spread`, `simple_tag_coop`) behind one [`world::Env`]
 //!   interface shared by the trainer, the firmware runner, replay and the benchmark.
 
+pub mod atomic_file;
+pub mod trajectory;
+pub mod validate;
 pub mod world;

@@ -1,0 +1,343 @@
+//! The trajectory file: what the trainer saw and did, for checking the firmware against it.
+//!
+//! `host-trainer export` writes one of these next to the robots' blobs. It holds, per robot, a
+//! list of observations with the trainer's own actions for them (deterministic `tanh(μ)` and a
+//! sampled `tanh(μ + σ·ε)` together with the ε it used), and a few closed-loop episodes that the
+//! trainer drove with its deterministic actions. `firmware-sim validate` replays both through
+//! the onboard actors (see [`crate::validate`]).
+//!
+//! The file is JSON. `serde_json` writes `f32`/`f64` in shortest round-trip form, so every
+//! number read back is bit-identical to the one written; that is what makes a zero-difference
+//! comparison meaningful.
+//!
+//! Closed-loop episodes are reset and stepped with `firmware_sim::world::episode_rng(seed,
+//! episode)` (which also drives the prey in tag), so the firmware can redo them exactly.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Version of the layout below; bumped on any incompatible change.
+pub const TRAJECTORY_FORMAT_VERSION: u32 = 1;
+
+/// Which task the trajectories come from. Serialised as `"spread"` or `"tag"`.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum TrajectoryScenario {
+    /// Cooperative navigation (`simple_spread`), 18-dim observations.
+    Spread,
+    /// Cooperative predator–prey (`simple_tag_coop`), 16-dim observations.
+    Tag,
+}
+
+impl TrajectoryScenario {
+    /// Observation length of one robot in this scenario.
+    pub fn obs_dim(self) -> usize {
+        match self {
+            TrajectoryScenario::Spread => 18,
+            TrajectoryScenario::Tag => 16,
+        }
+    }
+
+    /// Entities that move in the world and are recorded per step: 3 robots in spread, 3
+    /// predators and the prey (last) in tag.
+    pub fn moving_agents(self) -> usize {
+        match self {
+            TrajectoryScenario::Spread => 3,
+            TrajectoryScenario::Tag => 4,
+        }
+    }
+}
+
+/// The whole file.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct TrajectoryFile {
+    /// Must equal [`TRAJECTORY_FORMAT_VERSION`].
+    pub format_version: u32,
+    /// Task of every robot and episode in the file.
+    pub scenario: TrajectoryScenario,
+    /// Free text from the exporter (run directory, checkpoint, commit); not interpreted.
+    #[serde(default)]
+    pub provenance: String,
+    /// One entry per robot, any order; each robot index appears once.
+    pub robots: Vec<RobotTrajectory>,
+    /// Episodes driven by the trainer's deterministic actions (may be empty).
+    #[serde(default)]
+    pub episodes: Vec<ClosedLoopEpisode>,
+}
+
+/// Observations of one robot and the trainer's actions for them.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct RobotTrajectory {
+    /// Robot (agent) index in world order, 0..3.
+    pub agent: usize,
+    /// Open-loop records: each is checked independently.
+    pub records: Vec<ActionRecord>,
+}
+
+/// One observation and what the trainer's actor did with it.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct ActionRecord {
+    /// The observation as the trainer's network received it (f32, length 18 or 16).
+    pub obs: Vec<f32>,
+    /// The trainer's deterministic action `tanh(μ)`.
+    pub det_action: [f32; 2],
+    /// The standard-normal noise the trainer used for `sampled_action`.
+    pub eps: [f32; 2],
+    /// The trainer's sampled action `tanh(μ + σ·eps)`.
+    pub sampled_action: [f32; 2],
+}
+
+/// One episode as the trainer drove it with deterministic actions.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct ClosedLoopEpisode {
+    /// Seed passed to `world::episode_rng`.
+    pub seed: u64,
+    /// Episode index passed to `world::episode_rng`.
+    pub episode: u64,
+    /// `positions[t][k]`: position of moving entity `k` (see
+    /// [`TrajectoryScenario::moving_agents`]) at time `t`, where `t = 0` is the reset state and
+    /// `t = 1..=25` the post-step states, so 26 rows.
+    pub positions: Vec<Vec<[f64; 2]>>,
+    /// `actions[t][i]`: the trainer's deterministic action of robot `i` at step `t`, 25 rows.
+    pub actions: Vec<[[f32; 2]; 3]>,
+}
+
+/// Why a trajectory file could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum TrajectoryError {
+    /// The file could not be opened, read or written.
+    #[error("trajectory file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid JSON of the expected shape.
+    #[error("trajectory file {path}: not a valid trajectory file: {source}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The parse error.
+        source: serde_json::Error,
+    },
+    /// The file parsed but its content is inconsistent.
+    #[error("trajectory file {path}: {problem}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+impl TrajectoryFile {
+    /// Checks the invariants documented on the types: version, robot indices, observation
+    /// lengths, finite numbers, episode shapes.
+    pub fn check(&self) -> Result<(), String> {
+        if self.format_version != TRAJECTORY_FORMAT_VERSION {
+            return Err(format!(
+                "format_version {} is not the supported {}",
+                self.format_version, TRAJECTORY_FORMAT_VERSION
+            ));
+        }
+        let obs_dim = self.scenario.obs_dim();
+        let mut seen = [false; 3];
+        for robot in &self.robots {
+            let slot = seen
+                .get_mut(robot.agent)
+                .ok_or_else(|| format!("robot index {} is not in 0..3", robot.agent))?;
+            if *slot {
+                return Err(format!("robot {} appears twice", robot.agent));
+            }
+            *slot = true;
+            for (n, rec) in robot.records.iter().enumerate() {
+                if rec.obs.len() != obs_dim {
+                    return Err(format!(
+                        "robot {} record {n}: observation has {} values, {:?} needs {obs_dim}",
+                        robot.agent,
+                        rec.obs.len(),
+                        self.scenario
+                    ));
+                }
+                let all = rec
+                    .obs
+                    .iter()
+                    .chain(&rec.det_action)
+                    .chain(&rec.eps)
+                    .chain(&rec.sampled_action);
+                if all.clone().any(|x| !x.is_finite()) {
+                    return Err(format!(
+                        "robot {} record {n}: non-finite value",
+                        robot.agent
+                    ));
+                }
+            }
+        }
+        let movers = self.scenario.moving_agents();
+        for ep in &self.episodes {
+            let name = format!("episode (seed {}, episode {})", ep.seed, ep.episode);
+            if ep.positions.len() != STEPS_PER_EPISODE + 1 {
+                return Err(format!(
+                    "{name}: {} position rows, expected {}",
+                    ep.positions.len(),
+                    STEPS_PER_EPISODE + 1
+                ));
+            }
+            if ep.actions.len() != STEPS_PER_EPISODE {
+                return Err(format!(
+                    "{name}: {} action rows, expected {STEPS_PER_EPISODE}",
+                    ep.actions.len()
+                ));
+            }
+            for (t, row) in ep.positions.iter().enumerate() {
+                if row.len() != movers {
+                    return Err(format!(
+                        "{name}: step {t} has {} positions, expected {movers}",
+                        row.len()
+                    ));
+                }
+                if row.iter().flatten().any(|x| !x.is_finite()) {
+                    return Err(format!("{name}: step {t}: non-finite position"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads and checks a trajectory file.
+    pub fn read(path: &Path) -> Result<Self, TrajectoryError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| TrajectoryError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let file: TrajectoryFile =
+            serde_json::from_str(&text).map_err(|source| TrajectoryError::Parse {
+                path: name.clone(),
+                source,
+            })?;
+        file.check().map_err(|problem| TrajectoryError::Invalid {
+            path: name,
+            problem,
+        })?;
+        Ok(file)
+    }
+
+    /// Checks and writes the file atomically (temporary file in the same directory, then
+    /// rename), so a reader never sees half a file.
+    pub fn write(&self, path: &Path) -> Result<(), TrajectoryError> {
+        let name = path.display().to_string();
+        self.check().map_err(|problem| TrajectoryError::Invalid {
+            path: name.clone(),
+            problem,
+        })?;
+        let text = serde_json::to_string(self).map_err(|source| TrajectoryError::Parse {
+            path: name.clone(),
+            source,
+        })?;
+        crate::atomic_file::write_atomic(path, text.as_bytes())
+            .map_err(|source| TrajectoryError::Io { path: name, source })
+    }
+}
+
+/// Steps per episode (SPEC §4: the runner cuts every episode at T = 25).
+pub const STEPS_PER_EPISODE: usize = 25;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> TrajectoryFile {
+        // Values chosen to need all 24 mantissa bits, so a lossy text form would show.
+        let obs: Vec<f32> = (0..18).map(|k| 0.1f32 + k as f32 / 3.0).collect();
+        TrajectoryFile {
+            format_version: TRAJECTORY_FORMAT_VERSION,
+            scenario: TrajectoryScenario::Spread,
+            provenance: "test".into(),
+            robots: vec![RobotTrajectory {
+                agent: 1,
+                records: vec![ActionRecord {
+                    obs,
+                    det_action: [1.0 / 3.0, -0.7],
+                    eps: [0.123_456_79, -1.5],
+                    sampled_action: [0.999_999_9, f32::MIN_POSITIVE],
+                }],
+            }],
+            episodes: vec![ClosedLoopEpisode {
+                seed: 7,
+                episode: 3,
+                positions: vec![vec![[0.1, 1.0 / 3.0]; 3]; STEPS_PER_EPISODE + 1],
+                actions: vec![[[0.5, -0.25]; 3]; STEPS_PER_EPISODE],
+            }],
+        }
+    }
+
+    #[test]
+    fn json_round_trip_is_bit_exact() {
+        let dir = std::env::temp_dir().join(format!("traj_rt_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("traj.json");
+        let original = sample();
+        original.write(&path).unwrap();
+        let back = TrajectoryFile::read(&path).unwrap();
+        let bits = |f: &TrajectoryFile| -> Vec<u32> {
+            f.robots[0].records[0]
+                .obs
+                .iter()
+                .chain(&f.robots[0].records[0].det_action)
+                .chain(&f.robots[0].records[0].eps)
+                .chain(&f.robots[0].records[0].sampled_action)
+                .map(|x| x.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&original), bits(&back));
+        assert_eq!(original, back);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn inconsistent_files_are_rejected_with_a_reason() {
+        let mut wrong_len = sample();
+        wrong_len.robots[0].records[0].obs.pop();
+        assert!(wrong_len.check().unwrap_err().contains("17 values"));
+
+        let mut dup = sample();
+        dup.robots.push(dup.robots[0].clone());
+        assert!(dup.check().unwrap_err().contains("twice"));
+
+        let mut bad_agent = sample();
+        bad_agent.robots[0].agent = 3;
+        assert!(bad_agent.check().unwrap_err().contains("not in 0..3"));
+
+        let mut nan = sample();
+        nan.robots[0].records[0].eps[0] = f32::NAN;
+        assert!(nan.check().unwrap_err().contains("non-finite"));
+
+        let mut short = sample();
+        short.episodes[0].positions.pop();
+        assert!(short.check().unwrap_err().contains("position rows"));
+
+        let mut tag_rows = sample();
+        tag_rows.scenario = TrajectoryScenario::Tag;
+        tag_rows.robots.clear();
+        assert!(tag_rows.check().unwrap_err().contains("expected 4"));
+    }
+
+    #[test]
+    fn garbage_is_a_parse_error_not_a_panic() {
+        let dir = std::env::temp_dir().join(format!("traj_bad_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.json");
+        std::fs::write(&path, b"{\"format_version\": 1, \"scenario\": \"soccer\"}").unwrap();
+        assert!(matches!(
+            TrajectoryFile::read(&path),
+            Err(TrajectoryError::Parse { .. })
+        ));
+        assert!(matches!(
+            TrajectoryFile::read(&dir.join("missing.json")),
+            Err(TrajectoryError::Io { .. })
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
