@@ -1,0 +1,1113 @@
+//! The centralised world model of MAMBPO (SPEC §6): an ensemble of independent stochastic MLPs.
+//!
+//! Every member maps `x = [o_joint | a_joint]` (raw, no normalisation) through four
+//! `Linear(200) + LeakyReLU(0.01)` layers to four linear heads: the observation delta mean, the
+//! observation log-variance, the reward mean and the reward log-variance. Both log-variance heads
+//! pass through the fixed soft clamp of [`soft_clamp_log_var`]. The predicted next-observation
+//! mean is residual, `o + Δ`.
+//!
+//! # Layout
+//! All members live in the same tensors, with the member as the leading (batch) dimension: layer
+//! `l` has weights `[E, in, out]` and biases `[E, 1, out]`, so one 3-D matmul evaluates every
+//! member at once — in training on the same input batch (broadcast over members), in rollouts on
+//! per-member inputs. The four heads are stored as one `[E, 200, 2·(D_o+1)]` layer whose output
+//! columns are `[Δ-mean (D_o) | reward mean (1) | obs log-var (D_o) | reward log-var (1)]`; a
+//! concatenation of the four heads, initialised exactly like four separate PyTorch heads (all have
+//! fan-in 200), and arranged so that the first `D_o+1` columns are the means of the prediction
+//! target `[o' | r]` and the last `D_o+1` their log-variances.
+//!
+//! # Training
+//! [`WorldModel::train_step`] is one step of the §6 loss (Gaussian NLL, means over batch and the
+//! `D_o+1` dims jointly, summed over members) with one Adam (amsgrad, coupled L2) over every
+//! parameter; [`AmsgradAdam`] is that optimiser, written out so its update is exactly PyTorch's.
+
+use burn::tensor::activation::{leaky_relu, softplus};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand_core::RngCore;
+use serde::{Deserialize, Serialize};
+
+/// Upper bound of the soft log-variance clamp (SPEC §6, `max_logvar`).
+pub const LOG_VAR_MAX: f32 = -2.0;
+/// Lower bound of the soft log-variance clamp (SPEC §6, `min_logvar`).
+pub const LOG_VAR_MIN: f32 = -5.0;
+/// Negative slope of the hidden activations (LeakyReLU, not swish: SPEC §6).
+pub const LEAKY_SLOPE: f64 = 0.01;
+
+/// Errors of the world model.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ModelError {
+    /// A buffer handed to the model has the wrong length for its declared shape.
+    #[error("{what}: expected {expected} values, got {actual}")]
+    Dimension {
+        /// Which argument was wrong.
+        what: &'static str,
+        /// Number of values the shape calls for.
+        expected: usize,
+        /// Number of values received.
+        actual: usize,
+    },
+    /// The configuration cannot describe a network (zero sizes, non-positive learning rate...).
+    #[error("invalid world-model configuration: {0}")]
+    Config(String),
+    /// A member index outside `0..members`.
+    #[error("member {member} out of range (ensemble has {members})")]
+    Member {
+        /// The requested member.
+        member: usize,
+        /// The ensemble size.
+        members: usize,
+    },
+    /// Training produced a non-finite loss (diverged or fed NaN data).
+    #[error("world-model loss is not finite ({0})")]
+    NonFinite(f32),
+    /// A saved state does not fit this model (shapes or sizes differ) or is internally corrupt.
+    #[error("world-model state does not fit: {0}")]
+    State(String),
+    /// The tensor backend could not read a tensor back to the host.
+    #[error("reading a tensor back from the device failed: {0}")]
+    Readback(String),
+}
+
+/// Hyper-parameters of the ensemble and its optimiser. Defaults are the code values of SPEC §6/§9.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    /// Ensemble size E (10; all members are used for rollouts, no elites).
+    pub members: usize,
+    /// Width of every hidden layer (200).
+    pub hidden: usize,
+    /// Number of hidden `Linear + LeakyReLU` layers (4).
+    pub hidden_layers: usize,
+    /// Adam learning rate (0.01).
+    pub learning_rate: f64,
+    /// Coupled L2 weight decay on every parameter (0.001).
+    pub weight_decay: f64,
+    /// Adam β₁ (0.9).
+    pub beta1: f64,
+    /// Adam β₂ (0.999).
+    pub beta2: f64,
+    /// Adam ε (1e-8, PyTorch's default).
+    pub epsilon: f64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            members: 10,
+            hidden: 200,
+            hidden_layers: 4,
+            learning_rate: 0.01,
+            weight_decay: 0.001,
+            beta1: 0.9,
+            beta2: 0.999,
+            epsilon: 1e-8,
+        }
+    }
+}
+
+impl ModelConfig {
+    /// Rejects configurations that cannot describe a network or an optimiser.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |m: &str| Err(ModelError::Config(m.to_string()));
+        if self.members == 0 || self.hidden == 0 || self.hidden_layers == 0 {
+            return bad("members, hidden and hidden_layers must be positive");
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad("learning_rate must be a positive finite number");
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return bad("weight_decay must be a non-negative finite number");
+        }
+        if !((0.0..1.0).contains(&self.beta1) && (0.0..1.0).contains(&self.beta2)) {
+            return bad("beta1 and beta2 must lie in [0, 1)");
+        }
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
+            return bad("epsilon must be a positive finite number");
+        }
+        Ok(())
+    }
+}
+
+/// The fixed soft clamp of both log-variance heads:
+/// `lv ← MAX − softplus(MAX − raw)`, then `lv ← MIN + softplus(lv − MIN)`.
+///
+/// The lower clamp comes second, so the result can slightly exceed `MAX` (range (−5, −1.9514]).
+pub fn soft_clamp_log_var<const D: usize>(raw: Tensor<D>) -> Tensor<D> {
+    let upper = softplus(raw.neg().add_scalar(LOG_VAR_MAX), 1.0)
+        .neg()
+        .add_scalar(LOG_VAR_MAX);
+    softplus(upper.sub_scalar(LOG_VAR_MIN), 1.0).add_scalar(LOG_VAR_MIN)
+}
+
+/// Floating-point operations of one member's forward pass on one row (multiply-adds count 2).
+///
+/// Bias additions and activations are included (one FLOP per output each); the clamp and the
+/// residual are not (they touch 2·(D_o+1) values, under 0.2 % of the total).
+pub fn forward_flops_per_row(input_dim: usize, obs_dim: usize, config: &ModelConfig) -> u64 {
+    let h = config.hidden as u64;
+    let mut flops = 0u64;
+    let mut fan_in = input_dim as u64;
+    for _ in 0..config.hidden_layers {
+        flops += 2 * fan_in * h + 2 * h; // matmul, bias, activation
+        fan_in = h;
+    }
+    flops + 2 * h * (2 * (obs_dim as u64 + 1)) + 2 * (obs_dim as u64 + 1)
+}
+
+/// Means and clamped log-variances of the prediction target `[o' | r]`, row-major
+/// `[rows, D_o + 1]` each (already residual: the obs part is `o + Δ`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Number of rows.
+    pub rows: usize,
+    /// Mean of `[o' | r]` per row.
+    pub mean: Vec<f32>,
+    /// Clamped log-variance of `[o' | r]` per row.
+    pub log_var: Vec<f32>,
+}
+
+/// One Adam with AMSGrad and coupled L2, exactly PyTorch's `torch.optim.Adam(amsgrad=True,
+/// weight_decay=λ)`:
+///
+/// ```text
+/// g ← g + λ·θ ;  m ← β₁m + (1−β₁)g ;  v ← β₂v + (1−β₂)g² ;  v̂ ← max(v̂, v)
+/// θ ← θ − (lr / (1−β₁ᵗ)) · m / (√v̂ / √(1−β₂ᵗ) + ε)
+/// ```
+///
+/// burn's own Adam computes the same update, but it optimises `Module`s and lives behind the
+/// `optim` feature; the ensemble's parameters are plain stacked tensors, so the update is written
+/// out here and tested against a hand-computed step.
+#[derive(Debug, Clone)]
+pub struct AmsgradAdam {
+    /// Learning rate.
+    pub learning_rate: f64,
+    /// Coupled L2 coefficient λ.
+    pub weight_decay: f64,
+    /// β₁.
+    pub beta1: f64,
+    /// β₂.
+    pub beta2: f64,
+    /// ε.
+    pub epsilon: f64,
+    /// Completed steps t.
+    pub step: u64,
+    first_moment: Vec<Tensor<3>>,
+    second_moment: Vec<Tensor<3>>,
+    max_second_moment: Vec<Tensor<3>>,
+}
+
+impl AmsgradAdam {
+    /// A fresh optimiser (zero moments) for parameters shaped like `params`.
+    pub fn new(config: &ModelConfig, params: &[Tensor<3>]) -> Self {
+        let zeros: Vec<Tensor<3>> = params
+            .iter()
+            .map(|p| p.clone().inner().zeros_like())
+            .collect();
+        Self {
+            learning_rate: config.learning_rate,
+            weight_decay: config.weight_decay,
+            beta1: config.beta1,
+            beta2: config.beta2,
+            epsilon: config.epsilon,
+            step: 0,
+            first_moment: zeros.clone(),
+            second_moment: zeros.clone(),
+            max_second_moment: zeros,
+        }
+    }
+
+    /// Applies one update to every parameter, given its gradient (both without autodiff), and
+    /// returns the new parameter values.
+    pub fn update(&mut self, params: Vec<Tensor<3>>, grads: Vec<Tensor<3>>) -> Vec<Tensor<3>> {
+        self.step += 1;
+        let t = self.step as i32;
+        let bias1 = 1.0 - self.beta1.powi(t);
+        let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
+        let step_size = self.learning_rate / bias1;
+        let mut out = Vec::with_capacity(params.len());
+        for (i, (param, grad)) in params.into_iter().zip(grads).enumerate() {
+            let grad = grad.add(param.clone().mul_scalar(self.weight_decay));
+            let m = self.first_moment[i]
+                .clone()
+                .mul_scalar(self.beta1)
+                .add(grad.clone().mul_scalar(1.0 - self.beta1));
+            let v = self.second_moment[i]
+                .clone()
+                .mul_scalar(self.beta2)
+                .add(grad.square().mul_scalar(1.0 - self.beta2));
+            let v_max = self.max_second_moment[i].clone().max_pair(v.clone());
+            let denom = v_max
+                .clone()
+                .sqrt()
+                .div_scalar(bias2_sqrt)
+                .add_scalar(self.epsilon);
+            out.push(param.sub(m.clone().div(denom).mul_scalar(step_size)));
+            self.first_moment[i] = m;
+            self.second_moment[i] = v;
+            self.max_second_moment[i] = v_max;
+        }
+        out
+    }
+}
+
+/// The ensemble: parameters, optimiser state and dimensions.
+#[derive(Debug, Clone)]
+pub struct WorldModel {
+    obs_dim: usize,
+    act_dim: usize,
+    config: ModelConfig,
+    device: Device,
+    /// `[w_0, b_0, w_1, b_1, …, w_head, b_head]`, weights `[E, in, out]`, biases `[E, 1, out]`,
+    /// on the autodiff device, each a leaf that requires grad.
+    params: Vec<Tensor<3>>,
+    optimizer: AmsgradAdam,
+}
+
+impl WorldModel {
+    /// A freshly initialised ensemble for `obs_dim` joint-observation and `act_dim` joint-action
+    /// dimensions. Every weight and bias is drawn like PyTorch's default `Linear` init,
+    /// U(−1/√fan_in, 1/√fan_in), member after member, layer after layer, from `rng`.
+    ///
+    /// `device` is the plain (non-autodiff) device; autodiff is enabled internally for training.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        config: ModelConfig,
+        rng: &mut impl RngCore,
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        config.validate()?;
+        if obs_dim == 0 || act_dim == 0 {
+            return Err(ModelError::Config(
+                "obs_dim and act_dim must be positive".into(),
+            ));
+        }
+        let shapes = layer_shapes(obs_dim + act_dim, obs_dim, &config);
+        let e = config.members;
+        let mut host: Vec<Vec<f32>> = shapes
+            .iter()
+            .flat_map(|&(i, o)| [vec![0.0; e * i * o], vec![0.0; e * o]])
+            .collect();
+        for member in 0..e {
+            for (layer, &(fan_in, fan_out)) in shapes.iter().enumerate() {
+                let bound = 1.0 / (fan_in as f64).sqrt();
+                let w = &mut host[2 * layer][member * fan_in * fan_out..][..fan_in * fan_out];
+                w.iter_mut().for_each(|x| *x = uniform(rng, bound));
+                let b = &mut host[2 * layer + 1][member * fan_out..][..fan_out];
+                b.iter_mut().for_each(|x| *x = uniform(rng, bound));
+            }
+        }
+        let params = shapes
+            .iter()
+            .flat_map(|&(i, o)| [[e, i, o], [e, 1, o]])
+            .zip(host)
+            .map(|(shape, values)| leaf(values, shape, device))
+            .collect::<Vec<_>>();
+        let optimizer = AmsgradAdam::new(&config, &params);
+        Ok(Self {
+            obs_dim,
+            act_dim,
+            config,
+            device: device.clone(),
+            params,
+            optimizer,
+        })
+    }
+
+    /// Joint-observation dimension D_o.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Joint-action dimension.
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    /// Input dimension `D_o + D_a`.
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.act_dim
+    }
+
+    /// Width of the prediction target `[o' | r]`, `D_o + 1`.
+    pub fn target_dim(&self) -> usize {
+        self.obs_dim + 1
+    }
+
+    /// Ensemble size E.
+    pub fn members(&self) -> usize {
+        self.config.members
+    }
+
+    /// The configuration the model was built with.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// Completed optimiser steps.
+    pub fn optimizer_steps(&self) -> u64 {
+        self.optimizer.step
+    }
+
+    /// FLOPs of one member's forward pass on one row.
+    pub fn forward_flops_per_row(&self) -> u64 {
+        forward_flops_per_row(self.input_dim(), self.obs_dim, &self.config)
+    }
+
+    /// Head outputs `(mean, log_var)` of every member, `[E, rows, D_o+1]` each, for inputs that
+    /// are either shared by all members (`[1, rows, in]`, broadcast) or per member
+    /// (`[E, rows, in]`). Works with and without autodiff, depending on `params`.
+    fn forward_heads(
+        params: &[Tensor<3>],
+        inputs: Tensor<3>,
+        obs: Tensor<3>,
+        obs_dim: usize,
+    ) -> (Tensor<3>, Tensor<3>) {
+        let layers = params.len() / 2;
+        let mut h = inputs;
+        for l in 0..layers {
+            h = h
+                .matmul(params[2 * l].clone())
+                .add(params[2 * l + 1].clone());
+            if l + 1 < layers {
+                h = leaky_relu(h, LEAKY_SLOPE);
+            }
+        }
+        let [e, rows, width] = h.dims();
+        let target = width / 2;
+        let mean = h.clone().slice([0..e, 0..rows, 0..target]);
+        let raw_log_var = h.slice([0..e, 0..rows, target..width]);
+        // Residual: the obs part of the mean is o + Δ; the reward part has no offset.
+        let [oe, _, _] = obs.dims();
+        let offset = Tensor::cat(
+            vec![
+                obs,
+                Tensor::zeros([oe, rows, target - obs_dim], &mean.device()),
+            ],
+            2,
+        );
+        (mean.add(offset), soft_clamp_log_var(raw_log_var))
+    }
+
+    fn check_rows(
+        &self,
+        what: &'static str,
+        data: &[f32],
+        rows: usize,
+        width: usize,
+    ) -> Result<(), ModelError> {
+        if data.len() != rows * width {
+            return Err(ModelError::Dimension {
+                what,
+                expected: rows * width,
+                actual: data.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The §6 loss (summed over members) for one batch, as an autodiff scalar, on the given
+    /// parameters. `inputs` is `[rows, D_o+D_a]`, `targets` `[rows, D_o+1]` = `[o' | r]`.
+    fn loss_tensor(
+        &self,
+        params: &[Tensor<3>],
+        inputs: &[f32],
+        targets: &[f32],
+        rows: usize,
+    ) -> Tensor<1> {
+        let device = params[0].device();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(inputs.to_vec(), [rows, self.input_dim()]),
+            &device,
+        )
+        .unsqueeze_dim::<3>(0);
+        let obs = x.clone().slice([0..1, 0..rows, 0..self.obs_dim]);
+        let y = Tensor::<2>::from_data(
+            TensorData::new(targets.to_vec(), [rows, self.target_dim()]),
+            &device,
+        )
+        .unsqueeze_dim::<3>(0);
+        let (mean, log_var) = Self::forward_heads(params, x, obs, self.obs_dim);
+        let per_member_count = (rows * self.target_dim()) as f64;
+        let weighted = mean.sub(y).square().mul(log_var.clone().neg().exp());
+        weighted.add(log_var).sum().div_scalar(per_member_count)
+    }
+
+    /// The §6 loss of the current parameters on one batch (no gradient), for tests and logging.
+    pub fn loss(&self, inputs: &[f32], targets: &[f32], rows: usize) -> Result<f32, ModelError> {
+        self.check_rows("inputs", inputs, rows, self.input_dim())?;
+        self.check_rows("targets", targets, rows, self.target_dim())?;
+        let params: Vec<Tensor<3>> = self.params.iter().map(|p| p.clone().inner()).collect();
+        let loss = self.loss_tensor(&params, inputs, targets, rows);
+        scalar(loss)
+    }
+
+    /// One optimiser step on one batch shared by all members: forward, §6 loss, backward, Adam.
+    /// Returns the loss before the step. A non-finite loss is an error and leaves the model
+    /// unchanged.
+    pub fn train_step(
+        &mut self,
+        inputs: &[f32],
+        targets: &[f32],
+        rows: usize,
+    ) -> Result<f32, ModelError> {
+        self.check_rows("inputs", inputs, rows, self.input_dim())?;
+        self.check_rows("targets", targets, rows, self.target_dim())?;
+        let loss = self.loss_tensor(&self.params, inputs, targets, rows);
+        let grads = loss.backward();
+        let value = scalar(loss)?;
+        if !value.is_finite() {
+            return Err(ModelError::NonFinite(value));
+        }
+        let grads: Vec<Tensor<3>> = self
+            .params
+            .iter()
+            .map(|p| {
+                p.grad(&grads)
+                    .unwrap_or_else(|| p.clone().inner().zeros_like())
+            })
+            .collect();
+        let values: Vec<Tensor<3>> = self.params.iter().map(|p| p.clone().inner()).collect();
+        self.params = self
+            .optimizer
+            .update(values, grads)
+            .into_iter()
+            .map(|p| p.autodiff().require_grad())
+            .collect();
+        Ok(value)
+    }
+
+    /// Gradients of the §6 loss with respect to every parameter, as host vectors in the layout of
+    /// [`WorldModel::parameters`] (for tests of the batched computation).
+    pub fn loss_gradients(
+        &self,
+        inputs: &[f32],
+        targets: &[f32],
+        rows: usize,
+    ) -> Result<Vec<Vec<f32>>, ModelError> {
+        self.check_rows("inputs", inputs, rows, self.input_dim())?;
+        self.check_rows("targets", targets, rows, self.target_dim())?;
+        let params: Vec<Tensor<3>> = self
+            .params
+            .iter()
+            .map(|p| p.clone().inner().autodiff().require_grad())
+            .collect();
+        let loss = self.loss_tensor(&params, inputs, targets, rows);
+        let grads = loss.backward();
+        params
+            .iter()
+            .map(|p| {
+                host(
+                    p.grad(&grads)
+                        .unwrap_or_else(|| p.clone().inner().zeros_like()),
+                )
+            })
+            .collect()
+    }
+
+    /// Every member's prediction on the same rows: `[E, rows, D_o+1]` flattened member-major.
+    pub fn predict_all(&self, inputs: &[f32], rows: usize) -> Result<Prediction, ModelError> {
+        self.check_rows("inputs", inputs, rows, self.input_dim())?;
+        let params: Vec<Tensor<3>> = self.params.iter().map(|p| p.clone().inner()).collect();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(inputs.to_vec(), [rows, self.input_dim()]),
+            &self.device,
+        )
+        .unsqueeze_dim::<3>(0);
+        let obs = x.clone().slice([0..1, 0..rows, 0..self.obs_dim]);
+        let (mean, log_var) = Self::forward_heads(&params, x, obs, self.obs_dim);
+        Ok(Prediction {
+            rows: rows * self.members(),
+            mean: host(mean)?,
+            log_var: host(log_var)?,
+        })
+    }
+
+    /// One member's prediction on `rows` rows of `[o | a]`.
+    pub fn predict_member(
+        &self,
+        member: usize,
+        inputs: &[f32],
+        rows: usize,
+    ) -> Result<Prediction, ModelError> {
+        if member >= self.members() {
+            return Err(ModelError::Member {
+                member,
+                members: self.members(),
+            });
+        }
+        self.check_rows("inputs", inputs, rows, self.input_dim())?;
+        if rows == 0 {
+            return Ok(Prediction {
+                rows: 0,
+                mean: Vec::new(),
+                log_var: Vec::new(),
+            });
+        }
+        let params: Vec<Tensor<3>> = self
+            .params
+            .iter()
+            .map(|p| {
+                let [_, i, o] = p.dims();
+                p.clone().inner().slice([member..member + 1, 0..i, 0..o])
+            })
+            .collect();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(inputs.to_vec(), [rows, self.input_dim()]),
+            &self.device,
+        )
+        .unsqueeze_dim::<3>(0);
+        let obs = x.clone().slice([0..1, 0..rows, 0..self.obs_dim]);
+        let (mean, log_var) = Self::forward_heads(&params, x, obs, self.obs_dim);
+        Ok(Prediction {
+            rows,
+            mean: host(mean)?,
+            log_var: host(log_var)?,
+        })
+    }
+
+    /// Every parameter as a host vector, `[w_0, b_0, …, w_head, b_head]`, each member-major in
+    /// the tensor layout described in the module docs.
+    pub fn parameters(&self) -> Result<Vec<Vec<f32>>, ModelError> {
+        self.params
+            .iter()
+            .map(|p| host(p.clone().inner()))
+            .collect()
+    }
+
+    /// Replaces every parameter (same layout as [`WorldModel::parameters`]); the optimiser state
+    /// is kept. Lengths are checked.
+    pub fn set_parameters(&mut self, values: Vec<Vec<f32>>) -> Result<(), ModelError> {
+        if values.len() != self.params.len() {
+            return Err(ModelError::State(format!(
+                "{} parameter tensors, expected {}",
+                values.len(),
+                self.params.len()
+            )));
+        }
+        let mut params = Vec::with_capacity(values.len());
+        for (p, v) in self.params.iter().zip(values) {
+            let shape = p.dims();
+            if v.len() != shape.iter().product::<usize>() {
+                return Err(ModelError::State(format!(
+                    "parameter of shape {shape:?} given {} values",
+                    v.len()
+                )));
+            }
+            params.push(leaf(v, shape, &self.device));
+        }
+        self.params = params;
+        Ok(())
+    }
+
+    /// Everything needed to resume training bit for bit: parameters and optimiser state.
+    pub fn state(&self) -> Result<ModelState, ModelError> {
+        let moments = |t: &[Tensor<3>]| {
+            t.iter()
+                .map(|x| host(x.clone()))
+                .collect::<Result<Vec<_>, _>>()
+        };
+        Ok(ModelState {
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            config: self.config.clone(),
+            parameters: self.parameters()?,
+            optimizer_steps: self.optimizer.step,
+            first_moment: moments(&self.optimizer.first_moment)?,
+            second_moment: moments(&self.optimizer.second_moment)?,
+            max_second_moment: moments(&self.optimizer.max_second_moment)?,
+        })
+    }
+
+    /// Rebuilds a model from [`WorldModel::state`], checking every shape.
+    pub fn from_state(state: ModelState, device: &Device) -> Result<Self, ModelError> {
+        state.config.validate()?;
+        let shapes = layer_shapes(state.obs_dim + state.act_dim, state.obs_dim, &state.config);
+        let e = state.config.members;
+        let shapes: Vec<[usize; 3]> = shapes
+            .iter()
+            .flat_map(|&(i, o)| [[e, i, o], [e, 1, o]])
+            .collect();
+        let build =
+            |what: &str, values: Vec<Vec<f32>>, grad: bool| -> Result<Vec<Tensor<3>>, ModelError> {
+                if values.len() != shapes.len() {
+                    return Err(ModelError::State(format!(
+                        "{what}: {} tensors, expected {}",
+                        values.len(),
+                        shapes.len()
+                    )));
+                }
+                values
+                    .into_iter()
+                    .zip(&shapes)
+                    .map(|(v, &shape)| {
+                        if v.len() != shape.iter().product::<usize>() {
+                            return Err(ModelError::State(format!(
+                                "{what}: tensor of shape {shape:?} given {} values",
+                                v.len()
+                            )));
+                        }
+                        if v.iter().any(|x| !x.is_finite()) {
+                            return Err(ModelError::State(format!("{what}: non-finite value")));
+                        }
+                        Ok(if grad {
+                            leaf(v, shape, device)
+                        } else {
+                            Tensor::from_data(TensorData::new(v, shape), device)
+                        })
+                    })
+                    .collect()
+            };
+        let params = build("parameters", state.parameters, true)?;
+        let mut optimizer = AmsgradAdam::new(&state.config, &params);
+        optimizer.step = state.optimizer_steps;
+        optimizer.first_moment = build("first moment", state.first_moment, false)?;
+        optimizer.second_moment = build("second moment", state.second_moment, false)?;
+        optimizer.max_second_moment = build("max second moment", state.max_second_moment, false)?;
+        Ok(Self {
+            obs_dim: state.obs_dim,
+            act_dim: state.act_dim,
+            config: state.config,
+            device: device.clone(),
+            params,
+            optimizer,
+        })
+    }
+}
+
+/// Serializable snapshot of a [`WorldModel`] (parameters and optimiser state), for checkpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelState {
+    /// Joint-observation dimension.
+    pub obs_dim: usize,
+    /// Joint-action dimension.
+    pub act_dim: usize,
+    /// The configuration.
+    pub config: ModelConfig,
+    /// Parameters in the layout of [`WorldModel::parameters`].
+    pub parameters: Vec<Vec<f32>>,
+    /// Completed Adam steps.
+    pub optimizer_steps: u64,
+    /// Adam first moments, same layout.
+    pub first_moment: Vec<Vec<f32>>,
+    /// Adam second moments, same layout.
+    pub second_moment: Vec<Vec<f32>>,
+    /// AMSGrad running maxima of the second moments, same layout.
+    pub max_second_moment: Vec<Vec<f32>>,
+}
+
+/// `(fan_in, fan_out)` of every layer, the combined head last.
+fn layer_shapes(input_dim: usize, obs_dim: usize, config: &ModelConfig) -> Vec<(usize, usize)> {
+    let mut shapes = Vec::with_capacity(config.hidden_layers + 1);
+    let mut fan_in = input_dim;
+    for _ in 0..config.hidden_layers {
+        shapes.push((fan_in, config.hidden));
+        fan_in = config.hidden;
+    }
+    shapes.push((config.hidden, 2 * (obs_dim + 1)));
+    shapes
+}
+
+/// A trainable leaf on the autodiff version of `device`.
+fn leaf(values: Vec<f32>, shape: [usize; 3], device: &Device) -> Tensor<3> {
+    Tensor::<3>::from_data(TensorData::new(values, shape), device)
+        .autodiff()
+        .require_grad()
+}
+
+/// U(−bound, bound) from the top 24 bits of one draw (exact in f32).
+fn uniform(rng: &mut impl RngCore, bound: f64) -> f32 {
+    let unit = (rng.next_u32() >> 8) as f64 / (1u32 << 24) as f64;
+    ((2.0 * unit - 1.0) * bound) as f32
+}
+
+fn host<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, ModelError> {
+    t.try_into_vec_as::<f32>()
+        .map_err(|e| ModelError::Readback(format!("{e:?}")))
+}
+
+fn scalar(t: Tensor<1>) -> Result<f32, ModelError> {
+    Ok(host(t.inner())?[0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_core::SeedableRng;
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn tiny_config(members: usize) -> ModelConfig {
+        ModelConfig {
+            members,
+            hidden: 5,
+            hidden_layers: 2,
+            ..ModelConfig::default()
+        }
+    }
+
+    fn rng(seed: u64) -> Xoshiro256PlusPlus {
+        Xoshiro256PlusPlus::seed_from_u64(seed)
+    }
+
+    fn data(rng: &mut Xoshiro256PlusPlus, n: usize) -> Vec<f32> {
+        (0..n).map(|_| uniform(rng, 1.5)).collect()
+    }
+
+    /// T3: the soft clamp at the spec's test points.
+    #[test]
+    fn clamp_matches_t3() {
+        let raw = [-10.0f32, -5.0, -3.5, -2.0, 0.0, 5.0];
+        let expected = [
+            -4.993287f32,
+            -4.330851,
+            -3.460102,
+            -2.598224,
+            -2.071943,
+            -1.952281,
+        ];
+        let t = Tensor::<1>::from_floats(raw, &Device::flex());
+        let got = host(soft_clamp_log_var(t)).unwrap();
+        for (g, e) in got.iter().zip(expected) {
+            assert!((g - e).abs() < 2e-6, "clamp {g} vs {e}");
+        }
+    }
+
+    /// Plain f64 forward pass of member `m` read from the host parameters; independent of the
+    /// tensor code (no burn, no shared helpers), written from SPEC §6.
+    fn reference_forward(
+        params: &[Vec<f32>],
+        shapes: &[(usize, usize)],
+        m: usize,
+        x: &[f32],
+        obs_dim: usize,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let mut h: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+        for (l, &(fi, fo)) in shapes.iter().enumerate() {
+            let w = &params[2 * l][m * fi * fo..][..fi * fo];
+            let b = &params[2 * l + 1][m * fo..][..fo];
+            let mut out = vec![0.0f64; fo];
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = b[j] as f64 + (0..fi).map(|i| h[i] * w[i * fo + j] as f64).sum::<f64>();
+            }
+            if l + 1 < shapes.len() {
+                out.iter_mut()
+                    .for_each(|v| *v = if *v < 0.0 { 0.01 * *v } else { *v });
+            }
+            h = out;
+        }
+        let d = obs_dim + 1;
+        let softplus = |z: f64| z.max(0.0) + (-z.abs()).exp().ln_1p();
+        let mean: Vec<f64> = (0..d)
+            .map(|k| h[k] + if k < obs_dim { x[k] as f64 } else { 0.0 })
+            .collect();
+        let lv: Vec<f64> = (0..d)
+            .map(|k| {
+                let upper = -2.0 - softplus(-2.0 - h[d + k]);
+                -5.0 + softplus(upper + 5.0)
+            })
+            .collect();
+        (mean, lv)
+    }
+
+    #[test]
+    fn loss_matches_independent_computation() {
+        let (obs_dim, act_dim, rows) = (3, 2, 7);
+        let config = tiny_config(3);
+        let model = WorldModel::new(
+            obs_dim,
+            act_dim,
+            config.clone(),
+            &mut rng(1),
+            &Device::flex(),
+        )
+        .unwrap();
+        let mut r = rng(2);
+        let x = data(&mut r, rows * (obs_dim + act_dim));
+        let y = data(&mut r, rows * (obs_dim + 1));
+        let params = model.parameters().unwrap();
+        let shapes = layer_shapes(obs_dim + act_dim, obs_dim, &config);
+        let d = obs_dim + 1;
+        let mut total = 0.0f64;
+        for m in 0..config.members {
+            let (mut sq, mut lvs) = (0.0, 0.0);
+            for row in 0..rows {
+                let (mean, lv) =
+                    reference_forward(&params, &shapes, m, &x[row * 5..][..5], obs_dim);
+                for k in 0..d {
+                    sq += (mean[k] - y[row * d + k] as f64).powi(2) * (-lv[k]).exp();
+                    lvs += lv[k];
+                }
+            }
+            total += sq / (rows * d) as f64 + lvs / (rows * d) as f64;
+        }
+        let got = model.loss(&x, &y, rows).unwrap() as f64;
+        assert!(
+            (got - total).abs() < 1e-4 * total.abs().max(1.0),
+            "{got} vs {total}"
+        );
+    }
+
+    /// The batched (3-D) forward pass equals ten separate per-member passes and the reference.
+    #[test]
+    fn batched_forward_matches_separate_members() {
+        let (obs_dim, act_dim, rows) = (48, 6, 9);
+        let model = WorldModel::new(
+            obs_dim,
+            act_dim,
+            ModelConfig::default(),
+            &mut rng(3),
+            &Device::flex(),
+        )
+        .unwrap();
+        let x = data(&mut rng(4), rows * 54);
+        let all = model.predict_all(&x, rows).unwrap();
+        let d = obs_dim + 1;
+        let params = model.parameters().unwrap();
+        let shapes = layer_shapes(54, obs_dim, model.config());
+        for m in 0..10 {
+            let one = model.predict_member(m, &x, rows).unwrap();
+            for i in 0..rows * d {
+                let a = all.mean[m * rows * d + i];
+                assert!((a - one.mean[i]).abs() < 1e-5, "member {m} mean {i}");
+                let a = all.log_var[m * rows * d + i];
+                assert!((a - one.log_var[i]).abs() < 1e-5, "member {m} lv {i}");
+            }
+            let (mean, lv) = reference_forward(&params, &shapes, m, &x[..54], obs_dim);
+            for k in 0..d {
+                assert!(
+                    (mean[k] - one.mean[k] as f64).abs() < 1e-4,
+                    "ref mean m{m} k{k}"
+                );
+                assert!(
+                    (lv[k] - one.log_var[k] as f64).abs() < 1e-4,
+                    "ref lv m{m} k{k}"
+                );
+            }
+        }
+    }
+
+    /// The gradient of the summed loss w.r.t. member m's parameters equals the gradient of a
+    /// one-member model holding the same parameters: members are trained independently even
+    /// though they are computed as one batch.
+    #[test]
+    fn batched_gradients_match_separate_members() {
+        let (obs_dim, act_dim, rows) = (3, 2, 6);
+        let members = 3;
+        let model = WorldModel::new(
+            obs_dim,
+            act_dim,
+            tiny_config(members),
+            &mut rng(5),
+            &Device::flex(),
+        )
+        .unwrap();
+        let mut r = rng(6);
+        let x = data(&mut r, rows * 5);
+        let y = data(&mut r, rows * 4);
+        let batched = model.loss_gradients(&x, &y, rows).unwrap();
+        let params = model.parameters().unwrap();
+        let mut single = WorldModel::new(
+            obs_dim,
+            act_dim,
+            tiny_config(1),
+            &mut rng(7),
+            &Device::flex(),
+        )
+        .unwrap();
+        for m in 0..members {
+            let slice = |v: &Vec<f32>| {
+                let per = v.len() / members;
+                v[m * per..(m + 1) * per].to_vec()
+            };
+            single
+                .set_parameters(params.iter().map(slice).collect())
+                .unwrap();
+            let grads = single.loss_gradients(&x, &y, rows).unwrap();
+            for (g_b, g_s) in batched.iter().map(slice).zip(&grads) {
+                for (a, b) in g_b.iter().zip(g_s) {
+                    assert!(
+                        (a - b).abs() < 1e-5 * (1.0 + b.abs()),
+                        "member {m}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Gradient check of the batched loss against central finite differences (f64 reference).
+    #[test]
+    fn gradients_match_finite_differences() {
+        let (obs_dim, act_dim, rows) = (2, 1, 4);
+        let config = tiny_config(2);
+        let model = WorldModel::new(
+            obs_dim,
+            act_dim,
+            config.clone(),
+            &mut rng(8),
+            &Device::flex(),
+        )
+        .unwrap();
+        let mut r = rng(9);
+        let x = data(&mut r, rows * 3);
+        let y = data(&mut r, rows * 3);
+        let grads = model.loss_gradients(&x, &y, rows).unwrap();
+        let shapes = layer_shapes(3, obs_dim, &config);
+        let loss_f64 = |params: &[Vec<f32>]| {
+            let mut total = 0.0;
+            for m in 0..2 {
+                for row in 0..rows {
+                    let (mean, lv) =
+                        reference_forward(params, &shapes, m, &x[row * 3..][..3], obs_dim);
+                    for k in 0..3 {
+                        total += ((mean[k] - y[row * 3 + k] as f64).powi(2) * (-lv[k]).exp()
+                            + lv[k])
+                            / (rows * 3) as f64;
+                    }
+                }
+            }
+            total
+        };
+        let params = model.parameters().unwrap();
+        for (t, g) in grads.iter().enumerate() {
+            for i in (0..g.len()).step_by(3) {
+                let h = 1e-3f32;
+                let mut plus = params.clone();
+                plus[t][i] += h;
+                let mut minus = params.clone();
+                minus[t][i] -= h;
+                let fd = (loss_f64(&plus) - loss_f64(&minus)) / (2.0 * h as f64);
+                assert!(
+                    (fd - g[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()),
+                    "tensor {t} idx {i}: fd {fd} vs {}",
+                    g[i]
+                );
+            }
+        }
+    }
+
+    /// Two AMSGrad steps on one scalar, computed by hand with PyTorch's formulas.
+    #[test]
+    fn amsgrad_step_matches_hand_computation() {
+        let config = ModelConfig {
+            learning_rate: 0.01,
+            weight_decay: 0.001,
+            ..ModelConfig::default()
+        };
+        let device = Device::flex();
+        let p0 = Tensor::<3>::from_floats([[[0.5f32]]], &device);
+        let mut adam = AmsgradAdam::new(&config, std::slice::from_ref(&p0));
+        // Gradients chosen so that v shrinks at step 2 (|g2| < |g1|), where AMSGrad's max matters.
+        let (g1, g2) = (2.0f64, 0.1f64);
+        let p1 = adam.update(
+            vec![p0],
+            vec![Tensor::from_floats([[[g1 as f32]]], &device)],
+        );
+        let p2 = adam.update(
+            p1.clone(),
+            vec![Tensor::from_floats([[[g2 as f32]]], &device)],
+        );
+        // Hand computation.
+        let (b1, b2, lr, wd, eps) = (0.9f64, 0.999f64, 0.01f64, 0.001f64, 1e-8f64);
+        let mut p = 0.5f64;
+        let (mut m, mut v, mut vmax) = (0.0f64, 0.0f64, 0.0f64);
+        let mut expected = Vec::new();
+        for (t, g) in [(1, g1), (2, g2)] {
+            let g = g + wd * p;
+            m = b1 * m + (1.0 - b1) * g;
+            v = b2 * v + (1.0 - b2) * g * g;
+            vmax = vmax.max(v);
+            let denom = vmax.sqrt() / (1.0 - b2.powi(t)).sqrt() + eps;
+            p -= lr / (1.0 - b1.powi(t)) * m / denom;
+            expected.push(p);
+        }
+        let got1 = host(p1[0].clone()).unwrap()[0] as f64;
+        let got2 = host(p2[0].clone()).unwrap()[0] as f64;
+        assert!(
+            (got1 - expected[0]).abs() < 1e-6,
+            "{got1} vs {}",
+            expected[0]
+        );
+        assert!(
+            (got2 - expected[1]).abs() < 1e-6,
+            "{got2} vs {}",
+            expected[1]
+        );
+        // Without the max, step 2 would differ visibly: the test can tell AMSGrad from Adam.
+        assert!((expected[1] - expected[0]).abs() > 1e-4);
+    }
+
+    #[test]
+    fn training_lowers_the_loss_and_state_round_trips() {
+        let (obs_dim, act_dim, rows) = (3, 2, 32);
+        let mut model = WorldModel::new(
+            obs_dim,
+            act_dim,
+            tiny_config(2),
+            &mut rng(10),
+            &Device::flex(),
+        )
+        .unwrap();
+        let mut r = rng(11);
+        let x = data(&mut r, rows * 5);
+        // o' = o + 0.1·a₀, r = a₁: learnable.
+        let y: Vec<f32> = (0..rows)
+            .flat_map(|i| {
+                let row = &x[i * 5..][..5];
+                [
+                    row[0] + 0.1 * row[3],
+                    row[1] + 0.1 * row[3],
+                    row[2] + 0.1 * row[3],
+                    row[4],
+                ]
+            })
+            .collect();
+        let first = model.loss(&x, &y, rows).unwrap();
+        for _ in 0..50 {
+            model.train_step(&x, &y, rows).unwrap();
+        }
+        let trained = model.loss(&x, &y, rows).unwrap();
+        assert!(trained < first - 1.0, "{first} -> {trained}");
+        // Resume: a restored model takes the identical next step.
+        let mut restored = WorldModel::from_state(model.state().unwrap(), &Device::flex()).unwrap();
+        assert_eq!(restored.optimizer_steps(), 50);
+        model.train_step(&x, &y, rows).unwrap();
+        restored.train_step(&x, &y, rows).unwrap();
+        assert_eq!(model.parameters().unwrap(), restored.parameters().unwrap());
+    }
+
+    #[test]
+    fn bad_input_is_a_typed_error() {
+        let mut model =
+            WorldModel::new(3, 2, tiny_config(2), &mut rng(12), &Device::flex()).unwrap();
+        assert!(matches!(
+            model.train_step(&[0.0; 9], &[0.0; 8], 2),
+            Err(ModelError::Dimension { .. })
+        ));
+        assert!(matches!(
+            model.predict_member(2, &[0.0; 5], 1),
+            Err(ModelError::Member { .. })
+        ));
+        let mut x = vec![0.0f32; 10];
+        x[3] = f32::NAN;
+        let before = model.parameters().unwrap();
+        assert!(matches!(
+            model.train_step(&x, &[0.0; 8], 2),
+            Err(ModelError::NonFinite(_))
+        ));
+        assert_eq!(model.parameters().unwrap(), before);
+        let bad = ModelConfig {
+            learning_rate: -1.0,
+            ..ModelConfig::default()
+        };
+        assert!(matches!(
+            WorldModel::new(3, 2, bad, &mut rng(0), &Device::flex()),
+            Err(ModelError::Config(_))
+        ));
+        let mut state = model.state().unwrap();
+        state.parameters[0].pop();
+        assert!(matches!(
+            WorldModel::from_state(state, &Device::flex()),
+            Err(ModelError::State(_))
+        ));
+    }
+}
