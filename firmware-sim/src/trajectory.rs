@@ -16,45 +16,18 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+use crate::world::{Scenario, EPISODE_LEN as STEPS_PER_EPISODE};
+
 /// Version of the layout below; bumped on any incompatible change.
 pub const TRAJECTORY_FORMAT_VERSION: u32 = 1;
-
-/// Which task the trajectories come from. Serialised as `"spread"` or `"tag"`.
-#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum TrajectoryScenario {
-    /// Cooperative navigation (`simple_spread`), 18-dim observations.
-    Spread,
-    /// Cooperative predator–prey (`simple_tag_coop`), 16-dim observations.
-    Tag,
-}
-
-impl TrajectoryScenario {
-    /// Observation length of one robot in this scenario.
-    pub fn obs_dim(self) -> usize {
-        match self {
-            TrajectoryScenario::Spread => 18,
-            TrajectoryScenario::Tag => 16,
-        }
-    }
-
-    /// Entities that move in the world and are recorded per step: 3 robots in spread, 3
-    /// predators and the prey (last) in tag.
-    pub fn moving_agents(self) -> usize {
-        match self {
-            TrajectoryScenario::Spread => 3,
-            TrajectoryScenario::Tag => 4,
-        }
-    }
-}
 
 /// The whole file.
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub struct TrajectoryFile {
     /// Must equal [`TRAJECTORY_FORMAT_VERSION`].
     pub format_version: u32,
-    /// Task of every robot and episode in the file.
-    pub scenario: TrajectoryScenario,
+    /// Task of every robot and episode in the file (`"simple_spread"` or `"simple_tag_coop"`).
+    pub scenario: Scenario,
     /// Free text from the exporter (run directory, checkpoint, commit); not interpreted.
     #[serde(default)]
     pub provenance: String,
@@ -94,8 +67,8 @@ pub struct ClosedLoopEpisode {
     pub seed: u64,
     /// Episode index passed to `world::episode_rng`.
     pub episode: u64,
-    /// `positions[t][k]`: position of moving entity `k` (see
-    /// [`TrajectoryScenario::moving_agents`]) at time `t`, where `t = 0` is the reset state and
+    /// `positions[t][k]`: position of world agent `k` (spread: the 3 robots; tag: the 3
+    /// predators then the prey, see [`Scenario::n_world_agents`]) at time `t`, where `t = 0` is the reset state and
     /// `t = 1..=25` the post-step states, so 26 rows.
     pub positions: Vec<Vec<[f64; 2]>>,
     /// `actions[t][i]`: the trainer's deterministic action of robot `i` at step `t`, 25 rows.
@@ -174,7 +147,7 @@ impl TrajectoryFile {
                 }
             }
         }
-        let movers = self.scenario.moving_agents();
+        let movers = self.scenario.n_world_agents();
         for ep in &self.episodes {
             let name = format!("episode (seed {}, episode {})", ep.seed, ep.episode);
             if ep.positions.len() != STEPS_PER_EPISODE + 1 {
@@ -241,9 +214,6 @@ impl TrajectoryFile {
     }
 }
 
-/// Steps per episode (SPEC §4: the runner cuts every episode at T = 25).
-pub const STEPS_PER_EPISODE: usize = 25;
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -253,7 +223,7 @@ mod tests {
         let obs: Vec<f32> = (0..18).map(|k| 0.1f32 + k as f32 / 3.0).collect();
         TrajectoryFile {
             format_version: TRAJECTORY_FORMAT_VERSION,
-            scenario: TrajectoryScenario::Spread,
+            scenario: Scenario::SimpleSpread,
             provenance: "test".into(),
             robots: vec![RobotTrajectory {
                 agent: 1,
@@ -319,7 +289,7 @@ mod tests {
         assert!(short.check().unwrap_err().contains("position rows"));
 
         let mut tag_rows = sample();
-        tag_rows.scenario = TrajectoryScenario::Tag;
+        tag_rows.scenario = Scenario::SimpleTagCoop;
         tag_rows.robots.clear();
         assert!(tag_rows.check().unwrap_err().contains("expected 4"));
     }

@@ -5,5 +5,5 @@
 
 pub use crate::trajectory::{
     ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryError, TrajectoryFile,
-    TrajectoryScenario, STEPS_PER_EPISODE, TRAJECTORY_FORMAT_VERSION,
+    TRAJECTORY_FORMAT_VERSION,
 };
