@@ -225,7 +225,10 @@ impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> Actor
         self.b2.iter_mut().for_each(|b| *b = next());
         self.w_mean.iter_mut().flatten().for_each(|w| *w = next());
         self.b_mean.iter_mut().for_each(|b| *b = next());
-        self.w_log_std.iter_mut().flatten().for_each(|w| *w = next());
+        self.w_log_std
+            .iter_mut()
+            .flatten()
+            .for_each(|w| *w = next());
         self.b_log_std.iter_mut().for_each(|b| *b = next());
     }
 

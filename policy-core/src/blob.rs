@@ -363,10 +363,11 @@ fn parse(bytes: &[u8]) -> Result<Parsed<'_>, BlobError> {
         available: bytes.len(),
     })?;
     // Every field is fixed-width, so postcard cannot fail on HEADER_LEN bytes; map it anyway.
-    let header: RawHeader = postcard::from_bytes(header_bytes).map_err(|_| BlobError::Truncated {
-        needed: HEADER_LEN,
-        available: bytes.len(),
-    })?;
+    let header: RawHeader =
+        postcard::from_bytes(header_bytes).map_err(|_| BlobError::Truncated {
+            needed: HEADER_LEN,
+            available: bytes.len(),
+        })?;
     if header.magic != MAGIC {
         return Err(BlobError::BadMagic {
             found: header.magic,
@@ -645,7 +646,7 @@ pub fn self_test<const OBS: usize, const ACT: usize, P: Policy<OBS, ACT>>(
                 err.max(e)
             };
         }
-        if !(err <= tolerance) {
+        if err.is_nan() || err > tolerance {
             return Err(SelfTestError {
                 pair,
                 max_abs_error: err,

@@ -122,7 +122,10 @@ impl fmt::Display for BlobError {
             Self::Truncated { needed, available } => {
                 write!(f, "blob truncated: needs {needed} bytes, has {available}")
             }
-            Self::TrailingBytes { expected, available } => write!(
+            Self::TrailingBytes {
+                expected,
+                available,
+            } => write!(
                 f,
                 "blob has {available} bytes but its header accounts for {expected}"
             ),

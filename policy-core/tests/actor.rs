@@ -1,5 +1,7 @@
 //! Actor forward pass and tanh-Gaussian head against SPEC §5, the T4 vector, and a plain f64
 //! forward pass written in the test.
+// Indexing by action dimension mirrors the formulas being checked.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
@@ -42,10 +44,18 @@ fn t4_through_act_with_eps() {
         ((-0.2 - 0.3) / (-1.0f64).exp()) as f32,
     ];
     let s = actor.act_with_eps(&[0.7; 18], &eps);
-    assert!((s.u[0] - 0.5).abs() < 1e-6 && (s.u[1] + 0.2).abs() < 1e-6, "u = {:?}", s.u);
+    assert!(
+        (s.u[0] - 0.5).abs() < 1e-6 && (s.u[1] + 0.2).abs() < 1e-6,
+        "u = {:?}",
+        s.u
+    );
     assert!((s.action[0] as f64 - 0.462_117_157_3).abs() < 1e-6);
     assert!((s.action[1] as f64 + 0.197_375_320_2).abs() < 1e-6);
-    assert!((s.log_prob as f64 + 1.606_543_921_2).abs() < 1e-5, "{}", s.log_prob);
+    assert!(
+        (s.log_prob as f64 + 1.606_543_921_2).abs() < 1e-5,
+        "{}",
+        s.log_prob
+    );
 }
 
 #[test]
@@ -79,7 +89,10 @@ fn forward_matches_plain_f64_reference() {
     }
     // f32 sums of 128 products of magnitude ≲ 0.1 against exact f64: errors are ~1e-6; 1e-5 is
     // the stated tolerance (the same as the boot self-test's).
-    assert!(worst < 1e-5, "max abs deviation from the f64 reference: {worst:e}");
+    assert!(
+        worst < 1e-5,
+        "max abs deviation from the f64 reference: {worst:e}"
+    );
 }
 
 #[test]
@@ -161,11 +174,17 @@ fn wrong_flat_length_is_a_typed_error() {
 #[test]
 fn memory_budget() {
     // SPEC §5 sizes: 18·128 + 128 + 128·128 + 128 + 2·(2·128 + 2) = 19,460 parameters.
-    assert_eq!(SpreadActor::PARAM_COUNT, 18 * 128 + 128 + 128 * 128 + 128 + 2 * (2 * 128 + 2));
+    assert_eq!(
+        SpreadActor::PARAM_COUNT,
+        18 * 128 + 128 + 128 * 128 + 128 + 2 * (2 * 128 + 2)
+    );
     assert_eq!(SpreadActor::PARAM_COUNT * 4, 77_840);
     // The owned struct is the weights plus the two log-std bounds, nothing else.
     assert_eq!(std::mem::size_of::<SpreadActor>(), 77_840 + 8);
-    assert_eq!(std::mem::size_of::<TagActor>(), (TagActor::PARAM_COUNT + 2) * 4);
+    assert_eq!(
+        std::mem::size_of::<TagActor>(),
+        (TagActor::PARAM_COUNT + 2) * 4
+    );
     // Activations per action: two hidden layers of f32 (what `hidden` keeps on the stack).
     assert!(std::mem::size_of::<[f32; 128 + 128]>() <= 2048);
     // The zero-copy view holds only slices and two bounds.

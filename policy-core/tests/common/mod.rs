@@ -69,7 +69,10 @@ pub fn reference_heads(
     let x: Vec<f64> = obs.iter().map(|&v| v as f64).collect();
     let a1 = dense(&w1, &b1, &x, h1, true);
     let a2 = dense(&w2, &b2, &a1, h2, true);
-    (dense(&wm, &bm, &a2, act, false), dense(&wl, &bl, &a2, act, false))
+    (
+        dense(&wm, &bm, &a2, act, false),
+        dense(&wl, &bl, &a2, act, false),
+    )
 }
 
 /// A random observation with entries in [-1.5, 1.5).
