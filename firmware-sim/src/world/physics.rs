@@ -44,20 +44,38 @@ pub fn dist(a: Vec2, b: Vec2) -> f64 {
     norm(sub(a, b))
 }
 
+/// Gap (centre distance minus radii) beyond which `exp(−gap/k)` underflows to exactly 0 in f64
+/// (`exp(x) = 0` for `x < −745.2`), so the fork's own computation yields a zero force. Pairs
+/// farther apart are skipped without changing a single bit of the result.
+pub const ZERO_FORCE_GAP: f64 = 750.0 * CONTACT_MARGIN;
+
+/// Below this argument `exp(x) < 2⁻⁵³`, where `ln_1p(exp(x))` rounds to `exp(x)` itself.
+const SOFTPLUS_TINY: f64 = -37.0;
+
 /// The contact force `F` between entities at `pa` and `pb` whose radii sum to `size_sum`:
 /// entity a receives `+F`, entity b receives `−F`.
 ///
-/// `F = contact_force · (δ/d) · k·softplus(−(d − d_min)/k)` with `δ = pa − pb`. It is never exactly
-/// zero for distinct points; at zero distance the direction is undefined (the fork yields NaN, an
-/// event of probability zero) and the force is taken to be zero so the state stays finite.
+/// `F = contact_force · (δ/d) · k·softplus(−(d − d_min)/k)` with `δ = pa − pb`. It is positive for
+/// any finite gap in exact arithmetic, but in f64 it underflows to zero beyond [`ZERO_FORCE_GAP`]
+/// (as in the fork); such pairs return zero before any transcendental function is evaluated. At
+/// zero distance the direction is undefined (the fork yields NaN, an event of probability zero)
+/// and the force is taken to be zero so the state stays finite.
 #[inline]
 pub fn contact_force(pa: Vec2, pb: Vec2, size_sum: f64) -> Vec2 {
     let delta = sub(pa, pb);
-    let d = norm(delta);
-    if d == 0.0 {
+    let d2 = delta[0] * delta[0] + delta[1] * delta[1];
+    let far = size_sum + ZERO_FORCE_GAP;
+    if d2 > far * far || d2 == 0.0 {
         return [0.0, 0.0];
     }
-    let penetration = softplus(-(d - size_sum) / CONTACT_MARGIN) * CONTACT_MARGIN;
+    let d = d2.sqrt();
+    let x = -(d - size_sum) / CONTACT_MARGIN;
+    let softplus_x = if x < SOFTPLUS_TINY {
+        x.exp()
+    } else {
+        softplus(x)
+    };
+    let penetration = softplus_x * CONTACT_MARGIN;
     // Same operation order as the fork: contact_force * delta / dist * penetration.
     [
         CONTACT_FORCE * delta[0] / d * penetration,
