@@ -1,1 +1,27 @@
 //! MASAC and MAMBPO training for decentralized multi-robot policies.
+//!
+//! Layers, bottom to top:
+//! - [`rng`]: the seeded random streams; [`config`]: every hyperparameter;
+//! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
+//! - [`adam`]: PyTorch Adam with coupled L2 and global-norm clipping; [`nets`]: flat parameters and
+//!   the burn kernels; [`parallel`]: agent-level threads;
+//! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
+//! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
+//! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`bench`]: the program's outputs.
+
+pub mod adam;
+pub mod buffer;
+pub mod checkpoint;
+pub mod config;
+pub mod experiments;
+pub mod mambpo;
+pub mod masac;
+pub mod metrics;
+pub mod model;
+pub mod model_report;
+pub mod nets;
+pub mod parallel;
+pub mod plot;
+pub mod rng;
+pub mod run;
+pub mod trainer;

@@ -1,0 +1,182 @@
+//! PyTorch's `torch.optim.Adam` with *coupled* L2 weight decay, plus `clip_grad_norm_`, on flat
+//! host-side parameter vectors (SPEC §5 "Optimisers").
+//!
+//! burn's optimisers are not used because the spec needs exactly this order — global-L2 clip over
+//! *all* parameters of a network, then `g + wd·θ`, then the moment updates — and because keeping
+//! parameters as plain `Vec<f32>` makes checkpoints, soft updates and export trivial.
+
+use serde::{Deserialize, Serialize};
+
+/// Hyperparameters of one optimiser.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f32,
+    /// First-moment decay β1.
+    pub beta1: f32,
+    /// Second-moment decay β2.
+    pub beta2: f32,
+    /// Denominator epsilon.
+    pub eps: f32,
+    /// Coupled L2 coefficient (added to the gradient).
+    pub weight_decay: f32,
+    /// Global L2 norm clip applied to the raw gradient first, if any.
+    pub clip_norm: Option<f32>,
+}
+
+impl AdamConfig {
+    /// PyTorch defaults (β = (0.9, 0.999), eps = 1e-8) with the given rate, no decay, no clip.
+    pub fn new(lr: f32) -> Self {
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+            clip_norm: None,
+        }
+    }
+}
+
+/// Moment estimates and step count of one optimiser.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct AdamState {
+    /// Steps taken so far.
+    pub step: u64,
+    /// First moments.
+    pub m: Vec<f32>,
+    /// Second moments.
+    pub v: Vec<f32>,
+}
+
+/// Scales `grads` so their global L2 norm is at most `max_norm`, as `clip_grad_norm_` does
+/// (`coef = max_norm / (norm + 1e-6)`, applied only when below 1). Returns the norm before
+/// clipping.
+pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
+    let norm = grads.iter().map(|&g| g as f64 * g as f64).sum::<f64>().sqrt() as f32;
+    let coef = max_norm / (norm + 1e-6);
+    if coef < 1.0 {
+        for g in grads.iter_mut() {
+            *g *= coef;
+        }
+    }
+    norm
+}
+
+impl AdamState {
+    /// Fresh state for `n` parameters.
+    pub fn new(n: usize) -> Self {
+        Self {
+            step: 0,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+        }
+    }
+
+    /// One optimiser step. `grads` is consumed as scratch (clipped and decayed in place).
+    /// Returns the gradient's global norm before clipping.
+    pub fn step(&mut self, cfg: &AdamConfig, params: &mut [f32], grads: &mut [f32]) -> f32 {
+        debug_assert!(params.len() == grads.len() && params.len() == self.m.len());
+        let norm = match cfg.clip_norm {
+            Some(max) => clip_grad_norm(grads, max),
+            None => grads.iter().map(|&g| g as f64 * g as f64).sum::<f64>().sqrt() as f32,
+        };
+        self.step += 1;
+        // Scalars in f64 as PyTorch computes them in Python floats.
+        let t = self.step as i32;
+        let bias1 = 1.0 - (cfg.beta1 as f64).powi(t);
+        let bias2_sqrt = (1.0 - (cfg.beta2 as f64).powi(t)).sqrt();
+        let step_size = (cfg.lr as f64 / bias1) as f32;
+        let bias2_sqrt = bias2_sqrt as f32;
+        let (b1, b2, wd, eps) = (cfg.beta1, cfg.beta2, cfg.weight_decay, cfg.eps);
+        for (((p, g), m), v) in params
+            .iter_mut()
+            .zip(grads.iter())
+            .zip(self.m.iter_mut())
+            .zip(self.v.iter_mut())
+        {
+            let g = if wd != 0.0 { *g + wd * *p } else { *g };
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            let denom = v.sqrt() / bias2_sqrt + eps;
+            *p -= step_size * *m / denom;
+        }
+        norm
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clip_scales_to_the_global_norm() {
+        // Norm of (3, 4) is 5: clipped to 0.5 the vector becomes (0.3, 0.4)·(1 / (1 + 2e-7)).
+        let mut g = [3.0f32, 4.0];
+        let norm = clip_grad_norm(&mut g, 0.5);
+        assert_eq!(norm, 5.0);
+        let coef = 0.5 / (5.0 + 1e-6);
+        assert!((g[0] - 3.0 * coef).abs() < 1e-7 && (g[1] - 4.0 * coef).abs() < 1e-7);
+        // Under the limit nothing changes.
+        let mut small = [0.1f32, 0.2];
+        clip_grad_norm(&mut small, 0.5);
+        assert_eq!(small, [0.1, 0.2]);
+    }
+
+    /// Two steps of Adam with clip 0.5 and coupled decay 0.1 on θ = (1, −2), written out by hand
+    /// in f64 from the PyTorch formulas.
+    #[test]
+    fn two_steps_match_a_hand_computation() {
+        let cfg = AdamConfig {
+            lr: 0.01,
+            weight_decay: 0.1,
+            clip_norm: Some(0.5),
+            ..AdamConfig::new(0.01)
+        };
+        let mut theta = [1.0f32, -2.0];
+        let mut state = AdamState::new(2);
+        let raw = [[3.0f64, 4.0], [0.1, -0.2]];
+
+        let mut th = [1.0f64, -2.0];
+        let (mut m, mut v) = ([0.0f64; 2], [0.0f64; 2]);
+        for (t, g_raw) in raw.iter().enumerate() {
+            let norm = (g_raw[0] * g_raw[0] + g_raw[1] * g_raw[1]).sqrt();
+            let coef = (0.5 / (norm + 1e-6)).min(1.0);
+            let t = (t + 1) as i32;
+            for d in 0..2 {
+                let g = g_raw[d] * coef + 0.1 * th[d];
+                m[d] = 0.9 * m[d] + 0.1 * g;
+                v[d] = 0.999 * v[d] + 0.001 * g * g;
+                let m_hat = m[d] / (1.0 - 0.9f64.powi(t));
+                let denom = v[d].sqrt() / (1.0 - 0.999f64.powi(t)).sqrt() + 1e-8;
+                th[d] -= 0.01 * m_hat / denom;
+            }
+            let mut g32 = [g_raw[0] as f32, g_raw[1] as f32];
+            state.step(&cfg, &mut theta, &mut g32);
+            for d in 0..2 {
+                assert!(
+                    (theta[d] as f64 - th[d]).abs() < 1e-6,
+                    "step {t} dim {d}: {} vs {}",
+                    theta[d],
+                    th[d]
+                );
+            }
+        }
+        // First Adam step moves each coordinate by almost exactly lr against the gradient sign.
+        assert_eq!(state.step, 2);
+    }
+
+    #[test]
+    fn decay_is_coupled_not_decoupled() {
+        // Zero gradient, decay 0.5: coupled decay feeds g = 0.5·θ through Adam, so the first step
+        // is −lr·sign(θ) (Adam normalises), not the decoupled −lr·wd·θ.
+        let cfg = AdamConfig {
+            weight_decay: 0.5,
+            ..AdamConfig::new(0.1)
+        };
+        let mut theta = [4.0f32];
+        let mut state = AdamState::new(1);
+        state.step(&cfg, &mut theta, &mut [0.0]);
+        assert!((theta[0] - 3.9).abs() < 1e-6, "{}", theta[0]);
+    }
+}

@@ -1,0 +1,261 @@
+//! Transition storage and batch sampling (SPEC §5 "Batch sampling", §7).
+//!
+//! [`ReplayBuffer`] is a fixed-capacity FIFO of joint transitions `(o, a, r, o', done)` in flat
+//! f32 arrays (no per-row allocation). It serves as the real buffer B_env and, for MAMBPO, as the
+//! model buffer B_model (cleared and refilled every env step).
+//!
+//! [`sample_batch`] builds one actor-critic batch: `batch − real_rows` rows from the *AC source*
+//! and then `real_rows` rows from B_env, each uniform with replacement. The AC source is anything
+//! implementing [`TransitionSource`]: B_env itself for MASAC (so every row is real), B_model for
+//! MAMBPO. Rows are copied into a preallocated [`Batch`] so the hot path does not allocate.
+
+use crate::rng::index;
+use rand_core::RngCore;
+use serde::{Deserialize, Serialize};
+
+/// Row dimensions of a joint transition.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RowDims {
+    /// Joint observation length (3 × per-agent observation).
+    pub obs: usize,
+    /// Joint action length (3 × 2).
+    pub act: usize,
+}
+
+/// A store of transitions that batches can be drawn from.
+pub trait TransitionSource {
+    /// Number of rows that can be sampled.
+    fn len(&self) -> usize;
+    /// Whether no row can be sampled.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Copies row `idx` (< `len()`) into row `row` of `batch`.
+    fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize);
+}
+
+/// Fixed-capacity FIFO of joint transitions.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct ReplayBuffer {
+    dims: RowDims,
+    capacity: usize,
+    /// Rows currently held (≤ capacity).
+    len: usize,
+    /// Slot the next push writes (the oldest row once full).
+    next: usize,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rew: Vec<f32>,
+    next_obs: Vec<f32>,
+    done: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer; all storage is allocated here, once.
+    pub fn new(dims: RowDims, capacity: usize) -> Self {
+        Self {
+            dims,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * dims.obs],
+            act: vec![0.0; capacity * dims.act],
+            rew: vec![0.0; capacity],
+            next_obs: vec![0.0; capacity * dims.obs],
+            done: vec![0.0; capacity],
+        }
+    }
+
+    /// Row dimensions.
+    pub fn dims(&self) -> RowDims {
+        self.dims
+    }
+
+    /// Maximum rows held.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Appends a transition, overwriting the oldest once full.
+    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], done: f32) {
+        let (o, a) = (self.dims.obs, self.dims.act);
+        debug_assert!(obs.len() == o && next_obs.len() == o && act.len() == a);
+        let s = self.next;
+        self.obs[s * o..(s + 1) * o].copy_from_slice(obs);
+        self.act[s * a..(s + 1) * a].copy_from_slice(act);
+        self.rew[s] = rew;
+        self.next_obs[s * o..(s + 1) * o].copy_from_slice(next_obs);
+        self.done[s] = done;
+        self.next = (s + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Empties the buffer without freeing storage (B_model is refilled every env step).
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.next = 0;
+    }
+
+    /// Observation of row `idx` in storage order (slot index, not age).
+    pub fn obs_row(&self, idx: usize) -> &[f32] {
+        &self.obs[idx * self.dims.obs..(idx + 1) * self.dims.obs]
+    }
+
+    /// Reward of slot `idx`.
+    pub fn reward(&self, idx: usize) -> f32 {
+        self.rew[idx]
+    }
+
+    /// Whether the stored data has the given row shape (checkpoint consistency).
+    pub fn fits(&self) -> bool {
+        let RowDims { obs, act } = self.dims;
+        self.len <= self.capacity
+            && self.next < self.capacity.max(1)
+            && self.obs.len() == self.capacity * obs
+            && self.next_obs.len() == self.capacity * obs
+            && self.act.len() == self.capacity * act
+            && self.rew.len() == self.capacity
+            && self.done.len() == self.capacity
+    }
+}
+
+impl TransitionSource for ReplayBuffer {
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {
+        let (o, a) = (self.dims.obs, self.dims.act);
+        batch.obs[row * o..(row + 1) * o].copy_from_slice(&self.obs[idx * o..(idx + 1) * o]);
+        batch.act[row * a..(row + 1) * a].copy_from_slice(&self.act[idx * a..(idx + 1) * a]);
+        batch.rew[row] = self.rew[idx];
+        batch.next_obs[row * o..(row + 1) * o]
+            .copy_from_slice(&self.next_obs[idx * o..(idx + 1) * o]);
+        batch.done[row] = self.done[idx];
+    }
+}
+
+/// A preallocated batch of joint transitions, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Batch {
+    /// Row dimensions.
+    pub dims: RowDims,
+    /// Rows.
+    pub rows: usize,
+    /// `rows × dims.obs`.
+    pub obs: Vec<f32>,
+    /// `rows × dims.act`.
+    pub act: Vec<f32>,
+    /// `rows`.
+    pub rew: Vec<f32>,
+    /// `rows × dims.obs`.
+    pub next_obs: Vec<f32>,
+    /// `rows`.
+    pub done: Vec<f32>,
+}
+
+impl Batch {
+    /// A zeroed batch of `rows` rows.
+    pub fn new(dims: RowDims, rows: usize) -> Self {
+        Self {
+            dims,
+            rows,
+            obs: vec![0.0; rows * dims.obs],
+            act: vec![0.0; rows * dims.act],
+            rew: vec![0.0; rows],
+            next_obs: vec![0.0; rows * dims.obs],
+            done: vec![0.0; rows],
+        }
+    }
+}
+
+/// Fills `out` with `out.rows − real_rows` rows from `ac` followed by `real_rows` rows from
+/// `real`, all uniform with replacement, drawing indices from `rng` in that order.
+///
+/// Both sources must be non-empty (the schedule only samples once B_env holds a batch).
+pub fn sample_batch<R: RngCore + ?Sized>(
+    ac: &dyn TransitionSource,
+    real: &ReplayBuffer,
+    real_rows: usize,
+    rng: &mut R,
+    out: &mut Batch,
+) {
+    let ac_rows = out.rows - real_rows;
+    let (n_ac, n_real) = (ac.len(), real.len());
+    assert!(n_ac > 0 && n_real > 0, "sample_batch from an empty buffer");
+    for row in 0..ac_rows {
+        ac.copy_row(index(rng, n_ac), out, row);
+    }
+    for row in ac_rows..out.rows {
+        real.copy_row(index(rng, n_real), out, row);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stream_rng, Stream};
+
+    const DIMS: RowDims = RowDims { obs: 2, act: 1 };
+
+    fn push_tagged(buf: &mut ReplayBuffer, tag: f32) {
+        buf.push(&[tag, tag], &[tag], tag, &[tag + 0.5, tag + 0.5], 0.0);
+    }
+
+    #[test]
+    fn fifo_overwrites_oldest() {
+        let mut buf = ReplayBuffer::new(DIMS, 3);
+        for t in 0..5 {
+            push_tagged(&mut buf, t as f32);
+        }
+        assert_eq!(buf.len(), 3);
+        // Rows 0 and 1 were evicted; 2, 3, 4 remain (slots hold 3, 4, 2).
+        let mut held: Vec<f32> = (0..3).map(|i| buf.reward(i)).collect();
+        held.sort_by(f32::total_cmp);
+        assert_eq!(held, vec![2.0, 3.0, 4.0]);
+        assert_eq!(buf.reward(0), 3.0);
+        // The next push replaces the oldest (2.0, in slot 2).
+        push_tagged(&mut buf, 5.0);
+        assert_eq!(buf.reward(2), 5.0);
+        buf.clear();
+        assert!(buf.is_empty());
+    }
+
+    #[test]
+    fn batch_mixes_ac_and_real_rows_in_order() {
+        let mut real = ReplayBuffer::new(DIMS, 10);
+        let mut model = ReplayBuffer::new(DIMS, 10);
+        for t in 0..10 {
+            push_tagged(&mut real, t as f32); // real rewards 0..9
+            push_tagged(&mut model, 100.0 + t as f32); // model rewards 100..109
+        }
+        let mut batch = Batch::new(DIMS, 256);
+        let mut rng = stream_rng(0, Stream::Replay);
+        sample_batch(&model, &real, 25, &mut rng, &mut batch);
+        assert!(batch.rew[..231].iter().all(|&r| r >= 100.0));
+        assert!(batch.rew[231..].iter().all(|&r| r < 100.0));
+        // Whole rows are copied together.
+        for row in 0..256 {
+            let r = batch.rew[row];
+            assert_eq!(batch.obs[row * 2..row * 2 + 2], [r, r]);
+            assert_eq!(batch.next_obs[row * 2], r + 0.5);
+            assert_eq!(batch.act[row], r);
+        }
+        // With replacement and uniform: 231 draws over 10 rows hit every row (P(miss) ≈ 3e-10).
+        for t in 0..10 {
+            assert!(batch.rew[..231].contains(&(100.0 + t as f32)));
+        }
+    }
+
+    #[test]
+    fn masac_uses_the_real_buffer_for_every_row() {
+        let mut real = ReplayBuffer::new(DIMS, 4);
+        for t in 0..4 {
+            push_tagged(&mut real, t as f32);
+        }
+        let mut batch = Batch::new(DIMS, 16);
+        let mut rng = stream_rng(1, Stream::Replay);
+        sample_batch(&real, &real, 5, &mut rng, &mut batch);
+        assert!(batch.rew.iter().all(|&r| (0.0..4.0).contains(&r)));
+    }
+}

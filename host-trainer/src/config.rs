@@ -1,0 +1,390 @@
+//! The run configuration: every hyperparameter of SPEC §4–§7 and §9 as one documented field.
+//!
+//! Defaults are the values of the code that produced the paper's numbers (SPEC §9, "code value").
+//! A run reads an optional TOML or JSON file (missing fields take their defaults, unknown fields
+//! are an error so that a typo cannot silently fall back to a default), then command-line flags
+//! override single fields, then [`TrainConfig::validate`] rejects inconsistent combinations. The
+//! resolved configuration is saved as `config.toml` in the run directory.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Which task to train on.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScenarioName {
+    /// Cooperative navigation: 3 agents cover 3 landmarks without colliding (SPEC §2).
+    #[serde(rename = "simple_spread")]
+    SimpleSpread,
+    /// Cooperative predator–prey: 3 predators catch a scripted prey (SPEC §3).
+    #[serde(rename = "simple_tag_coop")]
+    SimpleTagCoop,
+}
+
+impl ScenarioName {
+    /// Parses the command-line spelling (`simple_spread`, `simple_tag_coop`).
+    pub fn parse(s: &str) -> Result<Self, ConfigError> {
+        match s {
+            "simple_spread" | "spread" => Ok(Self::SimpleSpread),
+            "simple_tag_coop" | "tag" => Ok(Self::SimpleTagCoop),
+            other => Err(ConfigError::Invalid(format!(
+                "unknown scenario {other:?}: expected simple_spread or simple_tag_coop"
+            ))),
+        }
+    }
+
+    /// The canonical name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::SimpleSpread => "simple_spread",
+            Self::SimpleTagCoop => "simple_tag_coop",
+        }
+    }
+}
+
+/// Which learning algorithm drives the schedule of SPEC §7.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// Model-free MASAC: the actor-critic batches come from the real buffer only.
+    Masac,
+    /// MAMBPO: a learned world model fills the model buffer (SPEC §6); see `mambpo.rs`.
+    Mambpo,
+}
+
+impl Algo {
+    /// Parses the command-line spelling.
+    pub fn parse(s: &str) -> Result<Self, ConfigError> {
+        match s {
+            "masac" => Ok(Self::Masac),
+            "mambpo" => Ok(Self::Mambpo),
+            other => Err(ConfigError::Invalid(format!(
+                "unknown algorithm {other:?}: expected masac or mambpo"
+            ))),
+        }
+    }
+}
+
+/// Behaviour of the scripted prey in `simple_tag_coop` (SPEC §3, §10.2).
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum PreyPolicyName {
+    /// The code that ran: a uniform random force in the unit disk each step (default).
+    Random,
+    /// The intended fleeing heuristic of `simple_tag_coop_v2.py`.
+    Flee,
+}
+
+/// Every knob of a training run. Field docs give the default and its source.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Task. Default `simple_spread`.
+    pub scenario: ScenarioName,
+    /// Algorithm. Default `masac`.
+    pub algo: Algo,
+    /// Run seed; every random stream is derived from it. Default 0.
+    pub seed: u64,
+    /// Training episodes. Default 5002: the original stops once env steps exceed 125,025 (§4).
+    pub episodes: u64,
+    /// Gradient steps per env step once learning has started (G). Default 1 (MASAC; 10 for the
+    /// paper's second baseline and for MAMBPO).
+    pub grad_steps: u32,
+    /// Discount γ. Default 0.95.
+    pub gamma: f32,
+    /// Soft target-update rate τ, applied after every gradient step. Default 0.01.
+    pub tau: f32,
+    /// Actor Adam learning rate. Default 0.003.
+    pub lr_actor: f32,
+    /// Critic Adam learning rate (each of the twin critics has its own Adam). Default 0.003.
+    pub lr_critic: f32,
+    /// log α Adam learning rate. Default 0.003 (= lr_actor in the code).
+    pub lr_alpha: f32,
+    /// Actor coupled L2 weight decay (added to the gradient after clipping). Default 1e-4.
+    pub actor_weight_decay: f32,
+    /// Global L2 gradient-norm clip over all actor parameters. Default 0.5.
+    pub actor_grad_clip: f32,
+    /// Initial log α of every agent. Default 0 (α = 1, what the code ran); the paper's "0.1" is
+    /// `ln 0.1 = -2.302585` (§10.1).
+    pub log_alpha_init: f32,
+    /// Target entropy H̄ of the α auto-tuning. Default −2 (= −action dimension).
+    pub target_entropy: f32,
+    /// Rows per actor-critic batch. Default 256.
+    pub batch_size: usize,
+    /// Rows of each batch drawn from the real buffer B_env; the rest come from the AC buffer
+    /// (B_env itself for MASAC, B_model for MAMBPO). Default 25 = ⌊256·0.1⌋.
+    pub real_rows: usize,
+    /// Capacity of the FIFO real buffer B_env. Default 100,000.
+    pub buffer_capacity: usize,
+    /// Learner calls without learning: updates start at call k > warmup_calls. Default 2500
+    /// (100 episodes).
+    pub warmup_calls: u64,
+    /// Width of both hidden layers of each actor. Default 128.
+    pub actor_hidden: usize,
+    /// Width of both hidden layers of each critic. Default 256.
+    pub critic_hidden: usize,
+    /// Lower log-std clamp of the actor head. Default −20.
+    pub log_std_min: f32,
+    /// Upper log-std clamp of the actor head. Default 2.
+    pub log_std_max: f32,
+    /// Also store the 25th transition of each episode (the code drops it; §10.10). Default false.
+    pub store_final_transition: bool,
+    /// Prey behaviour in `simple_tag_coop`. Default `random` (what ran).
+    pub prey_policy: PreyPolicyName,
+    /// Episodes between checkpoints (checkpoint j holds the weights after j·this episodes).
+    /// Default 250.
+    pub checkpoint_every: u64,
+    /// Worker threads for the per-agent updates (1 = serial). Results are bit-identical for any
+    /// value. Default 2 (the two cores of the reference machine).
+    pub threads: usize,
+    /// Width of the world-model hidden layers (MAMBPO). Default 200.
+    pub model_hidden: usize,
+    /// Ensemble members (MAMBPO); all are trained and used. Default 10.
+    pub model_ensemble: usize,
+    /// World-model Adam (amsgrad) learning rate. Default 0.01.
+    pub model_lr: f32,
+    /// World-model coupled L2 weight decay. Default 0.001.
+    pub model_weight_decay: f32,
+    /// Learner calls between world-model trainings. Default 250.
+    pub model_train_every: u64,
+    /// Adam steps per world-model training. Default 500.
+    pub model_train_steps: u32,
+    /// Rows per world-model batch. Default 512.
+    pub model_batch_size: usize,
+    /// Model rollouts per gradient step; M = this · G rows per env step. Default 2000.
+    pub model_rollouts_per_grad_step: usize,
+    /// Exact rollout shortcut 1 (MAMBPO): evaluate only the member chosen for each row instead of
+    /// all E members (the reference runs all and keeps one). Same draws, same rows. Default true.
+    pub model_chosen_member_only: bool,
+    /// Exact rollout shortcut 2 (MAMBPO): generate only the B_model rows that this env step's G
+    /// gradient steps will draw, not all M. Same batches. Default true.
+    pub model_drawn_rows_only: bool,
+    /// Deterministic evaluation episodes of the one-step R² measured at every checkpoint
+    /// (MAMBPO, SPEC §8; 0 turns the measurement off). Default 250.
+    pub model_r2_episodes: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            scenario: ScenarioName::SimpleSpread,
+            algo: Algo::Masac,
+            seed: 0,
+            episodes: 5002,
+            grad_steps: 1,
+            gamma: 0.95,
+            tau: 0.01,
+            lr_actor: 0.003,
+            lr_critic: 0.003,
+            lr_alpha: 0.003,
+            actor_weight_decay: 1e-4,
+            actor_grad_clip: 0.5,
+            log_alpha_init: 0.0,
+            target_entropy: -2.0,
+            batch_size: 256,
+            real_rows: 25,
+            buffer_capacity: 100_000,
+            warmup_calls: 2500,
+            actor_hidden: 128,
+            critic_hidden: 256,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            store_final_transition: false,
+            prey_policy: PreyPolicyName::Random,
+            checkpoint_every: 250,
+            threads: 2,
+            model_hidden: 200,
+            model_ensemble: 10,
+            model_lr: 0.01,
+            model_weight_decay: 0.001,
+            model_train_every: 250,
+            model_train_steps: 500,
+            model_batch_size: 512,
+            model_rollouts_per_grad_step: 2000,
+            model_chosen_member_only: true,
+            model_drawn_rows_only: true,
+            model_r2_episodes: 250,
+        }
+    }
+}
+
+/// Why a configuration was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("config file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML/JSON of this schema.
+    #[error("config file {path}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The parser's message (names the offending field).
+        message: String,
+    },
+    /// A value or combination of values is not usable.
+    #[error("invalid configuration: {0}")]
+    Invalid(String),
+}
+
+impl TrainConfig {
+    /// Reads a TOML (`.toml`) or JSON (any other extension) file; absent fields take defaults.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let parsed = if path.extension().is_some_and(|e| e == "toml") {
+            toml::from_str(&text).map_err(|e| e.to_string())
+        } else {
+            serde_json::from_str(&text).map_err(|e| e.to_string())
+        };
+        parsed.map_err(|message| ConfigError::Parse {
+            path: path.display().to_string(),
+            message,
+        })
+    }
+
+    /// The configuration as TOML text (what is saved beside the results).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a flat struct of numbers and enums always serialises")
+    }
+
+    /// Rejects values that cannot run or that contradict each other.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut problems = Vec::new();
+        let mut finite_pos = |name: &str, v: f32| {
+            if !(v.is_finite() && v > 0.0) {
+                problems.push(format!("{name} must be a positive finite number, got {v}"));
+            }
+        };
+        finite_pos("lr_actor", self.lr_actor);
+        finite_pos("lr_critic", self.lr_critic);
+        finite_pos("lr_alpha", self.lr_alpha);
+        finite_pos("tau", self.tau);
+        finite_pos("actor_grad_clip", self.actor_grad_clip);
+        finite_pos("model_lr", self.model_lr);
+        if !(0.0..=1.0).contains(&self.gamma) {
+            problems.push(format!("gamma must be in [0, 1], got {}", self.gamma));
+        }
+        if self.tau > 1.0 {
+            problems.push(format!("tau must be in (0, 1], got {}", self.tau));
+        }
+        for (name, v) in [
+            ("actor_weight_decay", self.actor_weight_decay),
+            ("model_weight_decay", self.model_weight_decay),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                problems.push(format!("{name} must be finite and >= 0, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("log_alpha_init", self.log_alpha_init),
+            ("target_entropy", self.target_entropy),
+            ("log_std_min", self.log_std_min),
+            ("log_std_max", self.log_std_max),
+        ] {
+            if !v.is_finite() {
+                problems.push(format!("{name} must be finite, got {v}"));
+            }
+        }
+        if self.log_std_min >= self.log_std_max {
+            problems.push(format!(
+                "log_std_min ({}) must be below log_std_max ({})",
+                self.log_std_min, self.log_std_max
+            ));
+        }
+        if self.batch_size == 0 {
+            problems.push("batch_size must be at least 1".into());
+        }
+        if self.real_rows > self.batch_size {
+            problems.push(format!(
+                "real_rows ({}) cannot exceed batch_size ({})",
+                self.real_rows, self.batch_size
+            ));
+        }
+        if self.buffer_capacity < self.batch_size {
+            problems.push(format!(
+                "buffer_capacity ({}) must hold at least one batch ({})",
+                self.buffer_capacity, self.batch_size
+            ));
+        }
+        for (name, v) in [
+            ("actor_hidden", self.actor_hidden),
+            ("critic_hidden", self.critic_hidden),
+            ("threads", self.threads),
+            ("model_hidden", self.model_hidden),
+            ("model_ensemble", self.model_ensemble),
+            ("model_batch_size", self.model_batch_size),
+        ] {
+            if v == 0 {
+                problems.push(format!("{name} must be at least 1"));
+            }
+        }
+        if self.grad_steps == 0 {
+            problems.push("grad_steps must be at least 1".into());
+        }
+        if self.checkpoint_every == 0 {
+            problems.push("checkpoint_every must be at least 1".into());
+        }
+        if self.model_train_every == 0 {
+            problems.push("model_train_every must be at least 1".into());
+        }
+        if self.prey_policy == PreyPolicyName::Flee && self.scenario == ScenarioName::SimpleSpread {
+            problems.push("prey_policy = flee only applies to simple_tag_coop".into());
+        }
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid(problems.join("; ")))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_spec_values_and_valid() {
+        let c = TrainConfig::default();
+        c.validate().unwrap();
+        assert_eq!((c.gamma, c.tau, c.batch_size, c.real_rows), (0.95, 0.01, 256, 25));
+        assert_eq!(c.real_rows, (256.0f64 * 0.1).floor() as usize);
+        assert_eq!((c.buffer_capacity, c.warmup_calls), (100_000, 2500));
+        assert_eq!((c.log_alpha_init, c.target_entropy), (0.0, -2.0));
+    }
+
+    #[test]
+    fn toml_round_trip_and_partial_files() {
+        let c = TrainConfig::default();
+        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+        let partial: TrainConfig =
+            toml::from_str("scenario = \"simple_tag_coop\"\ngrad_steps = 10\n").unwrap();
+        assert_eq!(partial.scenario, ScenarioName::SimpleTagCoop);
+        assert_eq!(partial.grad_steps, 10);
+        assert_eq!(partial.gamma, 0.95);
+    }
+
+    #[test]
+    fn unknown_field_and_bad_values_are_rejected() {
+        assert!(toml::from_str::<TrainConfig>("gama = 0.9\n").is_err());
+        let c = TrainConfig {
+            real_rows: 300,
+            ..TrainConfig::default()
+        };
+        let msg = c.validate().unwrap_err().to_string();
+        assert!(msg.contains("real_rows"), "{msg}");
+        let c = TrainConfig {
+            lr_actor: f32::NAN,
+            ..TrainConfig::default()
+        };
+        assert!(c.validate().unwrap_err().to_string().contains("lr_actor"));
+        assert!(ScenarioName::parse("simple_push").is_err());
+    }
+}

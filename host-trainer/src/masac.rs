@@ -1,0 +1,549 @@
+//! Multi-Agent Soft Actor-Critic: the networks of all agents and one gradient step (SPEC §5).
+//!
+//! A gradient step is: critics (all agents) → actors (all agents) → α (all agents) → soft target
+//! updates, each agent drawing a fresh batch for its critic and another for its actor. Agent i's
+//! critic update reads only target networks and its own critics, and agent i's actor update reads
+//! only its own (already updated) critics, so the agents are independent within each phase. That
+//! lets the phases run on several threads ([`crate::parallel`]) with results identical to the
+//! sequential order: every random number is drawn up front on the calling thread, in agent order,
+//! and each task only writes its own agent's state.
+
+use crate::adam::{AdamConfig, AdamState};
+use crate::buffer::{sample_batch, Batch, ReplayBuffer, RowDims, TransitionSource};
+use crate::config::TrainConfig;
+use crate::nets::{
+    actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, Compute,
+    LogStdClamp, Net,
+};
+use crate::parallel::for_each_parallel;
+use crate::rng::{fill_normal, Rng};
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+/// Learning agents.
+pub const N_AGENTS: usize = 3;
+/// Action dimension of one agent.
+pub const ACT_DIM: usize = 2;
+
+/// A non-finite loss, gradient or weight: the run must stop.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("divergence at gradient step {grad_step}: {what} of {network} is not finite")]
+pub struct Divergence {
+    /// Gradient steps completed before the failing one.
+    pub grad_step: u64,
+    /// Which network (e.g. "critic 2 of agent 0").
+    pub network: String,
+    /// What went non-finite ("loss", "gradient", "weights").
+    pub what: &'static str,
+}
+
+/// Everything one agent learns.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct AgentState {
+    /// Online actor π_i.
+    pub actor: Net,
+    /// Target actor π'_i.
+    pub actor_target: Net,
+    /// Twin critics Q_i^1, Q_i^2.
+    pub critics: [Net; 2],
+    /// Their targets.
+    pub critic_targets: [Net; 2],
+    /// Actor optimiser.
+    pub actor_opt: AdamState,
+    /// One optimiser per critic.
+    pub critic_opts: [AdamState; 2],
+    /// log α_i.
+    pub log_alpha: f32,
+    /// Optimiser of log α_i.
+    pub alpha_opt: AdamState,
+}
+
+/// Per-agent sums over the gradient steps of one episode (for the metrics).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AgentStats {
+    /// Σ critic-1 losses.
+    pub qf1_loss: f64,
+    /// Σ critic-2 losses.
+    pub qf2_loss: f64,
+    /// Σ actor losses.
+    pub actor_loss: f64,
+    /// Σ α losses.
+    pub alpha_loss: f64,
+    /// Σ entropy estimates −mean(log π).
+    pub entropy: f64,
+    /// Σ mean Q of critic 1 on its batch.
+    pub q1_mean: f64,
+    /// Gradient steps summed.
+    pub count: u64,
+}
+
+/// Wall time spent per phase of the gradient step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// Batch sampling and noise generation.
+    pub sampling: Duration,
+    /// Critic targets and critic updates.
+    pub critic: Duration,
+    /// Actor updates.
+    pub actor: Duration,
+    /// α updates.
+    pub alpha: Duration,
+    /// Soft target updates.
+    pub target: Duration,
+}
+
+/// The MASAC learner: all agents' networks and the reusable scratch of a gradient step.
+pub struct Masac {
+    /// Per-agent learnt state.
+    pub agents: Vec<AgentState>,
+    /// Gradient steps taken.
+    pub grad_steps: u64,
+    hyper: Hyper,
+    scratch: Vec<Scratch>,
+    /// Per-agent statistics since the last [`Masac::take_stats`].
+    stats: [AgentStats; N_AGENTS],
+    /// Accumulated phase times.
+    pub times: PhaseTimes,
+    /// Joint observations of the batch the α updates use.
+    alpha_obs: Vec<f32>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Hyper {
+    obs_dim: usize,
+    dims: RowDims,
+    batch: usize,
+    real_rows: usize,
+    gamma: f32,
+    tau: f32,
+    target_entropy: f32,
+    clamp: LogStdClamp,
+    actor_opt: AdamConfig,
+    critic_opt: AdamConfig,
+    alpha_opt: AdamConfig,
+    threads: usize,
+}
+
+/// Per-agent buffers reused by every gradient step.
+struct Scratch {
+    critic_batch: Batch,
+    actor_batch: Batch,
+    /// Noise of the target actors for the critic target, agent-major `N × rows × 2`.
+    target_eps: Vec<f32>,
+    actor_eps: Vec<f32>,
+    alpha_eps: Vec<f32>,
+    obs_slice: Vec<f32>,
+    next_act: Vec<f32>,
+    next_logp_all: Vec<f32>,
+    logp: Vec<f32>,
+    act_tmp: Vec<f32>,
+    /// Critic input `[o|a]`, rows × (obs + act).
+    x: Vec<f32>,
+    q: [Vec<f32>; 2],
+    y: Vec<f32>,
+    left: Vec<f32>,
+    right: Vec<f32>,
+    critic_grads: [Vec<f32>; 2],
+    actor_grads: Vec<f32>,
+    /// Results of the tasks, read back on the calling thread.
+    critic_loss: [f32; 2],
+    actor_out: (f32, f32),
+    failure: Option<(&'static str, String)>,
+}
+
+/// Writes `[obs | act]` rows of `batch` into `x` (critic input).
+fn joint_input(obs: &[f32], act: &[f32], dims: RowDims, rows: usize, x: &mut [f32]) {
+    let w = dims.obs + dims.act;
+    for r in 0..rows {
+        x[r * w..r * w + dims.obs].copy_from_slice(&obs[r * dims.obs..(r + 1) * dims.obs]);
+        x[r * w + dims.obs..(r + 1) * w].copy_from_slice(&act[r * dims.act..(r + 1) * dims.act]);
+    }
+}
+
+/// Copies agent `j`'s observation columns of joint rows into `out` (rows × obs_dim).
+fn agent_obs(joint: &[f32], obs_dim: usize, j: usize, rows: usize, out: &mut [f32]) {
+    let w = obs_dim * N_AGENTS;
+    for r in 0..rows {
+        out[r * obs_dim..(r + 1) * obs_dim]
+            .copy_from_slice(&joint[r * w + j * obs_dim..r * w + (j + 1) * obs_dim]);
+    }
+}
+
+impl Masac {
+    /// Fresh networks for a scenario with per-agent observations of `obs_dim`, initialised from
+    /// `init_rng` (agent by agent: actor, critic 1, critic 2; targets are exact copies).
+    pub fn new(cfg: &TrainConfig, obs_dim: usize, init_rng: &mut Rng) -> Self {
+        let dims = RowDims {
+            obs: obs_dim * N_AGENTS,
+            act: ACT_DIM * N_AGENTS,
+        };
+        let critic_in = dims.obs + dims.act;
+        let agents = (0..N_AGENTS)
+            .map(|_| {
+                let actor = Net::pytorch_init(&Net::actor_shapes(obs_dim, cfg.actor_hidden), init_rng);
+                let critics = [0, 1].map(|_| {
+                    Net::pytorch_init(&Net::critic_shapes(critic_in, cfg.critic_hidden), init_rng)
+                });
+                AgentState {
+                    actor_opt: AdamState::new(actor.len()),
+                    critic_opts: [AdamState::new(critics[0].len()), AdamState::new(critics[1].len())],
+                    actor_target: actor.clone(),
+                    critic_targets: critics.clone(),
+                    actor,
+                    critics,
+                    log_alpha: cfg.log_alpha_init,
+                    alpha_opt: AdamState::new(1),
+                }
+            })
+            .collect();
+        Self::from_agents(cfg, obs_dim, agents, 0)
+    }
+
+    /// A learner around existing agent states (checkpoint restore).
+    pub fn from_agents(
+        cfg: &TrainConfig,
+        obs_dim: usize,
+        agents: Vec<AgentState>,
+        grad_steps: u64,
+    ) -> Self {
+        let dims = RowDims {
+            obs: obs_dim * N_AGENTS,
+            act: ACT_DIM * N_AGENTS,
+        };
+        let rows = cfg.batch_size;
+        let critic_in = dims.obs + dims.act;
+        let hyper = Hyper {
+            obs_dim,
+            dims,
+            batch: rows,
+            real_rows: cfg.real_rows,
+            gamma: cfg.gamma,
+            tau: cfg.tau,
+            target_entropy: cfg.target_entropy,
+            clamp: LogStdClamp {
+                min: cfg.log_std_min,
+                max: cfg.log_std_max,
+            },
+            actor_opt: AdamConfig {
+                weight_decay: cfg.actor_weight_decay,
+                clip_norm: Some(cfg.actor_grad_clip),
+                ..AdamConfig::new(cfg.lr_actor)
+            },
+            critic_opt: AdamConfig::new(cfg.lr_critic),
+            alpha_opt: AdamConfig::new(cfg.lr_alpha),
+            threads: cfg.threads,
+        };
+        let scratch = agents
+            .iter()
+            .map(|a| Scratch {
+                critic_batch: Batch::new(dims, rows),
+                actor_batch: Batch::new(dims, rows),
+                target_eps: vec![0.0; N_AGENTS * rows * ACT_DIM],
+                actor_eps: vec![0.0; rows * ACT_DIM],
+                alpha_eps: vec![0.0; rows * ACT_DIM],
+                obs_slice: vec![0.0; rows * obs_dim],
+                next_act: vec![0.0; rows * dims.act],
+                next_logp_all: vec![0.0; N_AGENTS * rows],
+                logp: vec![0.0; rows],
+                act_tmp: vec![0.0; rows * ACT_DIM],
+                x: vec![0.0; rows * critic_in],
+                q: [vec![0.0; rows], vec![0.0; rows]],
+                y: vec![0.0; rows],
+                left: vec![0.0; rows * critic_in],
+                right: vec![0.0; rows * dims.act],
+                critic_grads: [vec![0.0; a.critics[0].len()], vec![0.0; a.critics[1].len()]],
+                actor_grads: vec![0.0; a.actor.len()],
+                critic_loss: [0.0; 2],
+                actor_out: (0.0, 0.0),
+                failure: None,
+            })
+            .collect();
+        Self {
+            agents,
+            grad_steps,
+            hyper,
+            scratch,
+            stats: Default::default(),
+            times: PhaseTimes::default(),
+            alpha_obs: vec![0.0; rows * dims.obs],
+        }
+    }
+
+    /// Per-agent observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.hyper.obs_dim
+    }
+
+    /// The actor head's log-std clamp.
+    pub fn clamp(&self) -> LogStdClamp {
+        self.hyper.clamp
+    }
+
+    /// α_i = exp(log α_i).
+    pub fn alpha(&self, i: usize) -> f32 {
+        self.agents[i].log_alpha.exp()
+    }
+
+    /// Returns and resets the per-agent statistics.
+    pub fn take_stats(&mut self) -> [AgentStats; N_AGENTS] {
+        std::mem::take(&mut self.stats)
+    }
+
+    /// One gradient step of SPEC §5. Batches: `batch − real_rows` rows from `ac`, then
+    /// `real_rows` from `real` (for MASAC `ac` is `real`).
+    pub fn gradient_step(
+        &mut self,
+        cx: &Compute,
+        ac: &dyn TransitionSource,
+        real: &ReplayBuffer,
+        replay_rng: &mut Rng,
+        learner_rng: &mut Rng,
+    ) -> Result<(), Divergence> {
+        let h = self.hyper;
+        let rows = h.batch;
+        let step = self.grad_steps;
+        let t0 = Instant::now();
+        // All randomness first, on this thread, in the spec's order: critic batches (agent
+        // order) with their target-actor noise, then actor batches with their noise, then the
+        // α noise.
+        for s in self.scratch.iter_mut() {
+            sample_batch(ac, real, h.real_rows, replay_rng, &mut s.critic_batch);
+            fill_normal(learner_rng, &mut s.target_eps);
+        }
+        for s in self.scratch.iter_mut() {
+            sample_batch(ac, real, h.real_rows, replay_rng, &mut s.actor_batch);
+            fill_normal(learner_rng, &mut s.actor_eps);
+        }
+        for s in self.scratch.iter_mut() {
+            fill_normal(learner_rng, &mut s.alpha_eps);
+        }
+        let t1 = Instant::now();
+
+        // 1a. Critic targets y_i (target actors and target critics only).
+        {
+            let targets: Vec<&Net> = self.agents.iter().map(|a| &a.actor_target).collect();
+            let mut tasks: Vec<_> = self.agents.iter().zip(self.scratch.iter_mut()).enumerate().collect();
+            for_each_parallel(&mut tasks, h.threads, |(i, (agent, s))| {
+                critic_target(cx, &h, *i, &targets, agent, s);
+            });
+        }
+        // 1b. Six critic regressions.
+        {
+            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
+                let AgentState {
+                    critics,
+                    critic_opts,
+                    ..
+                } = agent;
+                let Scratch {
+                    x,
+                    y,
+                    critic_grads,
+                    critic_loss,
+                    ..
+                } = s;
+                let [c1, c2] = critics;
+                let [o1, o2] = critic_opts;
+                let [g1, g2] = critic_grads;
+                let [l1, l2] = critic_loss;
+                let (x, y) = (&*x, &*y);
+                tasks.push((c1, o1, g1, l1, x, y));
+                tasks.push((c2, o2, g2, l2, x, y));
+            }
+            for_each_parallel(&mut tasks, h.threads, |(net, opt, grads, loss, x, y)| {
+                **loss = critic_loss_grad(cx, net, x, y, rows, grads);
+                if loss.is_finite() {
+                    let norm = opt.step(&h.critic_opt, &mut net.params, grads);
+                    if !norm.is_finite() {
+                        **loss = f32::NAN;
+                    }
+                }
+            });
+        }
+        for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter()).enumerate() {
+            for c in 0..2 {
+                if !s.critic_loss[c].is_finite() {
+                    return Err(diverged(step, format!("critic {} of agent {i}", c + 1), "loss or gradient"));
+                }
+                if !agent.critics[c].is_finite() {
+                    return Err(diverged(step, format!("critic {} of agent {i}", c + 1), "weights"));
+                }
+            }
+        }
+        let t2 = Instant::now();
+
+        // 2. Actors, each on its own batch, through its own updated critics.
+        {
+            let mut tasks: Vec<_> = self.agents.iter_mut().zip(self.scratch.iter_mut()).enumerate().collect();
+            for_each_parallel(&mut tasks, h.threads, |(i, (agent, s))| {
+                actor_update(cx, &h, *i, agent, s);
+            });
+        }
+        for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
+            if let Some((what, _)) = s.failure.take() {
+                return Err(diverged(step, format!("actor of agent {i}"), what));
+            }
+            if !agent.actor.is_finite() {
+                return Err(diverged(step, format!("actor of agent {i}"), "weights"));
+            }
+        }
+        let t3 = Instant::now();
+
+        // 3. α: every agent uses the batch of the last agent's actor update, with its own obs.
+        self.alpha_obs
+            .copy_from_slice(&self.scratch[N_AGENTS - 1].actor_batch.obs);
+        for i in 0..N_AGENTS {
+            let s = &mut self.scratch[i];
+            agent_obs(&self.alpha_obs, h.obs_dim, i, rows, &mut s.obs_slice);
+            actor_sample(
+                cx,
+                &self.agents[i].actor,
+                h.clamp,
+                &s.obs_slice,
+                rows,
+                &s.alpha_eps,
+                &mut s.act_tmp,
+                &mut s.logp,
+            );
+            let mean_logp = s.logp.iter().map(|&l| l as f64).sum::<f64>() / rows as f64;
+            let agent = &mut self.agents[i];
+            // loss = −log α · mean(log π + H̄), so d loss / d log α = −mean(log π + H̄).
+            let shifted = (mean_logp + h.target_entropy as f64) as f32;
+            self.stats[i].alpha_loss += (-agent.log_alpha * shifted) as f64;
+            let mut grad = [-shifted];
+            let mut param = [agent.log_alpha];
+            agent.alpha_opt.step(&h.alpha_opt, &mut param, &mut grad);
+            agent.log_alpha = param[0];
+            if !agent.log_alpha.is_finite() {
+                return Err(diverged(step, format!("log alpha of agent {i}"), "weights"));
+            }
+        }
+        let t4 = Instant::now();
+
+        // 4. Soft target updates: all target actors, then all target critics.
+        for a in self.agents.iter_mut() {
+            a.actor_target.soft_update_from(&a.actor, h.tau);
+        }
+        for a in self.agents.iter_mut() {
+            for c in 0..2 {
+                let (online, target) = (&a.critics[c], &mut a.critic_targets[c]);
+                target.soft_update_from(online, h.tau);
+            }
+        }
+        let t5 = Instant::now();
+
+        for (st, s) in self.stats.iter_mut().zip(&self.scratch) {
+            st.qf1_loss += s.critic_loss[0] as f64;
+            st.qf2_loss += s.critic_loss[1] as f64;
+            st.actor_loss += s.actor_out.0 as f64;
+            st.entropy += -s.actor_out.1 as f64;
+            st.q1_mean += s.q[0].iter().map(|&q| q as f64).sum::<f64>() / rows as f64;
+            st.count += 1;
+        }
+        self.times.sampling += t1 - t0;
+        self.times.critic += t2 - t1;
+        self.times.actor += t3 - t2;
+        self.times.alpha += t4 - t3;
+        self.times.target += t5 - t4;
+        self.grad_steps += 1;
+        Ok(())
+    }
+}
+
+fn diverged(grad_step: u64, network: String, what: &'static str) -> Divergence {
+    Divergence {
+        grad_step,
+        network,
+        what,
+    }
+}
+
+/// y_i = r + γ(1−d)(min(Q'^1_i, Q'^2_i)(o', a') − α_i·log π'_i(a'_i|o'_i)), with a'_j from the
+/// target actors; also stages the critic input `[o|a]` of the batch.
+fn critic_target(
+    cx: &Compute,
+    h: &Hyper,
+    i: usize,
+    target_actors: &[&Net],
+    agent: &AgentState,
+    s: &mut Scratch,
+) {
+    let rows = h.batch;
+    let b = &s.critic_batch;
+    for (j, actor) in target_actors.iter().enumerate() {
+        agent_obs(&b.next_obs, h.obs_dim, j, rows, &mut s.obs_slice);
+        let eps = &s.target_eps[j * rows * ACT_DIM..(j + 1) * rows * ACT_DIM];
+        actor_sample(
+            cx,
+            actor,
+            h.clamp,
+            &s.obs_slice,
+            rows,
+            eps,
+            &mut s.act_tmp,
+            &mut s.next_logp_all[j * rows..(j + 1) * rows],
+        );
+        for r in 0..rows {
+            s.next_act[r * h.dims.act + j * ACT_DIM..r * h.dims.act + (j + 1) * ACT_DIM]
+                .copy_from_slice(&s.act_tmp[r * ACT_DIM..(r + 1) * ACT_DIM]);
+        }
+    }
+    joint_input(&b.next_obs, &s.next_act, h.dims, rows, &mut s.x);
+    for c in 0..2 {
+        critic_value(cx, &agent.critic_targets[c], &s.x, rows, &mut s.q[c]);
+    }
+    let alpha = agent.log_alpha.exp();
+    let own_logp = &s.next_logp_all[i * rows..(i + 1) * rows];
+    for r in 0..rows {
+        let min_q = s.q[0][r].min(s.q[1][r]);
+        s.y[r] = b.rew[r] + h.gamma * (1.0 - b.done[r]) * (min_q - alpha * own_logp[r]);
+    }
+    joint_input(&b.obs, &b.act, h.dims, rows, &mut s.x);
+}
+
+/// The actor update of agent i: resample its own action, keep the others' from the batch.
+fn actor_update(cx: &Compute, h: &Hyper, i: usize, agent: &mut AgentState, s: &mut Scratch) {
+    let rows = h.batch;
+    let b = &s.actor_batch;
+    agent_obs(&b.obs, h.obs_dim, i, rows, &mut s.obs_slice);
+    let left_cols = h.dims.obs + i * ACT_DIM;
+    let right_cols = (N_AGENTS - 1 - i) * ACT_DIM;
+    for r in 0..rows {
+        let o = &b.obs[r * h.dims.obs..(r + 1) * h.dims.obs];
+        let a = &b.act[r * h.dims.act..(r + 1) * h.dims.act];
+        let left = &mut s.left[r * left_cols..(r + 1) * left_cols];
+        left[..h.dims.obs].copy_from_slice(o);
+        left[h.dims.obs..].copy_from_slice(&a[..i * ACT_DIM]);
+        s.right[r * right_cols..(r + 1) * right_cols].copy_from_slice(&a[(i + 1) * ACT_DIM..]);
+    }
+    let inputs = ActorLossInputs {
+        obs: &s.obs_slice,
+        eps: &s.actor_eps,
+        left: &s.left[..rows * left_cols],
+        left_cols,
+        right: &s.right[..rows * right_cols],
+        right_cols,
+        rows,
+        alpha: agent.log_alpha.exp(),
+    };
+    let out = actor_loss_grad(
+        cx,
+        &agent.actor,
+        h.clamp,
+        [&agent.critics[0], &agent.critics[1]],
+        &inputs,
+        &mut s.actor_grads,
+    );
+    s.actor_out = (out.loss, out.mean_logp);
+    if !out.loss.is_finite() {
+        s.failure = Some(("loss", String::new()));
+        return;
+    }
+    let norm = agent
+        .actor_opt
+        .step(&h.actor_opt, &mut agent.actor.params, &mut s.actor_grads);
+    if !norm.is_finite() {
+        s.failure = Some(("gradient", String::new()));
+    }
+}

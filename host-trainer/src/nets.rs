@@ -1,0 +1,526 @@
+//! The networks: host-side flat parameters, and the burn kernels that run them.
+//!
+//! Two layers, so a kernel can be swapped without touching the algorithm:
+//! - [`Net`] owns a network's parameters as one flat `Vec<f32>` (per layer: weight `[in][out]`
+//!   row-major — burn's `x·W` layout — then bias). Initialisation, soft updates, optimiser steps,
+//!   checkpoints and export all work on this vector.
+//! - The kernel functions ([`actor_sample`], [`critic_value`], [`critic_loss_grad`],
+//!   [`actor_loss_grad`], ...) take host slices in and write host slices out. They upload the
+//!   parameters into burn tensors on a [`Compute`] device (Flex CPU by default, CUDA behind the
+//!   `cuda` feature), run the forward pass and, where a gradient is needed, burn's autodiff.
+//!   Nothing else in the crate touches burn.
+//!
+//! Actor (SPEC §5): `obs → 128 → ReLU → 128 → ReLU`, heads μ and ρ (`128 → 2` each),
+//! `log σ = clamp(ρ, −20, 2)`, `u = μ + σ·ε`, `a = tanh u`,
+//! `log π = Σ[−ε²/2 − log σ − ½ log 2π] − Σ 2(log 2 − u − softplus(−2u))`.
+//! (`(u−μ)²/2σ² = ε²/2` exactly, and its gradient through μ and σ is zero either way.)
+//! Critic: `[o_joint | a_joint] → 256 → ReLU → 256 → ReLU → 1`.
+
+use crate::rng::unit_f64;
+use burn::tensor::activation::{relu, softplus};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand_core::RngCore;
+use serde::{Deserialize, Serialize};
+
+/// ½·ln(2π).
+const HALF_LN_2PI: f32 = 0.918_938_5;
+
+/// A fully connected network's parameters, flat.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct Net {
+    /// `(in, out)` of each linear layer, in order.
+    pub shapes: Vec<(usize, usize)>,
+    /// All weights and biases, layer by layer: `W[in][out]` row-major, then `b[out]`.
+    pub params: Vec<f32>,
+}
+
+impl Net {
+    /// PyTorch's default `nn.Linear` initialisation: `W, b ~ U(−1/√fan_in, 1/√fan_in)`, drawn
+    /// layer by layer, weight before bias.
+    pub fn pytorch_init<R: RngCore + ?Sized>(shapes: &[(usize, usize)], rng: &mut R) -> Self {
+        let total = shapes.iter().map(|&(i, o)| i * o + o).sum();
+        let mut params = Vec::with_capacity(total);
+        for &(fan_in, out) in shapes {
+            let bound = 1.0 / (fan_in as f64).sqrt();
+            for _ in 0..fan_in * out + out {
+                params.push(((2.0 * unit_f64(rng) - 1.0) * bound) as f32);
+            }
+        }
+        Self {
+            shapes: shapes.to_vec(),
+            params,
+        }
+    }
+
+    /// Actor layer shapes for an observation of `obs_dim` and hidden width `hidden`.
+    pub fn actor_shapes(obs_dim: usize, hidden: usize) -> Vec<(usize, usize)> {
+        vec![(obs_dim, hidden), (hidden, hidden), (hidden, 2), (hidden, 2)]
+    }
+
+    /// Critic layer shapes for an input of `in_dim` and hidden width `hidden`.
+    pub fn critic_shapes(in_dim: usize, hidden: usize) -> Vec<(usize, usize)> {
+        vec![(in_dim, hidden), (hidden, hidden), (hidden, 1)]
+    }
+
+    /// Number of parameters.
+    pub fn len(&self) -> usize {
+        self.params.len()
+    }
+
+    /// Whether the network has no parameters.
+    pub fn is_empty(&self) -> bool {
+        self.params.is_empty()
+    }
+
+    /// `(weight, bias)` of layer `l`; the weight is `[in][out]` row-major.
+    pub fn layer(&self, l: usize) -> (&[f32], &[f32]) {
+        let off: usize = self.shapes[..l].iter().map(|&(i, o)| i * o + o).sum();
+        let (i, o) = self.shapes[l];
+        (
+            &self.params[off..off + i * o],
+            &self.params[off + i * o..off + i * o + o],
+        )
+    }
+
+    /// Polyak averaging `θ' ← (1−τ)θ' + τθ` towards `online`.
+    pub fn soft_update_from(&mut self, online: &Net, tau: f32) {
+        for (t, &s) in self.params.iter_mut().zip(&online.params) {
+            *t = (1.0 - tau) * *t + tau * s;
+        }
+    }
+
+    /// Whether every parameter is finite.
+    pub fn is_finite(&self) -> bool {
+        self.params.iter().all(|p| p.is_finite())
+    }
+
+    /// Whether `other` has the same layer shapes.
+    pub fn same_shape(&self, other: &Net) -> bool {
+        self.shapes == other.shapes && self.params.len() == other.params.len()
+    }
+}
+
+/// Where the kernels run. Holds the plain device (inference) and its autodiff twin (training).
+#[derive(Clone, Debug)]
+pub struct Compute {
+    plain: Device,
+    grad: Device,
+}
+
+impl Compute {
+    /// burn's pure-Rust Flex CPU backend.
+    pub fn flex() -> Self {
+        let plain = Device::flex();
+        Self {
+            grad: plain.clone().autodiff(),
+            plain,
+        }
+    }
+
+    /// The plain (non-autodiff) device, for modules that manage their own tensors (the world
+    /// model).
+    pub fn plain_device(&self) -> &Device {
+        &self.plain
+    }
+
+    /// burn's CUDA backend, device 0 (needs the `cuda` feature and a CUDA runtime).
+    #[cfg(feature = "cuda")]
+    pub fn cuda() -> Self {
+        let plain = Device::cuda(0);
+        Self {
+            grad: plain.clone().autodiff(),
+            plain,
+        }
+    }
+}
+
+fn matrix(data: &[f32], rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+    debug_assert_eq!(data.len(), rows * cols);
+    Tensor::from_data(TensorData::new(data.to_vec(), [rows, cols]), device)
+}
+
+fn to_host(t: Tensor<2>, out: &mut [f32]) {
+    let data = t.into_data();
+    let values = data
+        .as_slice::<f32>()
+        .expect("the kernels only produce f32 tensors");
+    out.copy_from_slice(values);
+}
+
+/// A network's parameters as burn tensors: weights `[in, out]`, biases `[1, out]`.
+struct Uploaded {
+    w: Vec<Tensor<2>>,
+    b: Vec<Tensor<2>>,
+}
+
+impl Uploaded {
+    fn new(net: &Net, device: &Device, track: bool) -> Self {
+        let mut w = Vec::with_capacity(net.shapes.len());
+        let mut b = Vec::with_capacity(net.shapes.len());
+        for (l, &(i, o)) in net.shapes.iter().enumerate() {
+            let (wl, bl) = net.layer(l);
+            let (mut wt, mut bt) = (matrix(wl, i, o, device), matrix(bl, 1, o, device));
+            if track {
+                wt = wt.require_grad();
+                bt = bt.require_grad();
+            }
+            w.push(wt);
+            b.push(bt);
+        }
+        Self { w, b }
+    }
+
+    fn linear(&self, l: usize, x: Tensor<2>) -> Tensor<2> {
+        x.matmul(self.w[l].clone()) + self.b[l].clone()
+    }
+
+    /// Two ReLU hidden layers (both nets start this way).
+    fn trunk(&self, x: Tensor<2>) -> Tensor<2> {
+        let h = relu(self.linear(0, x));
+        relu(self.linear(1, h))
+    }
+
+    /// Copies every parameter's gradient into `out` in [`Net`]'s flat order.
+    fn gradients_into(&self, grads: &burn::tensor::Gradients, out: &mut [f32]) {
+        let mut off = 0;
+        for (w, b) in self.w.iter().zip(&self.b) {
+            for t in [w, b] {
+                let n = t.shape().num_elements();
+                match t.grad(grads) {
+                    Some(g) => to_host(g, &mut out[off..off + n]),
+                    // A parameter the loss does not reach has gradient zero.
+                    None => out[off..off + n].fill(0.0),
+                }
+                off += n;
+            }
+        }
+    }
+}
+
+/// Tanh-Gaussian quantities of one sample, on the host (inference paths).
+#[inline]
+fn squash_log_prob(mu: f32, log_std: f32, eps: f32) -> (f32, f32) {
+    let u = mu + log_std.exp() * eps;
+    let a = u.tanh();
+    let gauss = -0.5 * eps * eps - log_std - HALF_LN_2PI;
+    let x = -2.0 * u;
+    let softplus = if x > 20.0 { x } else { x.exp().ln_1p() };
+    let correction = 2.0 * (std::f32::consts::LN_2 - u - softplus);
+    (a, gauss - correction)
+}
+
+/// `log π(a|o)` of SPEC §5 for one action dimension pair, given the head outputs and the noise.
+/// Host reference of the tensor formula in [`actor_loss_grad`].
+pub fn tanh_gaussian_log_prob(mu: [f32; 2], log_std: [f32; 2], u: [f32; 2]) -> f32 {
+    (0..2)
+        .map(|d| {
+            let eps = (u[d] - mu[d]) / log_std[d].exp();
+            squash_log_prob(mu[d], log_std[d], eps).1
+        })
+        .sum()
+}
+
+/// Clamp bounds of the actor's log-std head.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogStdClamp {
+    /// Lower bound (−20).
+    pub min: f32,
+    /// Upper bound (2).
+    pub max: f32,
+}
+
+/// Runs the actor on `rows` observations and returns `(μ, log σ)` rows of 2, on the host.
+fn actor_heads(
+    cx: &Compute,
+    actor: &Net,
+    clamp: LogStdClamp,
+    obs: &[f32],
+    rows: usize,
+    mu: &mut [f32],
+    log_std: &mut [f32],
+) {
+    let p = Uploaded::new(actor, &cx.plain, false);
+    let x = matrix(obs, rows, actor.shapes[0].0, &cx.plain);
+    let h = p.trunk(x);
+    to_host(p.linear(2, h.clone()), mu);
+    to_host(p.linear(3, h).clamp(clamp.min, clamp.max), log_std);
+}
+
+/// Stochastic actions and their log-probabilities for `rows` observations (no gradient):
+/// `act[r] = tanh(μ + σ·eps[r])`, `logp[r] = log π(act[r] | obs[r])`.
+#[allow(clippy::too_many_arguments)]
+pub fn actor_sample(
+    cx: &Compute,
+    actor: &Net,
+    clamp: LogStdClamp,
+    obs: &[f32],
+    rows: usize,
+    eps: &[f32],
+    act: &mut [f32],
+    logp: &mut [f32],
+) {
+    let mut mu = vec![0.0; rows * 2];
+    let mut ls = vec![0.0; rows * 2];
+    actor_heads(cx, actor, clamp, obs, rows, &mut mu, &mut ls);
+    for r in 0..rows {
+        let mut lp = 0.0;
+        for d in 0..2 {
+            let k = 2 * r + d;
+            let (a, l) = squash_log_prob(mu[k], ls[k], eps[k]);
+            act[k] = a;
+            lp += l;
+        }
+        logp[r] = lp;
+    }
+}
+
+/// Deterministic actions `tanh(μ)` for `rows` observations.
+pub fn actor_deterministic(
+    cx: &Compute,
+    actor: &Net,
+    clamp: LogStdClamp,
+    obs: &[f32],
+    rows: usize,
+    act: &mut [f32],
+) {
+    let mut ls = vec![0.0; rows * 2];
+    actor_heads(cx, actor, clamp, obs, rows, act, &mut ls);
+    for a in act.iter_mut() {
+        *a = a.tanh();
+    }
+}
+
+/// Q-values of a critic for `rows` inputs `x = [o_joint | a_joint]` (no gradient).
+pub fn critic_value(cx: &Compute, critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
+    let p = Uploaded::new(critic, &cx.plain, false);
+    let h = p.trunk(matrix(x, rows, critic.shapes[0].0, &cx.plain));
+    to_host(p.linear(2, h), out);
+}
+
+/// Critic regression loss `mean((Q(x) − y)²)` and its gradient w.r.t. the critic's parameters.
+pub fn critic_loss_grad(
+    cx: &Compute,
+    critic: &Net,
+    x: &[f32],
+    y: &[f32],
+    rows: usize,
+    grads: &mut [f32],
+) -> f32 {
+    let p = Uploaded::new(critic, &cx.grad, true);
+    let h = p.trunk(matrix(x, rows, critic.shapes[0].0, &cx.grad));
+    let q = p.linear(2, h);
+    let target = matrix(y, rows, 1, &cx.grad);
+    let loss = (q - target).square().mean();
+    let g = loss.backward();
+    p.gradients_into(&g, grads);
+    loss.into_scalar::<f32>()
+}
+
+/// Tensor form of the tanh-Gaussian sample and log-probability (rows × 2 → rows × 2, rows × 1).
+fn squash_tensors(
+    mu: Tensor<2>,
+    log_std: Tensor<2>,
+    eps: Tensor<2>,
+    device: &Device,
+) -> (Tensor<2>, Tensor<2>) {
+    let u = mu + log_std.clone().exp() * eps.clone();
+    let gauss = (eps.square().mul_scalar(-0.5) - log_std).add_scalar(-HALF_LN_2PI);
+    let sp = softplus(u.clone().mul_scalar(-2.0), 1.0);
+    let correction = (u.clone().neg() - sp)
+        .add_scalar(std::f32::consts::LN_2)
+        .mul_scalar(2.0);
+    let _ = device;
+    let logp = gauss.sum_dim(1) - correction.sum_dim(1);
+    (u.tanh(), logp)
+}
+
+/// Everything the actor loss of one agent needs besides the networks.
+pub struct ActorLossInputs<'a> {
+    /// The agent's observations, `rows × obs_dim`.
+    pub obs: &'a [f32],
+    /// Reparameterisation noise, `rows × 2`.
+    pub eps: &'a [f32],
+    /// Critic input columns before the agent's action: `[o_joint | a_0..a_{i-1}]`.
+    pub left: &'a [f32],
+    /// Width of `left`.
+    pub left_cols: usize,
+    /// Critic input columns after the agent's action: `[a_{i+1}..]` (may be empty).
+    pub right: &'a [f32],
+    /// Width of `right`.
+    pub right_cols: usize,
+    /// Batch rows.
+    pub rows: usize,
+    /// The agent's current temperature α.
+    pub alpha: f32,
+}
+
+/// Outputs of [`actor_loss_grad`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActorLossOut {
+    /// `mean(α·log π − min(Q1, Q2))`.
+    pub loss: f32,
+    /// `mean(log π)` of the resampled actions (−entropy estimate).
+    pub mean_logp: f32,
+}
+
+/// The actor loss of SPEC §5 step 2 and its gradient w.r.t. the actor's parameters. The critics
+/// are constants (no parameter gradients), but the gradient flows through their action input.
+pub fn actor_loss_grad(
+    cx: &Compute,
+    actor: &Net,
+    clamp: LogStdClamp,
+    critics: [&Net; 2],
+    inp: &ActorLossInputs<'_>,
+    grads: &mut [f32],
+) -> ActorLossOut {
+    let dev = &cx.grad;
+    let pa = Uploaded::new(actor, dev, true);
+    let h = pa.trunk(matrix(inp.obs, inp.rows, actor.shapes[0].0, dev));
+    let mu = pa.linear(2, h.clone());
+    let log_std = pa.linear(3, h).clamp(clamp.min, clamp.max);
+    let eps = matrix(inp.eps, inp.rows, 2, dev);
+    let (act, logp) = squash_tensors(mu, log_std, eps, dev);
+    let mut parts = vec![matrix(inp.left, inp.rows, inp.left_cols, dev), act];
+    if inp.right_cols > 0 {
+        parts.push(matrix(inp.right, inp.rows, inp.right_cols, dev));
+    }
+    let x = Tensor::cat(parts, 1);
+    let q = critics.map(|c| {
+        let pc = Uploaded::new(c, dev, false);
+        pc.linear(2, pc.trunk(x.clone()))
+    });
+    let [q1, q2] = q;
+    let min_q = q1.min_pair(q2);
+    let loss = (logp.clone().mul_scalar(inp.alpha) - min_q).mean();
+    let g = loss.backward();
+    pa.gradients_into(&g, grads);
+    ActorLossOut {
+        loss: loss.into_scalar::<f32>(),
+        mean_logp: logp.mean().into_scalar::<f32>(),
+    }
+}
+
+/// FLOPs of one forward pass of `net` on one row (2·in·out per layer).
+pub fn forward_flops_per_row(net: &Net) -> f64 {
+    net.shapes.iter().map(|&(i, o)| 2.0 * (i * o) as f64).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stream_rng, Stream};
+
+    #[test]
+    fn log_prob_matches_t4() {
+        // SPEC §12 T4: μ = (0, 0.3), log σ = (0, −1), u = (0.5, −0.2).
+        let lp = tanh_gaussian_log_prob([0.0, 0.3], [0.0, -1.0], [0.5, -0.2]);
+        assert!((lp as f64 - -1.606_543_921_2).abs() < 1e-5, "{lp}");
+        let (a0, _) = squash_log_prob(0.0, 0.0, 0.5);
+        assert!((a0 as f64 - 0.462_117_157_3).abs() < 1e-6);
+    }
+
+    #[test]
+    fn tensor_log_prob_matches_t4() {
+        let cx = Compute::flex();
+        // eps = (u − μ)/σ = (0.5, (−0.5)·e).
+        let eps = [0.5f32, -0.5 * std::f32::consts::E];
+        let mu = matrix(&[0.0, 0.3], 1, 2, &cx.plain);
+        let ls = matrix(&[0.0, -1.0], 1, 2, &cx.plain);
+        let e = matrix(&eps, 1, 2, &cx.plain);
+        let (a, lp) = squash_tensors(mu, ls, e, &cx.plain);
+        let mut a_host = [0.0f32; 2];
+        to_host(a, &mut a_host);
+        let mut lp_host = [0.0f32; 1];
+        to_host(lp, &mut lp_host);
+        assert!((lp_host[0] as f64 - -1.606_543_921_2).abs() < 1e-5, "{lp_host:?}");
+        assert!((a_host[1] as f64 - -0.197_375_320_2).abs() < 1e-6, "{a_host:?}");
+    }
+
+    #[test]
+    fn pytorch_init_bounds_and_layout() {
+        let mut rng = stream_rng(0, Stream::Exploration);
+        let net = Net::pytorch_init(&Net::critic_shapes(60, 256), &mut rng);
+        assert_eq!(net.len(), 60 * 256 + 256 + 256 * 256 + 256 + 256 + 1);
+        let (w0, b0) = net.layer(0);
+        let bound0 = 1.0 / 60f32.sqrt();
+        assert!(w0.iter().chain(b0).all(|x| x.abs() <= bound0));
+        let (w1, _) = net.layer(1);
+        let bound1 = 1.0 / 256f32.sqrt();
+        assert!(w1.iter().all(|x| x.abs() <= bound1));
+        // Uniform on [−b, b]: the max magnitude over 65k draws is within 0.1% of b.
+        let max1 = w1.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+        assert!(max1 > 0.999 * bound1);
+    }
+
+    #[test]
+    fn soft_update_is_polyak() {
+        let mut target = Net {
+            shapes: vec![(1, 1)],
+            params: vec![1.0, 2.0],
+        };
+        let online = Net {
+            shapes: vec![(1, 1)],
+            params: vec![3.0, -2.0],
+        };
+        target.soft_update_from(&online, 0.01);
+        assert!((target.params[0] - (0.99 * 1.0 + 0.01 * 3.0)).abs() < 1e-7);
+        assert!((target.params[1] - (0.99 * 2.0 - 0.01 * 2.0)).abs() < 1e-7);
+    }
+
+    /// Plain-Rust forward of a ReLU MLP, written independently of the kernels.
+    fn plain_forward(net: &Net, x: &[f32], relu_layers: usize, last: usize) -> Vec<f32> {
+        let mut h = x.to_vec();
+        for l in 0..=last {
+            let (i, o) = net.shapes[l];
+            let (w, b) = net.layer(l);
+            let mut out = vec![0.0f64; o];
+            for (k, out_k) in out.iter_mut().enumerate() {
+                *out_k = b[k] as f64 + (0..i).map(|j| h[j] as f64 * w[j * o + k] as f64).sum::<f64>();
+            }
+            h = out
+                .into_iter()
+                .map(|v| if l < relu_layers { v.max(0.0) } else { v } as f32)
+                .collect();
+        }
+        h
+    }
+
+    #[test]
+    fn critic_value_and_gradient_match_plain_computation() {
+        let cx = Compute::flex();
+        let mut rng = stream_rng(5, Stream::Learner);
+        let critic = Net::pytorch_init(&Net::critic_shapes(3, 4), &mut rng);
+        let x = [0.3f32, -0.7, 1.1, -0.2, 0.5, 0.9];
+        let y = [0.25f32, -0.5];
+        let mut q = [0.0f32; 2];
+        critic_value(&cx, &critic, &x, 2, &mut q);
+        for r in 0..2 {
+            let want = plain_forward(&critic, &x[r * 3..r * 3 + 3], 2, 2)[0];
+            assert!((q[r] - want).abs() < 1e-5, "{} vs {want}", q[r]);
+        }
+        let mut grads = vec![0.0f32; critic.len()];
+        let loss = critic_loss_grad(&cx, &critic, &x, &y, 2, &mut grads);
+        let want_loss = ((q[0] - y[0]).powi(2) + (q[1] - y[1]).powi(2)) / 2.0;
+        assert!((loss - want_loss).abs() < 1e-5);
+        // Output bias gradient of mean((q−y)²) is mean(2(q−y)).
+        let db = grads[critic.len() - 1];
+        let want_db = (q[0] - y[0]) + (q[1] - y[1]);
+        assert!((db - want_db).abs() < 1e-5, "{db} vs {want_db}");
+        // Central finite differences on a few weights.
+        for &k in &[0usize, 7, 15, 20] {
+            let h = 1e-3f32;
+            let mut plus = critic.clone();
+            plus.params[k] += h;
+            let mut minus = critic.clone();
+            minus.params[k] -= h;
+            let f = |n: &Net| {
+                (0..2)
+                    .map(|r| (plain_forward(n, &x[r * 3..r * 3 + 3], 2, 2)[0] - y[r]).powi(2))
+                    .sum::<f32>()
+                    / 2.0
+            };
+            let fd = (f(&plus) - f(&minus)) / (2.0 * h);
+            assert!((grads[k] - fd).abs() < 2e-3, "param {k}: {} vs {fd}", grads[k]);
+        }
+    }
+}

@@ -1,0 +1,218 @@
+//! A training run on disk: run directory, checkpoints on the SPEC §4 schedule, metrics,
+//! progress, Ctrl-C and resume.
+//!
+//! Run directory layout:
+//! ```text
+//! RUN/config.toml            resolved configuration (written first)
+//! RUN/metrics.jsonl          one line per episode (see `metrics`)
+//! RUN/checkpoints/ep_NNNNNN.ckpt   weights after NNNNNN episodes (every `checkpoint_every`,
+//!                            plus the final or interrupted episode count)
+//! RUN/resume.state           full state at the latest checkpoint (for --resume)
+//! RUN/curve.svg              learning curve, written at the end (or by `host-trainer plot`)
+//! ```
+
+use crate::checkpoint::{self, policy_file_name, PolicyCheckpoint};
+use crate::config::TrainConfig;
+use crate::metrics::{episode_line, read_returns, MetricsWriter};
+use crate::nets::Compute;
+use crate::plot::learning_curve_svg;
+use crate::trainer::{ModelHook, TrainError, Trainer};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Why a run could not start or continue.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// Bad input: the run directory, its files or the configuration (exit status 2).
+    #[error("{0}")]
+    Input(String),
+    /// Training stopped (divergence, model failure) or writing failed mid-run.
+    #[error("{0}")]
+    Runtime(String),
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunEnd {
+    /// All configured episodes are done.
+    Finished {
+        /// Episodes completed.
+        episodes: u64,
+    },
+    /// Stopped by the stop flag (Ctrl-C) after a checkpoint.
+    Interrupted {
+        /// Episodes completed (and checkpointed).
+        episodes: u64,
+    },
+}
+
+/// Options of [`train_run`].
+pub struct RunOptions<'a> {
+    /// Run directory.
+    pub out: PathBuf,
+    /// Continue from `out/resume.state` instead of starting fresh.
+    pub resume: bool,
+    /// Set (e.g. by Ctrl-C) to stop after the current episode with a checkpoint.
+    pub stop: &'a AtomicBool,
+    /// Draw an interactive progress bar (else a plain line every `log_every` episodes).
+    pub progress_bar: bool,
+    /// Episodes between plain progress lines.
+    pub log_every: u64,
+    /// Builds the model hook for `algo = mambpo` from the config and per-agent obs dim.
+    pub model_hook: Option<&'a dyn Fn(&TrainConfig, usize) -> Result<Box<dyn ModelHook>, String>>,
+}
+
+/// Path of the resume state in a run directory.
+pub fn resume_path(run: &Path) -> PathBuf {
+    run.join("resume.state")
+}
+
+/// Path of the checkpoint directory.
+pub fn checkpoint_dir(run: &Path) -> PathBuf {
+    run.join("checkpoints")
+}
+
+/// Reads a run's saved configuration.
+pub fn load_run_config(run: &Path) -> Result<TrainConfig, RunError> {
+    let path = run.join("config.toml");
+    TrainConfig::from_file(&path).map_err(|e| RunError::Input(format!("{e} (is {} a run directory?)", run.display())))
+}
+
+fn write_policy_checkpoint(run: &Path, t: &Trainer) -> Result<(), RunError> {
+    let ckpt = PolicyCheckpoint {
+        config: t.cfg.clone(),
+        episode: t.episode,
+        actors: t.masac.agents.iter().map(|a| a.actor.clone()).collect(),
+        critics: t.masac.agents.iter().map(|a| a.critics.clone()).collect(),
+        log_alpha: t.masac.agents.iter().map(|a| a.log_alpha).collect(),
+    };
+    let path = checkpoint_dir(run).join(policy_file_name(t.episode));
+    checkpoint::save_policy(&path, &ckpt).map_err(|e| RunError::Runtime(e.to_string()))
+}
+
+fn write_checkpoints(run: &Path, t: &Trainer, wall: f64) -> Result<(), RunError> {
+    write_policy_checkpoint(run, t)?;
+    checkpoint::save_state(&resume_path(run), &t.state(wall)).map_err(|e| RunError::Runtime(e.to_string()))
+}
+
+/// Writes `RUN/curve.svg` from `RUN/metrics.jsonl`.
+pub fn write_plot(run: &Path) -> Result<PathBuf, RunError> {
+    let metrics = run.join("metrics.jsonl");
+    let returns = read_returns(&metrics)
+        .map_err(|e| RunError::Input(format!("{}: {e}", metrics.display())))?;
+    let title = format!("{} — training return", run.display());
+    let out = run.join("curve.svg");
+    checkpoint::write_atomic(&out, learning_curve_svg(&title, &returns).as_bytes())
+        .map_err(|e| RunError::Input(format!("{}: {e}", out.display())))?;
+    Ok(out)
+}
+
+/// Runs (or resumes) training as configured, writing everything under `opts.out`.
+pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunError> {
+    cfg.validate().map_err(|e| RunError::Input(e.to_string()))?;
+    let run = opts.out.as_path();
+    let cx = Compute::flex();
+    let mut trainer = if opts.resume {
+        let state = checkpoint::load_state(&resume_path(run)).map_err(|e| RunError::Input(e.to_string()))?;
+        let mut t = Trainer::from_state(cfg.clone(), cx, state.clone())
+            .map_err(|e| RunError::Input(format!("{}: {e}", resume_path(run).display())))?;
+        if let Some(make) = opts.model_hook {
+            t.set_model_hook(make(&t.cfg, t.obs_dim()).map_err(RunError::Input)?);
+            t.load_model_state(&state.model_state).map_err(|e| RunError::Input(e.to_string()))?;
+        }
+        t
+    } else {
+        if resume_path(run).exists() || run.join("metrics.jsonl").exists() {
+            return Err(RunError::Input(format!(
+                "{} already holds a run; pass --resume to continue it or choose another --out",
+                run.display()
+            )));
+        }
+        let mut t = Trainer::new(cfg.clone(), cx);
+        if let Some(make) = opts.model_hook {
+            t.set_model_hook(make(&t.cfg, t.obs_dim()).map_err(RunError::Input)?);
+        }
+        t
+    };
+    std::fs::create_dir_all(checkpoint_dir(run))
+        .map_err(|e| RunError::Input(format!("cannot create {}: {e}", checkpoint_dir(run).display())))?;
+    checkpoint::write_atomic(&run.join("config.toml"), trainer.cfg.to_toml().as_bytes())
+        .map_err(|e| RunError::Input(format!("cannot write {}: {e}", run.join("config.toml").display())))?;
+    let mut metrics = MetricsWriter::open(&run.join("metrics.jsonl"), trainer.episode)
+        .map_err(|e| RunError::Input(format!("{}: {e}", run.join("metrics.jsonl").display())))?;
+
+    let total = trainer.cfg.episodes;
+    let bar = opts.progress_bar.then(|| {
+        let b = indicatif::ProgressBar::new(total);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} ep  {msg}",
+            )
+            .expect("static template")
+            .progress_chars("=> "),
+        );
+        b.set_position(trainer.episode);
+        b
+    });
+    // A resumed session starts exactly at its checkpoint, which is already on disk.
+    let start_episode = trainer.episode;
+    let started = Instant::now();
+    let wall_before = trainer.wall_time_before_s;
+    let wall = |t0: &Instant| wall_before + t0.elapsed().as_secs_f64();
+    let mut recent: std::collections::VecDeque<f64> = Default::default();
+    let end = loop {
+        let e = trainer.episode;
+        if e % trainer.cfg.checkpoint_every == 0 && !(opts.resume && e == start_episode) {
+            write_checkpoints(run, &trainer, wall(&started))?;
+        }
+        if e >= total {
+            if e % trainer.cfg.checkpoint_every != 0 {
+                write_checkpoints(run, &trainer, wall(&started))?;
+            }
+            break RunEnd::Finished { episodes: e };
+        }
+        if opts.stop.load(Ordering::SeqCst) {
+            write_checkpoints(run, &trainer, wall(&started))?;
+            break RunEnd::Interrupted { episodes: e };
+        }
+        let t0 = Instant::now();
+        let report = trainer.run_episode().map_err(|err| match err {
+            TrainError::Divergence(d) => RunError::Runtime(format!(
+                "training stopped: {d}; the last good checkpoint is kept in {}",
+                checkpoint_dir(run).display()
+            )),
+            other => RunError::Runtime(format!("training stopped in episode {e}: {other}")),
+        })?;
+        let sps = 25.0 / t0.elapsed().as_secs_f64();
+        metrics
+            .write(&episode_line(&report, sps, wall(&started)))
+            .map_err(|err| RunError::Runtime(format!("metrics.jsonl: {err}")))?;
+        recent.push_back(report.ret);
+        if recent.len() > 100 {
+            recent.pop_front();
+        }
+        let mean_ret = recent.iter().sum::<f64>() / recent.len() as f64;
+        let msg = format!(
+            "{sps:6.0} steps/s  return(100) {mean_ret:8.2}  alpha {:.3} {:.3} {:.3}",
+            report.alpha[0], report.alpha[1], report.alpha[2]
+        );
+        match &bar {
+            Some(b) => {
+                b.set_position(trainer.episode);
+                b.set_message(msg);
+            }
+            None => {
+                if trainer.episode % opts.log_every == 0 || trainer.episode == total {
+                    println!("episode {}/{total}  {msg}", trainer.episode);
+                }
+            }
+        }
+    };
+    if let Some(b) = bar {
+        b.finish();
+    }
+    write_plot(run)?;
+    Ok(end)
+}
+

@@ -1,0 +1,430 @@
+//! The training run: the episode loop of SPEC §4 and the per-learner-call schedule of §7.
+//!
+//! Per episode: reset the world from `episode_rng(seed, episode)`, then for t = 0..24 pick each
+//! agent's action (uniform for the very first step of the run, else a sample from its actor), make
+//! the *learner call* — store `(o_old, a_old, R, o_t, done = 0)`, run the schedule, remember
+//! `(o_t, a_t)` — and only then step the world. The 25th transition is therefore never stored
+//! (unless `store_final_transition`), and `k` counts 25 learner calls per episode.
+//!
+//! The schedule of one learner call, in order:
+//! 1. store the transition in B_env (FIFO);
+//! 2. the model hook, if any (MAMBPO: model training if due → rollout generation into B_model);
+//! 3. if `k > warmup_calls` and `|B_env| ≥ batch`: G gradient steps, each batch drawing
+//!    `batch − real_rows` rows from the hook's AC source (B_env when there is no hook) and
+//!    `real_rows` from B_env.
+
+use crate::buffer::{ReplayBuffer, TransitionSource};
+use crate::config::{PreyPolicyName, ScenarioName, TrainConfig};
+use crate::masac::{AgentState, AgentStats, Divergence, Masac, ACT_DIM, N_AGENTS};
+use crate::nets::{actor_sample, Compute};
+use crate::rng::{fill_normal, stream_rng, uniform_pm1, Rng, Stream};
+use firmware_sim::world::{
+    episode_rng, Env, EnvConfig, EpisodeOutcome, EpisodeTracker, ObsBuf, PreyPolicy, Scenario,
+    EPISODE_LEN, MAX_OBS_DIM,
+};
+use serde::{Deserialize, Serialize};
+
+/// The world configuration for a run configuration.
+pub fn env_config(cfg: &TrainConfig) -> EnvConfig {
+    EnvConfig {
+        scenario: match cfg.scenario {
+            ScenarioName::SimpleSpread => Scenario::SimpleSpread,
+            ScenarioName::SimpleTagCoop => Scenario::SimpleTagCoop,
+        },
+        prey: match cfg.prey_policy {
+            PreyPolicyName::Random => PreyPolicy::RandomForce,
+            PreyPolicyName::Flee => PreyPolicy::Flee,
+        },
+    }
+}
+
+/// Why training stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A non-finite loss, gradient or weight.
+    #[error(transparent)]
+    Divergence(#[from] Divergence),
+    /// The model hook failed.
+    #[error("world model: {0}")]
+    Model(String),
+    /// A restored state does not fit the configuration.
+    #[error("state does not match the configuration: {0}")]
+    Mismatch(String),
+}
+
+/// What a model hook sees at a learner call (MAMBPO plugs in here).
+pub struct HookContext<'a> {
+    /// Learner-call counter k (the call being made).
+    pub k: u64,
+    /// Whether gradient steps follow in this call (k > warm-up and B_env holds a batch).
+    pub policy_due: bool,
+    /// Gradient steps per env step, G.
+    pub grad_steps: u32,
+    /// The real buffer B_env, already holding this call's transition.
+    pub real: &'a ReplayBuffer,
+    /// The current agents (online actors for rollouts).
+    pub masac: &'a Masac,
+    /// The compute device.
+    pub cx: &'a Compute,
+    /// The model-sampling random stream.
+    pub rng: &'a mut Rng,
+    /// The replay stream in the state the gradient steps will start from (read-only: MAMBPO's
+    /// drawn-rows shortcut replays it to learn which B_model rows the batches will draw).
+    pub replay: &'a Rng,
+}
+
+/// A world-model extension of the schedule (SPEC §6–§7).
+pub trait ModelHook: Send {
+    /// Runs after the transition is stored and before the gradient steps: model training if
+    /// due, then rollout generation if `policy_due`.
+    fn before_policy_updates(&mut self, ctx: HookContext<'_>) -> Result<(), String>;
+    /// The AC buffer the gradient steps draw `batch − real_rows` rows from.
+    fn ac_source(&self) -> &dyn TransitionSource;
+    /// Serialised hook state for checkpoints.
+    fn save_state(&self) -> Vec<u8>;
+    /// Restores [`ModelHook::save_state`] output.
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
+    /// Metrics of the last episode as (tag, value), e.g. `("losses/model_loss", 0.3)`.
+    fn take_metrics(&mut self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
+}
+
+/// The resumable state of a run: everything that influences what happens next.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct TrainState {
+    /// The configuration the state was produced with.
+    pub config: TrainConfig,
+    /// Episodes completed.
+    pub episode: u64,
+    /// Learner calls made (k of the next call).
+    pub k: u64,
+    /// Gradient steps taken.
+    pub grad_steps: u64,
+    /// All agents' networks, optimisers and temperatures.
+    pub agents: Vec<AgentState>,
+    /// B_env.
+    pub buffer: ReplayBuffer,
+    /// Exploration stream.
+    pub exploration: Rng,
+    /// Replay stream.
+    pub replay: Rng,
+    /// Learner-noise stream.
+    pub learner: Rng,
+    /// Model stream.
+    pub model_rng: Rng,
+    /// Opaque state of the model hook (empty for MASAC).
+    pub model_state: Vec<u8>,
+    /// Training wall time so far, seconds (metrics only).
+    pub wall_time_s: f64,
+}
+
+/// The result of one training episode.
+#[derive(Debug, Clone)]
+pub struct EpisodeReport {
+    /// Index of the episode (0-based).
+    pub episode: u64,
+    /// Sum of the 25 team rewards (the logged return of every agent).
+    pub ret: f64,
+    /// Success flags of the stochastic training episode.
+    pub outcome: EpisodeOutcome,
+    /// Per-agent statistics of this episode's gradient steps.
+    pub stats: [AgentStats; N_AGENTS],
+    /// α of each agent at the end of the episode.
+    pub alpha: [f32; N_AGENTS],
+    /// Learner calls made so far.
+    pub k: u64,
+    /// Gradient steps taken so far.
+    pub grad_steps: u64,
+    /// Model-hook metrics.
+    pub model_metrics: Vec<(String, f64)>,
+}
+
+/// A training run in memory.
+pub struct Trainer {
+    /// Resolved configuration.
+    pub cfg: TrainConfig,
+    /// Compute device.
+    pub cx: Compute,
+    /// The learner.
+    pub masac: Masac,
+    /// B_env.
+    pub buffer: ReplayBuffer,
+    exploration: Rng,
+    replay: Rng,
+    learner: Rng,
+    model_rng: Rng,
+    /// Episodes completed.
+    pub episode: u64,
+    /// Learner calls made.
+    pub k: u64,
+    /// Wall time of previous sessions of this run, seconds.
+    pub wall_time_before_s: f64,
+    model: Option<Box<dyn ModelHook>>,
+    env: Env,
+    obs_dim: usize,
+    obs: [ObsBuf; N_AGENTS],
+    joint_obs: Vec<f32>,
+    joint_act: Vec<f32>,
+    old_obs: Vec<f32>,
+    old_act: Vec<f32>,
+    eps: [f32; ACT_DIM],
+}
+
+impl Trainer {
+    /// A fresh run: networks initialised from the seed's init stream, empty buffer.
+    pub fn new(cfg: TrainConfig, cx: Compute) -> Self {
+        let env = Env::new(env_config(&cfg));
+        let obs_dim = env.obs_dim();
+        let mut init = stream_rng(cfg.seed, Stream::Init);
+        let masac = Masac::new(&cfg, obs_dim, &mut init);
+        let buffer = ReplayBuffer::new(
+            crate::buffer::RowDims {
+                obs: obs_dim * N_AGENTS,
+                act: ACT_DIM * N_AGENTS,
+            },
+            cfg.buffer_capacity,
+        );
+        Self {
+            exploration: stream_rng(cfg.seed, Stream::Exploration),
+            replay: stream_rng(cfg.seed, Stream::Replay),
+            learner: stream_rng(cfg.seed, Stream::Learner),
+            model_rng: stream_rng(cfg.seed, Stream::Model),
+            masac,
+            buffer,
+            episode: 0,
+            k: 0,
+            wall_time_before_s: 0.0,
+            model: None,
+            env,
+            obs_dim,
+            obs: [[0.0; MAX_OBS_DIM]; N_AGENTS],
+            joint_obs: vec![0.0; obs_dim * N_AGENTS],
+            joint_act: vec![0.0; ACT_DIM * N_AGENTS],
+            old_obs: vec![0.0; obs_dim * N_AGENTS],
+            old_act: vec![0.0; ACT_DIM * N_AGENTS],
+            eps: [0.0; ACT_DIM],
+            cfg,
+            cx,
+        }
+    }
+
+    /// Installs the world-model hook (MAMBPO).
+    pub fn set_model_hook(&mut self, hook: Box<dyn ModelHook>) {
+        self.model = Some(hook);
+    }
+
+    /// Per-agent observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// The state needed to continue this run exactly.
+    pub fn state(&self, wall_time_s: f64) -> TrainState {
+        TrainState {
+            config: self.cfg.clone(),
+            episode: self.episode,
+            k: self.k,
+            grad_steps: self.masac.grad_steps,
+            agents: self.masac.agents.clone(),
+            buffer: self.buffer.clone(),
+            exploration: self.exploration.clone(),
+            replay: self.replay.clone(),
+            learner: self.learner.clone(),
+            model_rng: self.model_rng.clone(),
+            model_state: self.model.as_ref().map(|m| m.save_state()).unwrap_or_default(),
+            wall_time_s,
+        }
+    }
+
+    /// Continues a run from `state` with configuration `cfg` (which may differ from the saved
+    /// one only in `episodes` and `threads`).
+    pub fn from_state(cfg: TrainConfig, cx: Compute, state: TrainState) -> Result<Self, TrainError> {
+        let comparable = TrainConfig {
+            episodes: state.config.episodes,
+            threads: state.config.threads,
+            ..cfg.clone()
+        };
+        if comparable != state.config {
+            return Err(TrainError::Mismatch(
+                "the run's saved config.toml differs from the configuration given (only \
+                 `episodes` and `threads` may change on resume)"
+                    .into(),
+            ));
+        }
+        let mut t = Self::new(cfg, cx);
+        let fresh = &t.masac.agents;
+        let shapes_ok = state.agents.len() == N_AGENTS
+            && state.agents.iter().zip(fresh).all(|(a, b)| {
+                a.actor.same_shape(&b.actor)
+                    && a.actor_target.same_shape(&b.actor)
+                    && (0..2).all(|c| {
+                        a.critics[c].same_shape(&b.critics[c])
+                            && a.critic_targets[c].same_shape(&b.critics[c])
+                            && a.critic_opts[c].m.len() == b.critics[c].len()
+                            && a.critic_opts[c].v.len() == b.critics[c].len()
+                    })
+                    && a.actor_opt.m.len() == b.actor.len()
+                    && a.actor_opt.v.len() == b.actor.len()
+                    && a.alpha_opt.m.len() == 1
+            });
+        if !shapes_ok {
+            return Err(TrainError::Mismatch("network shapes differ from the config".into()));
+        }
+        if state.buffer.dims() != t.buffer.dims()
+            || state.buffer.capacity() != t.buffer.capacity()
+            || !state.buffer.fits()
+        {
+            return Err(TrainError::Mismatch("replay buffer layout differs from the config".into()));
+        }
+        if state.k != state.episode * EPISODE_LEN as u64 {
+            return Err(TrainError::Mismatch(format!(
+                "learner calls {} do not match {} completed episodes",
+                state.k, state.episode
+            )));
+        }
+        t.masac = Masac::from_agents(&t.cfg, t.obs_dim, state.agents, state.grad_steps);
+        t.buffer = state.buffer;
+        t.exploration = state.exploration;
+        t.replay = state.replay;
+        t.learner = state.learner;
+        t.model_rng = state.model_rng;
+        t.episode = state.episode;
+        t.k = state.k;
+        t.wall_time_before_s = state.wall_time_s;
+        if let Some(m) = t.model.as_mut() {
+            m.load_state(&state.model_state).map_err(TrainError::Model)?;
+        }
+        Ok(t)
+    }
+
+    /// Restores the model hook's part of `state` (call after [`Trainer::set_model_hook`]).
+    pub fn load_model_state(&mut self, bytes: &[u8]) -> Result<(), TrainError> {
+        match self.model.as_mut() {
+            Some(m) => m.load_state(bytes).map_err(TrainError::Model),
+            None => Ok(()),
+        }
+    }
+
+    fn gather_obs(&mut self) {
+        self.env.observe_all(&mut self.obs);
+        let d = self.obs_dim;
+        for (i, o) in self.obs.iter().enumerate() {
+            for (dst, &src) in self.joint_obs[i * d..(i + 1) * d].iter_mut().zip(&o[..d]) {
+                *dst = src as f32;
+            }
+        }
+    }
+
+    /// Picks the behaviour actions for the current observations into `joint_act`.
+    fn behaviour_actions(&mut self) {
+        let d = self.obs_dim;
+        if self.k == 0 {
+            // The very first action of the run is uniform (the code's one random step).
+            for a in self.joint_act.iter_mut() {
+                *a = uniform_pm1(&mut self.exploration);
+            }
+            return;
+        }
+        let mut logp = [0.0f32];
+        for i in 0..N_AGENTS {
+            fill_normal(&mut self.exploration, &mut self.eps);
+            actor_sample(
+                &self.cx,
+                &self.masac.agents[i].actor,
+                self.masac.clamp(),
+                &self.joint_obs[i * d..(i + 1) * d],
+                1,
+                &self.eps,
+                &mut self.joint_act[i * ACT_DIM..(i + 1) * ACT_DIM],
+                &mut logp,
+            );
+        }
+    }
+
+    /// The learner call with `(o_t, prev_reward, a_t)`; `have_old` is false at t = 0.
+    fn learner_call(&mut self, prev_reward: f32, have_old: bool) -> Result<(), TrainError> {
+        if have_old {
+            self.buffer
+                .push(&self.old_obs, &self.old_act, prev_reward, &self.joint_obs, 0.0);
+        }
+        let policy_due =
+            self.k > self.cfg.warmup_calls && self.buffer.len() >= self.cfg.batch_size;
+        if let Some(model) = self.model.as_mut() {
+            model
+                .before_policy_updates(HookContext {
+                    k: self.k,
+                    policy_due,
+                    grad_steps: self.cfg.grad_steps,
+                    real: &self.buffer,
+                    masac: &self.masac,
+                    cx: &self.cx,
+                    rng: &mut self.model_rng,
+                    replay: &self.replay,
+                })
+                .map_err(TrainError::Model)?;
+        }
+        if policy_due {
+            for _ in 0..self.cfg.grad_steps {
+                let ac: &dyn TransitionSource = match self.model.as_ref() {
+                    Some(m) => m.ac_source(),
+                    None => &self.buffer,
+                };
+                self.masac.gradient_step(
+                    &self.cx,
+                    ac,
+                    &self.buffer,
+                    &mut self.replay,
+                    &mut self.learner,
+                )?;
+            }
+        }
+        self.old_obs.copy_from_slice(&self.joint_obs);
+        self.old_act.copy_from_slice(&self.joint_act);
+        self.k += 1;
+        Ok(())
+    }
+
+    /// Runs one training episode (SPEC §4).
+    pub fn run_episode(&mut self) -> Result<EpisodeReport, TrainError> {
+        let mut env_rng = episode_rng(self.cfg.seed, self.episode);
+        self.env.reset(&mut env_rng);
+        let mut tracker = EpisodeTracker::new(self.env.scenario());
+        let mut prev_reward = 0.0f32;
+        let mut actions = [[0.0f64; ACT_DIM]; N_AGENTS];
+        for t in 0..EPISODE_LEN {
+            self.gather_obs();
+            self.behaviour_actions();
+            self.learner_call(prev_reward, t > 0)?;
+            for (i, a) in actions.iter_mut().enumerate() {
+                a[0] = self.joint_act[i * ACT_DIM] as f64;
+                a[1] = self.joint_act[i * ACT_DIM + 1] as f64;
+            }
+            let info = self.env.step(&actions, &mut env_rng);
+            tracker.record(&info);
+            prev_reward = info.team_reward as f32;
+        }
+        if self.cfg.store_final_transition {
+            self.gather_obs();
+            self.buffer
+                .push(&self.old_obs, &self.old_act, prev_reward, &self.joint_obs, 0.0);
+        }
+        let outcome = tracker.outcome();
+        self.episode += 1;
+        let alpha = [0, 1, 2].map(|i| self.masac.alpha(i));
+        Ok(EpisodeReport {
+            episode: self.episode - 1,
+            ret: outcome.ret,
+            outcome,
+            stats: self.masac.take_stats(),
+            alpha,
+            k: self.k,
+            grad_steps: self.masac.grad_steps,
+            model_metrics: self
+                .model
+                .as_mut()
+                .map(|m| m.take_metrics())
+                .unwrap_or_default(),
+        })
+    }
+}
