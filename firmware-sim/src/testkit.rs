@@ -1,0 +1,175 @@
+//! Seeded stand-in policies for tests and examples, independent of the trainer.
+//!
+//! A [`ReferencePolicy`] is a set of random actor weights (PyTorch's default Linear init,
+//! U(±1/√fan_in), from a seeded generator) together with a plain f64 forward pass written
+//! without any of `policy-core`'s code. Tests use it two ways: as the "trainer" whose actions the
+//! firmware must reproduce, and to make well-formed blobs (with golden pairs from the f64 pass)
+//! before a trained run exists.
+
+use policy_core::blob::{self, Algorithm, BlobMeta, GoldenRef, LayerSizes};
+use rand_core::{RngCore, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+use crate::world::Scenario;
+
+/// Hidden width of the SPEC §5 actor.
+pub const HIDDEN: usize = 128;
+/// Action size.
+pub const ACT: usize = 2;
+
+/// Random actor weights in the blob's flat order with an independent f64 forward pass.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferencePolicy {
+    /// Task (fixes the observation size).
+    pub scenario: Scenario,
+    /// W1, b1, W2, b2, W_mean, b_mean, W_logstd, b_logstd; weights `[out][in]` row-major.
+    pub flat: Vec<f32>,
+}
+
+/// A uniform f32 in [lo, hi) from the top 24 bits of a draw.
+fn uniform(rng: &mut Xoshiro256PlusPlus, lo: f32, hi: f32) -> f32 {
+    let unit = (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32;
+    lo + (hi - lo) * unit
+}
+
+impl ReferencePolicy {
+    /// Weights drawn like PyTorch's default Linear init from a generator seeded with `seed`.
+    pub fn random(scenario: Scenario, seed: u64) -> Self {
+        let obs = scenario.obs_dim();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let mut flat = Vec::new();
+        for (fan_in, fan_out) in [
+            (obs, HIDDEN),
+            (HIDDEN, HIDDEN),
+            (HIDDEN, ACT),
+            (HIDDEN, ACT),
+        ] {
+            let bound = 1.0 / (fan_in as f32).sqrt();
+            for _ in 0..fan_in * fan_out + fan_out {
+                flat.push(uniform(&mut rng, -bound, bound));
+            }
+        }
+        ReferencePolicy { scenario, flat }
+    }
+
+    /// Observation size.
+    pub fn obs_dim(&self) -> usize {
+        self.scenario.obs_dim()
+    }
+
+    /// The heads (μ, clamped log σ) in f64, computed plainly layer by layer.
+    pub fn heads_f64(&self, obs: &[f32]) -> ([f64; ACT], [f64; ACT]) {
+        let n = self.obs_dim();
+        assert_eq!(obs.len(), n, "observation length");
+        let mut rest: &[f32] = &self.flat;
+        let mut take = |len: usize| {
+            let (head, tail) = rest.split_at(len);
+            rest = tail;
+            head
+        };
+        let dense = |w: &[f32], b: &[f32], x: &[f64], relu: bool| -> Vec<f64> {
+            let out = b.len();
+            (0..out)
+                .map(|j| {
+                    let s: f64 = b[j] as f64
+                        + (0..x.len())
+                            .map(|i| w[j * x.len() + i] as f64 * x[i])
+                            .sum::<f64>();
+                    if relu {
+                        s.max(0.0)
+                    } else {
+                        s
+                    }
+                })
+                .collect()
+        };
+        let x: Vec<f64> = obs.iter().map(|&v| v as f64).collect();
+        let (w1, b1) = (take(HIDDEN * n), take(HIDDEN));
+        let h1 = dense(w1, b1, &x, true);
+        let (w2, b2) = (take(HIDDEN * HIDDEN), take(HIDDEN));
+        let h2 = dense(w2, b2, &h1, true);
+        let (wm, bm) = (take(ACT * HIDDEN), take(ACT));
+        let mean = dense(wm, bm, &h2, false);
+        let (ws, bs) = (take(ACT * HIDDEN), take(ACT));
+        let log_std = dense(ws, bs, &h2, false);
+        (
+            [mean[0], mean[1]],
+            [log_std[0].clamp(-20.0, 2.0), log_std[1].clamp(-20.0, 2.0)],
+        )
+    }
+
+    /// Deterministic action tanh(μ) in f64.
+    pub fn act_f64(&self, obs: &[f32]) -> [f64; ACT] {
+        self.heads_f64(obs).0.map(f64::tanh)
+    }
+
+    /// Sampled action tanh(μ + σ·ε) in f64.
+    pub fn act_with_eps_f64(&self, obs: &[f32], eps: &[f32; ACT]) -> [f64; ACT] {
+        let (mean, log_std) = self.heads_f64(obs);
+        [0, 1].map(|d| (mean[d] + log_std[d].exp() * eps[d] as f64).tanh())
+    }
+
+    /// Blob metadata for robot `agent` with the SPEC head constants.
+    pub fn meta(&self, agent: u8) -> BlobMeta {
+        let scenario = match self.scenario {
+            Scenario::SimpleSpread => blob::Scenario::SimpleSpread,
+            Scenario::SimpleTagCoop => blob::Scenario::SimpleTagCoop,
+        };
+        BlobMeta {
+            scenario,
+            agent_index: agent,
+            algorithm: Algorithm::Mambpo,
+            sizes: LayerSizes {
+                obs: self.obs_dim() as u16,
+                h1: HIDDEN as u16,
+                h2: HIDDEN as u16,
+                act: ACT as u16,
+            },
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            action_scale: scenario.action_scale(),
+            seed: 0,
+            episodes_trained: 0,
+            run_id: *b"testkit-random\0\0",
+        }
+    }
+
+    /// Observations for golden pairs and checks: seeded, roughly the range the worlds produce.
+    pub fn sample_observations(&self, count: usize, seed: u64) -> Vec<Vec<f32>> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        (0..count)
+            .map(|_| {
+                (0..self.obs_dim())
+                    .map(|_| uniform(&mut rng, -1.5, 1.5))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// A blob for robot `agent` with `golden` golden pairs whose actions come from the f64
+    /// forward pass (rounded to f32), as a trainer would export them.
+    pub fn blob(&self, agent: u8, golden: usize) -> Vec<u8> {
+        let obs = self.sample_observations(golden, 0x601D + u64::from(agent));
+        let actions: Vec<[f32; ACT]> = obs
+            .iter()
+            .map(|o| self.act_f64(o).map(|a| a as f32))
+            .collect();
+        let pairs: Vec<GoldenRef<'_>> = obs
+            .iter()
+            .zip(&actions)
+            .map(|(o, a)| GoldenRef { obs: o, action: a })
+            .collect();
+        // The weights, sizes and golden pairs are well-formed by construction.
+        blob::encode(&self.meta(agent), &self.flat, &pairs).expect("testkit blob encodes")
+    }
+}
+
+/// A team of three independent random policies (seeds `seed`, `seed+1`, `seed+2`).
+pub fn random_team(scenario: Scenario, seed: u64) -> [ReferencePolicy; 3] {
+    [0, 1, 2].map(|k| ReferencePolicy::random(scenario, seed + k))
+}
+
+/// The team's blobs, robot i's at index i, each with `golden` golden pairs.
+pub fn team_blobs(team: &[ReferencePolicy; 3], golden: usize) -> [Vec<u8>; 3] {
+    [0u8, 1, 2].map(|k| team[k as usize].blob(k, golden))
+}
