@@ -1,0 +1,191 @@
+//! The `sweep` and `report` subcommands: argument structs and their drivers, so that `main.rs`
+//! only dispatches. Errors are typed and carry the exit status the binary should use.
+
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+use super::manifest::{command_line, Manifest, ManifestError};
+use super::report::{self, Provenance, ReportError};
+use super::rundir::{self, RunDirError};
+use super::sweep::{self, describe, SweepError};
+
+/// Arguments of `host-trainer sweep`.
+#[derive(clap::Args, Debug)]
+pub struct SweepArgs {
+    /// The manifest (TOML): runs_dir and [[group]] entries.
+    pub manifest: PathBuf,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Print what would be done (skip / resume / new, with each command) and run nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Print one shell command per incomplete run and nothing else (for a cluster scheduler).
+    #[arg(long, conflicts_with = "dry_run")]
+    pub print_commands: bool,
+    /// Only the run at this 0-based position in the manifest (one run per scheduler job, e.g.
+    /// `--index $SLURM_ARRAY_TASK_ID`).
+    #[arg(long)]
+    pub index: Option<usize>,
+    /// The trainer binary to start (default: this executable).
+    #[arg(long)]
+    pub trainer: Option<PathBuf>,
+}
+
+/// Arguments of `host-trainer report`.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    /// Run directories, or directories that contain run directories.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Output directory for SUMMARY.md, report.json and the SVG figures.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// A failed subcommand, with the exit status it maps to.
+#[derive(Debug, Error)]
+pub enum CliError {
+    /// Bad manifest, bad flags or unreadable/malformed run directories (exit status 2).
+    #[error("{0}")]
+    Input(String),
+    /// Some runs of the sweep failed, or output could not be written (exit status 1).
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The process exit status for this error.
+    pub fn exit_status(&self) -> u8 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+impl From<ManifestError> for CliError {
+    fn from(e: ManifestError) -> Self {
+        CliError::Input(e.to_string())
+    }
+}
+
+impl From<SweepError> for CliError {
+    fn from(e: SweepError) -> Self {
+        CliError::Input(e.to_string())
+    }
+}
+
+impl From<RunDirError> for CliError {
+    fn from(e: RunDirError) -> Self {
+        CliError::Input(e.to_string())
+    }
+}
+
+impl From<ReportError> for CliError {
+    fn from(e: ReportError) -> Self {
+        match e {
+            ReportError::Write { .. } => CliError::Failed(e.to_string()),
+            other => CliError::Input(other.to_string()),
+        }
+    }
+}
+
+/// Runs `host-trainer sweep`.
+pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
+    let manifest = Manifest::load(&args.manifest)?;
+    let runs = manifest.runs()?;
+    let mut planned = sweep::plan(&runs)?;
+    if let Some(i) = args.index {
+        planned = sweep::select_index(planned, i)?;
+    }
+    let program = match &args.trainer {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| CliError::Input(format!("cannot locate this executable: {e}")))?,
+    };
+    let program_name = display_program(&program, args.trainer.is_some());
+    if args.print_commands {
+        for p in &planned {
+            if let Some(a) = p.args() {
+                println!("{}", command_line(&program_name, &a));
+            }
+        }
+        return Ok(());
+    }
+    if args.dry_run {
+        for (i, p) in planned.iter().enumerate() {
+            let index = args.index.unwrap_or(i);
+            match p.args() {
+                Some(a) => println!(
+                    "[{index}] {} ({}): {}",
+                    p.spec.name,
+                    describe(&p.state),
+                    command_line(&program_name, &a)
+                ),
+                None => println!("[{index}] {} ({})", p.spec.name, describe(&p.state)),
+            }
+        }
+        return Ok(());
+    }
+    let jobs = match args.jobs {
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, usize::from),
+    };
+    let skipped = planned.iter().filter(|p| p.args().is_none()).count();
+    eprintln!(
+        "sweep {}: {} runs, {skipped} already complete, {jobs} at a time",
+        manifest.name,
+        planned.len()
+    );
+    let report = sweep::execute(&program, &planned, jobs, &|line| eprintln!("{line}"))?;
+    let failed = report.failures();
+    if failed.is_empty() {
+        eprintln!(
+            "sweep {}: all {} started runs succeeded",
+            manifest.name,
+            report.outcomes.len()
+        );
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!(
+            "{} of {} runs failed: {}",
+            failed.len(),
+            report.outcomes.len(),
+            failed.join(", ")
+        )))
+    }
+}
+
+/// The program as printed in commands: `host-trainer` when it is this executable (the name a
+/// user or scheduler has on its PATH), the given path otherwise.
+fn display_program(program: &Path, explicit: bool) -> String {
+    if explicit {
+        program.display().to_string()
+    } else {
+        "host-trainer".to_owned()
+    }
+}
+
+/// Runs `host-trainer report`; `command` and `commit` are recorded in the summary.
+pub fn report(args: &ReportArgs, command: String, commit: Option<String>) -> Result<(), CliError> {
+    let dirs = rundir::expand_run_dirs(&args.runs)?;
+    let runs = dirs
+        .iter()
+        .map(|d| rundir::load(d))
+        .collect::<Result<Vec<_>, _>>()?;
+    let built = report::build(runs)?;
+    let prov = Provenance {
+        command,
+        commit,
+        run_dirs: dirs,
+    };
+    for path in report::write(&built, &args.out, &prov)? {
+        println!("wrote {}", path.display());
+    }
+    for note in &built.notes {
+        eprintln!("note: {note}");
+    }
+    Ok(())
+}

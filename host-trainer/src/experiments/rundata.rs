@@ -1,0 +1,145 @@
+//! What the report needs from one run, independent of how the run directory stores it.
+//!
+//! `rundir` fills these structures from disk; the report and its tests only see them, so the
+//! aggregation can be tested on data built by hand.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use crate::config::{Algo, ScenarioName};
+
+use super::aggregate::{EvalCounts, SampleSummary};
+
+/// One training run as the report sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunData {
+    /// Directory name (used to refer to the run in the report).
+    pub name: String,
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Scenario.
+    pub scenario: ScenarioName,
+    /// Algorithm.
+    pub algo: Algo,
+    /// Gradient steps per env step, G.
+    pub grad_steps: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Episodes the run was configured to train.
+    pub episodes_planned: u64,
+    /// Training-episode return per episode, from the first episode on, without gaps.
+    pub returns: Vec<f64>,
+    /// When the logged returns stop early because an episode is missing, the first missing
+    /// episode index (later episodes, if any, are ignored rather than shifted).
+    pub returns_gap_at: Option<u64>,
+    /// Deterministic evaluations, keyed by the checkpoint's training episodes.
+    pub evals: BTreeMap<u64, EvalCounts>,
+    /// World-model quality per checkpoint (MAMBPO runs), keyed by training episodes.
+    pub model_quality: BTreeMap<u64, ModelQuality>,
+    /// Checkpoints present, in training episodes.
+    pub checkpoints: Vec<u64>,
+}
+
+/// The model metrics of one checkpoint (SPEC §8, Fig. 5 and Table 3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelQuality {
+    /// R² of the sampled reward.
+    pub r2_reward: f64,
+    /// Mean R² over the observation dimensions that are not constant.
+    pub r2_obs_mean: f64,
+    /// Table 3 statistics, when the model report computed them.
+    pub bias: Option<RewardBias>,
+}
+
+/// Per-step true and model-sampled rewards of one run at one checkpoint (Table 3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardBias {
+    /// The true per-step team rewards of the sampled transitions.
+    pub real: SampleSummary,
+    /// The model's sampled rewards for the same transitions.
+    pub predicted: SampleSummary,
+}
+
+impl RunData {
+    /// The group this run belongs to in the figures.
+    pub fn key(&self) -> GroupKey {
+        GroupKey {
+            scenario: self.scenario,
+            algo: self.algo,
+            grad_steps: self.grad_steps,
+        }
+    }
+}
+
+/// Runs that differ only in their seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GroupKey {
+    /// Scenario.
+    pub scenario: ScenarioName,
+    /// Algorithm.
+    pub algo: Algo,
+    /// G.
+    pub grad_steps: u32,
+}
+
+impl GroupKey {
+    /// Sort position: scenario (navigation first), then MAMBPO before MASAC, then G.
+    fn rank(&self) -> (u8, u8, u32) {
+        let scenario = match self.scenario {
+            ScenarioName::SimpleSpread => 0,
+            ScenarioName::SimpleTagCoop => 1,
+        };
+        let algo = match self.algo {
+            Algo::Mambpo => 0,
+            Algo::Masac => 1,
+        };
+        (scenario, algo, self.grad_steps)
+    }
+
+    /// Label as in the paper's legend, e.g. "MAMBPO (10 steps)".
+    pub fn label(&self) -> String {
+        let algo = match self.algo {
+            Algo::Masac => "MASAC",
+            Algo::Mambpo => "MAMBPO",
+        };
+        let steps = if self.grad_steps == 1 {
+            "step"
+        } else {
+            "steps"
+        };
+        format!("{algo} ({} {steps})", self.grad_steps)
+    }
+
+    /// True for the paper's baseline of the sample-efficiency ratio: MASAC with G = 1.
+    pub fn is_baseline(&self) -> bool {
+        self.algo == Algo::Masac && self.grad_steps == 1
+    }
+}
+
+impl Ord for GroupKey {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.rank().cmp(&other.rank())
+    }
+}
+
+impl PartialOrd for GroupKey {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// Short human name of a scenario for titles.
+pub fn scenario_title(s: ScenarioName) -> &'static str {
+    match s {
+        ScenarioName::SimpleSpread => "Cooperative navigation (simple_spread)",
+        ScenarioName::SimpleTagCoop => "Cooperative predator-prey (simple_tag_coop)",
+    }
+}
+
+/// File-name stem of a scenario: `spread` or `tag`.
+pub fn scenario_stem(s: ScenarioName) -> &'static str {
+    match s {
+        ScenarioName::SimpleSpread => "spread",
+        ScenarioName::SimpleTagCoop => "tag",
+    }
+}

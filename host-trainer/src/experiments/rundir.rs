@@ -1,0 +1,309 @@
+//! Reading a run directory written by `host-trainer train` and `host-trainer eval`.
+//!
+//! Layout read here (file names in one place, see the constants):
+//! * `config.toml`: the resolved [`TrainConfig`] (scenario, algorithm, G, seed, episodes);
+//! * `metrics.jsonl`: one JSON object per training episode with its `episode` index and
+//!   namespaced tags as keys: `charts/episodic_return`, and for MAMBPO `model/r2_reward`,
+//!   `model/r2_obs_mean` where the model was measured (`null` or absent elsewhere);
+//! * `checkpoints/ep_NNNNNN.ckpt`: the policy after NNNNNN episodes; `resume.state` the full
+//!   state to continue from the newest one;
+//! * `eval/`: the deterministic evaluations, one JSON file per checkpoint.
+//!
+//! A resumed run rewrites the episodes after its checkpoint; should an episode still appear
+//! twice, the later line wins, which is the value of the run that continued.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use thiserror::Error;
+
+use crate::config::TrainConfig;
+
+use super::aggregate::{EvalCounts, FailureCounts};
+use super::rundata::{ModelQuality, RunData};
+
+/// The resolved configuration of a run.
+pub const CONFIG_FILE: &str = "config.toml";
+/// The metrics log.
+pub const METRICS_FILE: &str = "metrics.jsonl";
+/// The checkpoint directory.
+pub const CHECKPOINT_DIR: &str = "checkpoints";
+/// The evaluation directory.
+pub const EVAL_DIR: &str = "eval";
+/// The trainer's full resumable state (replay buffer, RNGs, optimisers) at the newest checkpoint.
+pub const RESUME_STATE: &str = "resume.state";
+
+/// Tag of the training-episode return.
+pub const TAG_RETURN: &str = "charts/episodic_return";
+/// Tag of the model's reward R².
+pub const TAG_R2_REWARD: &str = "model/r2_reward";
+/// Tag of the model's mean observation R².
+pub const TAG_R2_OBS_MEAN: &str = "model/r2_obs_mean";
+
+/// Why a run directory could not be read.
+#[derive(Debug, Error)]
+pub enum RunDirError {
+    /// A file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A file is malformed.
+    #[error("{path}: {message}")]
+    Malformed {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong (line number included for JSONL).
+        message: String,
+    },
+    /// The directory is not a run directory.
+    #[error("{0} is not a run directory (no {CONFIG_FILE})")]
+    NotARun(PathBuf),
+}
+
+/// How far a run has got, for the sweep's skip/resume decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// Episodes with a logged return.
+    pub episodes_logged: u32,
+    /// Training episodes of the newest checkpoint, if any.
+    pub newest_checkpoint: Option<u32>,
+    /// Whether the resumable state `resume.state` exists (without it `--resume` cannot work).
+    pub resumable: bool,
+}
+
+/// Reads how far a run has got.
+pub fn progress(dir: &Path) -> Result<Progress, RunDirError> {
+    let returns = if dir.join(METRICS_FILE).exists() {
+        read_metrics(&dir.join(METRICS_FILE))?.returns.len()
+    } else {
+        0
+    };
+    Ok(Progress {
+        episodes_logged: u32::try_from(returns).unwrap_or(u32::MAX),
+        newest_checkpoint: checkpoints(dir)?
+            .last()
+            .map(|&e| u32::try_from(e).unwrap_or(u32::MAX)),
+        resumable: dir.join(RESUME_STATE).is_file(),
+    })
+}
+
+/// True when `dir` looks like a run directory.
+pub fn is_run_dir(dir: &Path) -> bool {
+    dir.join(CONFIG_FILE).is_file()
+}
+
+/// Expands the given paths into run directories: a run directory stands for itself, any other
+/// directory for the run directories directly inside it (sorted by name).
+pub fn expand_run_dirs(paths: &[PathBuf]) -> Result<Vec<PathBuf>, RunDirError> {
+    let mut out = Vec::new();
+    for p in paths {
+        if is_run_dir(p) {
+            out.push(p.clone());
+            continue;
+        }
+        let entries = std::fs::read_dir(p).map_err(|source| RunDirError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let mut found: Vec<PathBuf> = entries
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|d| is_run_dir(d))
+            .collect();
+        if found.is_empty() {
+            return Err(RunDirError::NotARun(p.clone()));
+        }
+        found.sort();
+        out.extend(found);
+    }
+    Ok(out)
+}
+
+/// Reads everything the report needs from one run directory.
+pub fn load(dir: &Path) -> Result<RunData, RunDirError> {
+    let config_path = dir.join(CONFIG_FILE);
+    if !config_path.is_file() {
+        return Err(RunDirError::NotARun(dir.to_owned()));
+    }
+    let config = TrainConfig::from_file(&config_path).map_err(|e| RunDirError::Malformed {
+        path: config_path.clone(),
+        message: e.to_string(),
+    })?;
+    let metrics_path = dir.join(METRICS_FILE);
+    let metrics = if metrics_path.exists() {
+        read_metrics(&metrics_path)?
+    } else {
+        Metrics::default()
+    };
+    let evals = read_evals(dir)?;
+    let model_quality = metrics.model_quality;
+    Ok(RunData {
+        name: dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| dir.display().to_string()),
+        dir: dir.to_owned(),
+        scenario: config.scenario,
+        algo: config.algo,
+        grad_steps: config.grad_steps,
+        seed: config.seed,
+        episodes_planned: config.episodes,
+        returns: metrics.returns,
+        returns_gap_at: metrics.returns_gap_at,
+        evals,
+        model_quality,
+        checkpoints: checkpoints(dir)?,
+    })
+}
+
+/// What the metrics log contributes.
+#[derive(Debug, Default)]
+struct Metrics {
+    returns: Vec<f64>,
+    returns_gap_at: Option<u64>,
+    model_quality: BTreeMap<u64, ModelQuality>,
+}
+
+fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RunDirError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let malformed = |line: usize, message: String| RunDirError::Malformed {
+        path: path.to_owned(),
+        message: format!("line {line}: {message}"),
+    };
+    let mut returns: BTreeMap<u64, f64> = BTreeMap::new();
+    let mut model_quality = BTreeMap::new();
+    let lines: Vec<&str> = text.lines().collect();
+    for (i, line) in lines.iter().enumerate() {
+        let lineno = i + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Value = match serde_json::from_str(line) {
+            Ok(v) => v,
+            // A run killed mid-write leaves a torn last line; everything before it is valid.
+            Err(_) if lineno == lines.len() && !text.ends_with('\n') => break,
+            Err(e) => return Err(malformed(lineno, format!("not JSON: {e}"))),
+        };
+        let Some(episode) = v.get("episode").and_then(Value::as_u64) else {
+            return Err(malformed(lineno, "no integer \"episode\" field".into()));
+        };
+        // `null` means "not measured in this episode"; any other non-number is corruption.
+        let number = |tag: &str| -> Result<Option<f64>, RunDirError> {
+            match v.get(tag) {
+                None | Some(Value::Null) => Ok(None),
+                Some(x) => x
+                    .as_f64()
+                    .map(Some)
+                    .ok_or_else(|| malformed(lineno, format!("{tag} is not a number"))),
+            }
+        };
+        if let Some(r) = number(TAG_RETURN)? {
+            returns.insert(episode, r);
+        }
+        if let (Some(r2_reward), Some(r2_obs_mean)) =
+            (number(TAG_R2_REWARD)?, number(TAG_R2_OBS_MEAN)?)
+        {
+            model_quality.insert(
+                episode,
+                ModelQuality {
+                    r2_reward,
+                    r2_obs_mean,
+                    bias: None,
+                },
+            );
+        }
+    }
+    // The curve is the unbroken run of episodes from 0; a hole ends it rather than shifting
+    // later episodes onto earlier x positions.
+    let mut curve = Vec::with_capacity(returns.len());
+    let mut gap = None;
+    for (expected, (&episode, &value)) in returns.iter().enumerate() {
+        if episode != expected as u64 {
+            gap = Some(expected as u64);
+            break;
+        }
+        curve.push(value);
+    }
+    Ok(Metrics {
+        returns: curve,
+        returns_gap_at: gap,
+        model_quality,
+    })
+}
+
+/// Training episodes of every policy checkpoint present, ascending.
+pub fn checkpoints(dir: &Path) -> Result<Vec<u64>, RunDirError> {
+    Ok(crate::checkpoint::list_policy_checkpoints(
+        &dir.join(CHECKPOINT_DIR),
+    ))
+}
+
+fn read_evals(dir: &Path) -> Result<BTreeMap<u64, EvalCounts>, RunDirError> {
+    let edir = dir.join(EVAL_DIR);
+    let mut out = BTreeMap::new();
+    if !edir.exists() {
+        return Ok(out);
+    }
+    let entries = std::fs::read_dir(&edir).map_err(|source| RunDirError::Io {
+        path: edir.clone(),
+        source,
+    })?;
+    for entry in entries.filter_map(Result::ok) {
+        let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') || !name.ends_with(".json") {
+            continue;
+        }
+        let (episodes, counts) = read_eval(&path)?;
+        out.insert(episodes, counts);
+    }
+    Ok(out)
+}
+
+/// Reads one evaluation file: its checkpoint (training episodes) and outcome counts.
+pub fn read_eval(path: &Path) -> Result<(u64, EvalCounts), RunDirError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RunDirError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let malformed = |message: String| RunDirError::Malformed {
+        path: path.to_owned(),
+        message,
+    };
+    let v: Value = serde_json::from_str(&text).map_err(|e| malformed(format!("not JSON: {e}")))?;
+    let int = |key: &str| -> Result<u64, RunDirError> {
+        v.get(key)
+            .and_then(Value::as_u64)
+            .ok_or_else(|| malformed(format!("no integer {key:?}")))
+    };
+    let small = |key: &str| -> Result<u32, RunDirError> {
+        u32::try_from(int(key)?).map_err(|_| malformed(format!("{key:?} is too large")))
+    };
+    let episodes = small("episodes")?;
+    let successes = small("successes")?;
+    let failures = if v.get("collision_only").is_some() {
+        Some(FailureCounts {
+            collision_only: small("collision_only")?,
+            uncovered_only: small("uncovered_only")?,
+            both: small("both")?,
+        })
+    } else {
+        None
+    };
+    Ok((
+        int("checkpoint_episodes")?,
+        EvalCounts {
+            episodes,
+            successes,
+            failures,
+        },
+    ))
+}

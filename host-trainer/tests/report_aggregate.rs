@@ -1,0 +1,222 @@
+//! The aggregation arithmetic against values worked out by hand (in the comments).
+
+use host_trainer::experiments::aggregate::{
+    mean_with_sem, pool_samples, sample_efficiency, sample_std, standard_error, success_cell,
+    trailing_moving_average, AggregateError, CountsError, EvalCounts, FailureCounts, SampleSummary,
+    PAPER_WINDOW,
+};
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-9
+}
+
+fn assert_all_close(got: &[f64], want: &[f64]) {
+    assert_eq!(got.len(), want.len(), "lengths differ: {got:?} vs {want:?}");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(close(*g, *w), "index {i}: got {g}, want {w}");
+    }
+}
+
+#[test]
+fn moving_average_uses_fewer_values_at_the_start() {
+    // Window 3 over 1..5: [1], [1,2], [1,2,3], [2,3,4], [3,4,5].
+    let out = trailing_moving_average(&[1.0, 2.0, 3.0, 4.0, 5.0], 3).unwrap();
+    assert_all_close(&out, &[1.0, 1.5, 2.0, 3.0, 4.0]);
+}
+
+#[test]
+fn moving_average_over_201_episodes_of_a_ramp() {
+    // values[i] = i. While i < 201 the window is [0, i] with mean i/2; afterwards it is
+    // [i-200, i] with mean i-100.
+    let ramp: Vec<f64> = (0..400).map(f64::from).collect();
+    let out = trailing_moving_average(&ramp, PAPER_WINDOW).unwrap();
+    assert_eq!(PAPER_WINDOW, 201);
+    assert!(close(out[0], 0.0));
+    assert!(close(out[100], 50.0));
+    assert!(close(out[200], 100.0));
+    assert!(close(out[201], 101.0));
+    assert!(close(out[399], 299.0));
+}
+
+#[test]
+fn moving_average_rejects_zero_window_and_nan() {
+    assert_eq!(
+        trailing_moving_average(&[1.0], 0),
+        Err(AggregateError::ZeroWindow)
+    );
+    assert_eq!(
+        trailing_moving_average(&[1.0, f64::NAN], 3),
+        Err(AggregateError::NonFinite { run: 0, index: 1 })
+    );
+}
+
+#[test]
+fn standard_error_uses_the_sample_std() {
+    // [2, 4, 9]: mean 5, squared deviations 9 + 1 + 16 = 26. Sample variance 26/2 = 13, so the
+    // SEM is sqrt(13)/sqrt(3) = 2.0817; the population version would be sqrt(26/3)/sqrt(3).
+    let xs = [2.0, 4.0, 9.0];
+    assert!(close(sample_std(&xs).unwrap(), 13f64.sqrt()));
+    assert!(close(standard_error(&xs).unwrap(), (13.0f64 / 3.0).sqrt()));
+    assert!(!close(
+        standard_error(&xs).unwrap(),
+        (26.0f64 / 3.0).sqrt() / 3f64.sqrt()
+    ));
+    assert_eq!(standard_error(&[1.0]), None);
+}
+
+#[test]
+fn mean_over_seeds_with_band_over_the_common_length() {
+    // Episode 0: [1, 3] → mean 2, SEM sqrt(2)/sqrt(2) = 1. Episode 1: [2, 6] → 4, sample std
+    // sqrt(8), SEM 2. The third run value (7) exists only in the first curve and is left out.
+    let band = mean_with_sem(&[vec![1.0, 2.0, 7.0], vec![3.0, 6.0]]).unwrap();
+    assert_all_close(&band.mean, &[2.0, 4.0]);
+    assert_all_close(band.sem.as_ref().unwrap(), &[1.0, 2.0]);
+    assert_eq!(band.run_lengths, vec![3, 2]);
+    assert!(band.truncated());
+    assert_eq!(band.common_length(), 2);
+
+    let single = mean_with_sem(&[vec![5.0, 6.0]]).unwrap();
+    assert_eq!(single.sem, None, "one run has no standard error");
+    assert!(!single.truncated());
+    assert_eq!(mean_with_sem(&[]), Err(AggregateError::NoRuns));
+    assert_eq!(
+        mean_with_sem(&[vec![1.0], vec![]]),
+        Err(AggregateError::EmptyCurve { run: 1 })
+    );
+}
+
+#[test]
+fn crossing_and_ratio() {
+    let candidate = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
+    let baseline = [0.0, 0.5, 1.0, 1.5, 2.5, 3.0];
+    // Both curves have 6 episodes (< 5000), so the baseline is read after 6: value 3.0. The
+    // candidate first reaches 3.0 at index 3 = after 4 episodes; ratio 6/4.
+    let r = sample_efficiency(&candidate, &baseline, 5000).unwrap();
+    assert_eq!(r.reference_episodes, 6);
+    assert!(!r.at_paper_length);
+    assert!(close(r.target_value, 3.0));
+    assert_eq!(r.crossing_episodes, Some(4));
+    assert!(close(r.ratio.unwrap(), 1.5));
+    // With the "paper length" at 5: baseline after 5 episodes = 2.5; candidate reaches 2.5 at
+    // index 3 (value 3.0) → 4 episodes; ratio 5/4.
+    let r = sample_efficiency(&candidate, &baseline, 5).unwrap();
+    assert!(r.at_paper_length);
+    assert_eq!(r.crossing_episodes, Some(4));
+    assert!(close(r.ratio.unwrap(), 1.25));
+}
+
+#[test]
+fn crossing_with_negative_returns_and_never_reached() {
+    // Navigation-like returns: baseline final −120; −121 does not reach it, −119 does.
+    let r = sample_efficiency(
+        &[-190.0, -150.0, -121.0, -119.0],
+        &[-190.0, -180.0, -170.0, -120.0],
+        5000,
+    )
+    .unwrap();
+    assert_eq!(r.crossing_episodes, Some(4));
+    assert!(close(r.ratio.unwrap(), 1.0));
+    let r = sample_efficiency(&[-190.0, -150.0], &[-100.0, -100.0], 5000).unwrap();
+    assert_eq!(r.crossing_episodes, None);
+    assert_eq!(r.ratio, None);
+}
+
+#[test]
+fn shorter_candidate_reads_the_baseline_at_the_last_common_episode() {
+    // Baseline 4 episodes [1,2,3,4], candidate 2 episodes [1.5, 2.5]: the baseline is read
+    // after 2 episodes (value 2), which the candidate reaches at index 1 → ratio 2/2.
+    let r = sample_efficiency(&[1.5, 2.5], &[1.0, 2.0, 3.0, 4.0], 5000).unwrap();
+    assert_eq!(r.reference_episodes, 2);
+    assert!(close(r.target_value, 2.0));
+    assert_eq!(r.crossing_episodes, Some(2));
+}
+
+#[test]
+fn success_cell_with_failure_breakdown() {
+    let a = EvalCounts {
+        episodes: 250,
+        successes: 10,
+        failures: Some(FailureCounts {
+            collision_only: 100,
+            uncovered_only: 90,
+            both: 50,
+        }),
+    };
+    let b = EvalCounts {
+        episodes: 250,
+        successes: 30,
+        failures: Some(FailureCounts {
+            collision_only: 120,
+            uncovered_only: 60,
+            both: 40,
+        }),
+    };
+    // Rates 0.04 and 0.12: mean 0.08, deviations ±0.04, sample variance 0.0032, SEM
+    // sqrt(0.0032)/sqrt(2) = 0.04. Failures pooled: 220 + 150 + 90 = 460.
+    let c = success_cell(&[a, b]).unwrap();
+    assert_eq!(c.runs, 2);
+    assert_eq!(c.episodes, 500);
+    assert!(close(c.rate, 0.08));
+    assert!(close(c.sem.unwrap(), 0.04));
+    let f = c.failure_fractions.unwrap();
+    assert_all_close(&f, &[220.0 / 460.0, 150.0 / 460.0, 90.0 / 460.0]);
+}
+
+#[test]
+fn success_cell_for_tag_and_bad_counts() {
+    let tag = EvalCounts {
+        episodes: 250,
+        successes: 180,
+        failures: None,
+    };
+    let c = success_cell(&[tag]).unwrap();
+    assert!(close(c.rate, 0.72));
+    assert_eq!(c.sem, None);
+    assert_eq!(c.failure_fractions, None);
+
+    let wrong = EvalCounts {
+        episodes: 250,
+        successes: 10,
+        failures: Some(FailureCounts {
+            collision_only: 1,
+            uncovered_only: 1,
+            both: 1,
+        }),
+    };
+    assert!(matches!(
+        success_cell(&[wrong]),
+        Err(CountsError::Inconsistent { run: 0, .. })
+    ));
+    let empty = EvalCounts {
+        episodes: 0,
+        successes: 0,
+        failures: None,
+    };
+    assert_eq!(
+        success_cell(&[tag, empty]),
+        Err(CountsError::NoEpisodes { run: 1 })
+    );
+    assert_eq!(success_cell(&[]), Err(CountsError::NoRuns));
+}
+
+#[test]
+fn pooled_summary_equals_the_summary_of_the_union() {
+    let a = [1.0, 2.0, 3.0];
+    let b = [5.0, 7.0];
+    let summary = |xs: &[f64]| SampleSummary {
+        n: xs.len() as u64,
+        mean: xs.iter().sum::<f64>() / xs.len() as f64,
+        std: sample_std(xs).unwrap(),
+    };
+    // The union [1,2,3,5,7]: mean 3.6, squared deviations 6.76+2.56+0.36+1.96+11.56 = 23.2,
+    // sample variance 5.8.
+    let pooled = pool_samples(&[summary(&a), summary(&b)]).unwrap();
+    assert_eq!(pooled.n, 5);
+    assert!(close(pooled.mean, 3.6));
+    assert!(close(pooled.std, 5.8f64.sqrt()));
+    assert!(close(
+        pooled.two_standard_errors(),
+        2.0 * 5.8f64.sqrt() / 5f64.sqrt()
+    ));
+    assert_eq!(pool_samples(&[]), None);
+}

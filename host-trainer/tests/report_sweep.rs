@@ -1,0 +1,170 @@
+//! Manifest expansion, the skip/resume decision and the process pool.
+
+use std::path::{Path, PathBuf};
+
+use host_trainer::experiments::manifest::{command_line, Algorithm, Manifest, ManifestError};
+use host_trainer::experiments::rundir;
+use host_trainer::experiments::sweep::{self, RunOutcome, RunState};
+
+/// A fresh, empty directory for one test (removed first if a previous run left it).
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("host-trainer-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn manifest_text(runs_dir: &Path) -> String {
+    format!(
+        r#"
+name = "tiny"
+runs_dir = "{}"
+
+[[group]]
+algorithm = "mambpo"
+grad_steps = 10
+scenarios = ["spread", "tag"]
+seeds = [0, 1]
+episodes = 4
+[group.overrides]
+warmup_calls = 30
+model_ensemble = 2
+
+[[group]]
+algorithm = "masac"
+grad_steps = 1
+scenarios = ["tag"]
+seeds = [3]
+episodes = 4
+"#,
+        runs_dir.display()
+    )
+}
+
+#[test]
+fn groups_expand_in_order_with_their_own_directories() {
+    let m = Manifest::parse(&manifest_text(Path::new("out/runs"))).unwrap();
+    let runs = m.runs().unwrap();
+    let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "spread-mambpo-g10-s0",
+            "spread-mambpo-g10-s1",
+            "tag-mambpo-g10-s0",
+            "tag-mambpo-g10-s1",
+            "tag-masac-g1-s3"
+        ]
+    );
+    assert_eq!(runs[4].algorithm, Algorithm::Masac);
+    assert_eq!(runs[0].dir, Path::new("out/runs/spread-mambpo-g10-s0"));
+    assert_eq!(
+        command_line("host-trainer", &runs[0].train_args(false)),
+        "host-trainer train --algo mambpo --grad-steps 10 --scenario spread --seed 0 \
+         --episodes 4 --out out/runs/spread-mambpo-g10-s0 --set model_ensemble=2 \
+         --set warmup_calls=30"
+    );
+    assert!(runs[4].train_args(true).ends_with(&["--resume".to_owned()]));
+}
+
+#[test]
+fn bad_manifests_name_the_problem() {
+    let err = |text: &str| Manifest::parse(text).and_then(|m| m.runs()).unwrap_err();
+    let base = "name = \"x\"\nruns_dir = \"r\"\n[[group]]\nalgorithm = \"masac\"\ngrad_steps = 1\nseeds = [0]\nepisodes = 5\n";
+    let e = err(&format!("{base}scenarios = [\"push\"]\n"));
+    assert!(e.to_string().contains("push"), "{e}");
+    let e = err(&base
+        .replace("algorithm = \"masac\"", "algorithm = \"ppo\"")
+        .replace("seeds", "scenarios = [\"tag\"]\nseeds"));
+    assert!(matches!(e, ManifestError::Parse { .. }), "{e}");
+    let e = err(&format!("{base}scenarios = [\"tag\"]\nepsiodes = 3\n"));
+    assert!(e.to_string().contains("epsiodes"), "{e}");
+    let e = err(&base
+        .replace("episodes = 5", "episodes = 0")
+        .replace("seeds", "scenarios = [\"tag\"]\nseeds"));
+    assert!(e.to_string().contains("episodes"), "{e}");
+    let e = err(&format!("{base}scenarios = [\"tag\", \"tag\"]\n"));
+    assert!(
+        matches!(e, ManifestError::Duplicate(ref n) if n == "tag-masac-g1-s0"),
+        "{e}"
+    );
+    let e = err("name = \"x\"\nruns_dir = \"r\"\n");
+    assert!(matches!(e, ManifestError::Empty));
+    let missing = Manifest::load(Path::new("/nonexistent/manifest.toml")).unwrap_err();
+    assert!(missing.to_string().contains("/nonexistent/manifest.toml"));
+}
+
+#[test]
+fn run_state_fresh_resume_complete() {
+    let root = scratch("sweep-state");
+    let m = Manifest::parse(&manifest_text(&root)).unwrap();
+    let runs = m.runs().unwrap();
+    let run = &runs[0];
+    assert_eq!(sweep::run_state(run).unwrap(), RunState::Fresh);
+
+    // A directory with a config and two logged episodes but no checkpoint: start again.
+    std::fs::create_dir_all(run.dir.join(rundir::CHECKPOINT_DIR)).unwrap();
+    std::fs::write(run.dir.join(rundir::CONFIG_FILE), "episodes = 4\n").unwrap();
+    let line = |e: u32| format!("{{\"episode\":{e},\"charts/episodic_return\":-1.5}}\n");
+    std::fs::write(run.dir.join(rundir::METRICS_FILE), line(0) + &line(1)).unwrap();
+    assert_eq!(sweep::run_state(run).unwrap(), RunState::Fresh);
+
+    // A policy checkpoint after 2 episodes, but no resume state: still from the start.
+    std::fs::write(
+        run.dir.join(rundir::CHECKPOINT_DIR).join("ep_000002.ckpt"),
+        b"x",
+    )
+    .unwrap();
+    assert_eq!(sweep::run_state(run).unwrap(), RunState::Fresh);
+    // With the resume state: resume from it.
+    std::fs::write(run.dir.join(rundir::RESUME_STATE), b"x").unwrap();
+    assert_eq!(
+        sweep::run_state(run).unwrap(),
+        RunState::Resume {
+            checkpoint_episodes: 2
+        }
+    );
+
+    // All 4 episodes logged: skip.
+    std::fs::write(
+        run.dir.join(rundir::METRICS_FILE),
+        line(0) + &line(1) + &line(2) + &line(3),
+    )
+    .unwrap();
+    assert_eq!(sweep::run_state(run).unwrap(), RunState::Complete);
+
+    let planned = sweep::plan(&runs).unwrap();
+    assert!(planned[0].args().is_none());
+    assert_eq!(planned[1].state, RunState::Fresh);
+    let one = sweep::select_index(planned.clone(), 4).unwrap();
+    assert_eq!(one[0].spec.name, "tag-masac-g1-s3");
+    assert!(sweep::select_index(planned, 5).is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[cfg(unix)]
+#[test]
+fn pool_runs_every_incomplete_run_once_and_reports_failures() {
+    let root = scratch("sweep-pool");
+    let m = Manifest::parse(&manifest_text(&root)).unwrap();
+    let runs = m.runs().unwrap();
+    let planned = sweep::plan(&runs).unwrap();
+    // `echo` stands in for the trainer: each run's log then holds exactly its own arguments.
+    let report = sweep::execute(Path::new("echo"), &planned, 2, &|_| {}).unwrap();
+    assert_eq!(report.outcomes.len(), 5);
+    assert!(report.failures().is_empty());
+    for run in &runs {
+        let log = std::fs::read_to_string(run.dir.join("sweep.log")).unwrap();
+        assert_eq!(log.trim_end(), run.train_args(false).join(" "));
+    }
+    let report = sweep::execute(Path::new("false"), &planned[..2], 3, &|_| {}).unwrap();
+    assert_eq!(
+        report.failures(),
+        ["spread-mambpo-g10-s0", "spread-mambpo-g10-s1"]
+    );
+    let report =
+        sweep::execute(Path::new("/nonexistent/trainer"), &planned[..1], 1, &|_| {}).unwrap();
+    assert!(matches!(report.outcomes[0].1, RunOutcome::NotStarted(_)));
+    assert!(sweep::execute(Path::new("echo"), &planned, 0, &|_| {}).is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}
