@@ -311,18 +311,39 @@ impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> Polic
     }
 }
 
-/// `out += Wᵀx` with W stored input-major: for each input, one axpy over all outputs. The
+/// `out += Wᵀx` with W stored input-major: each input adds a scaled row to all outputs. The
 /// outputs are contiguous and independent, so LLVM vectorises the inner loop.
+///
+/// Two refinements, both measured by the `bench_actor` example:
+/// * after a ReLU about half the inputs are exactly zero, and skipping them halves the work
+///   (their indices are gathered first; `[u16; IN]` is 256 bytes for IN = 128);
+/// * the remaining inputs are taken four at a time, so each output is loaded and stored once
+///   per four rows instead of once per row (the 128 outputs do not fit in registers).
 fn axpy_layer<const IN: usize, const OUT: usize>(
     w_t: &[[f32; OUT]; IN],
     x: &[f32; IN],
     out: &mut [f32; OUT],
 ) {
-    for (&xi, row) in x.iter().zip(w_t) {
-        // After a ReLU about half the inputs are exactly zero; skipping them halves the work.
-        if xi == 0.0 {
-            continue;
+    let mut active = [0u16; IN];
+    let mut n_active = 0;
+    for (i, &xi) in x.iter().enumerate() {
+        // NaN is not zero, so it still propagates to the output.
+        if xi != 0.0 {
+            active[n_active] = i as u16;
+            n_active += 1;
         }
+    }
+    let mut quads = active[..n_active].chunks_exact(4);
+    for q in &mut quads {
+        let (i0, i1, i2, i3) = (q[0] as usize, q[1] as usize, q[2] as usize, q[3] as usize);
+        let (x0, x1, x2, x3) = (x[i0], x[i1], x[i2], x[i3]);
+        let (r0, r1, r2, r3) = (&w_t[i0], &w_t[i1], &w_t[i2], &w_t[i3]);
+        for j in 0..OUT {
+            out[j] += x0 * r0[j] + x1 * r1[j] + x2 * r2[j] + x3 * r3[j];
+        }
+    }
+    for &i in quads.remainder() {
+        let (xi, row) = (x[i as usize], &w_t[i as usize]);
         for (o, &w) in out.iter_mut().zip(row) {
             *o += xi * w;
         }

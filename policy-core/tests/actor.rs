@@ -133,12 +133,13 @@ fn sample_is_act_with_eps_of_the_drawn_normals() {
     ];
     let expected = actor.act_with_eps(&obs, &eps);
     assert_eq!(sampled, expected);
-    // And a = tanh(u), u = μ + σ ε by definition.
+    // And a = tanh(u), u = μ + σ ε by definition (std's exp/tanh and libm's may differ in the
+    // last ulp, hence 1e-6).
     let heads = actor.heads(&obs);
     for d in 0..2 {
         let u = heads.mean[d] + heads.log_std[d].exp() * eps[d];
-        assert_eq!(sampled.u[d], u);
-        assert_eq!(sampled.action[d], u.tanh());
+        assert!((sampled.u[d] - u).abs() <= 1e-6 * u.abs().max(1.0));
+        assert!((sampled.action[d] - u.tanh()).abs() <= 1e-6);
     }
     // log π agrees with the formula evaluated from u.
     let lp = tanh_gaussian_log_prob(&heads.mean, &heads.log_std, &sampled.u);
