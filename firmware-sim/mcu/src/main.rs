@@ -1,0 +1,203 @@
+//! Example robot firmware for a Cortex-M4F (`thumbv7em-none-eabihf`).
+//!
+//! The policy blob is embedded in flash at build time (`POLICY_BLOB`, see `build.rs`) and used
+//! in place through `policy-core`'s zero-copy `ActorView`, so the weights need no RAM. At boot
+//! the image validates the blob, runs the golden self-test, then computes the deterministic
+//! action for each observation of a fixed list and reports it over semihosting:
+//!
+//! ```text
+//! policy-mcu scenario=<0|1> agent=<i> blob_bytes=<n> observations=<k>
+//! selftest pass pairs=<n> max_abs_error=<f32 bits, hex>
+//! action <row> <a0 bits hex> <a1 bits hex>
+//! stack control_step_bytes=<n>
+//! systick control_step_ticks=<n> nop100k_ticks=<n>
+//! done
+//! ```
+//!
+//! Actions are printed as raw f32 bits so the host can compare them exactly. The image exits
+//! QEMU through semihosting: status 0 on success, 1 if the blob is invalid or the self-test fails.
+#![no_std]
+#![no_main]
+
+use core::ptr;
+
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m::peripheral::SYST;
+use cortex_m_rt::entry;
+use cortex_m_semihosting::{debug, hprintln};
+use panic_semihosting as _;
+use policy_core::blob::{self, Scenario, SELF_TEST_TOLERANCE};
+use policy_core::Policy;
+
+/// The robot's blob, copied from `POLICY_BLOB` by `build.rs`.
+static BLOB: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/policy.blob"));
+/// Little-endian f32 observations (`POLICY_OBS`), possibly empty.
+static OBSERVATIONS: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/observations.bin"));
+
+/// Word written over the free stack before the measured call.
+const PAINT: u32 = 0x5AFE_C0DE;
+/// Free stack left unpainted under the painter's own frame.
+const PAINT_MARGIN: usize = 256;
+
+extern "C" {
+    /// First free RAM word after `.data`/`.bss` (cortex-m-rt's link.x); the stack grows down to
+    /// it.
+    static __sheap: u32;
+}
+
+#[entry]
+fn main() -> ! {
+    let ok = run();
+    debug::exit(if ok {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+fn run() -> bool {
+    let meta = match blob::inspect(BLOB) {
+        Ok(meta) => meta,
+        Err(e) => {
+            hprintln!("error: invalid policy blob: {}", e);
+            return false;
+        }
+    };
+    let obs_dim = meta.scenario.obs_dim();
+    hprintln!(
+        "policy-mcu scenario={} agent={} blob_bytes={} observations={}",
+        meta.scenario.id(),
+        meta.agent_index,
+        BLOB.len(),
+        OBSERVATIONS.len() / 4 / obs_dim
+    );
+    match meta.scenario {
+        Scenario::SimpleSpread => run_actor::<18>(),
+        Scenario::SimpleTagCoop => run_actor::<16>(),
+    }
+}
+
+fn run_actor<const OBS: usize>() -> bool {
+    let (actor, info) = match blob::view::<OBS, 128, 128, 2>(BLOB) {
+        Ok(v) => v,
+        Err(e) => {
+            hprintln!("error: invalid policy blob: {}", e);
+            return false;
+        }
+    };
+    match blob::self_test(&actor, &info.golden, SELF_TEST_TOLERANCE) {
+        Ok(report) if report.pairs > 0 => hprintln!(
+            "selftest pass pairs={} max_abs_error={:08x}",
+            report.pairs,
+            report.max_abs_error.to_bits()
+        ),
+        Ok(_) => {
+            hprintln!("selftest fail: the blob has no golden pairs");
+            return false;
+        }
+        Err(e) => {
+            hprintln!("selftest fail: {}", e);
+            return false;
+        }
+    }
+
+    let print = |row: usize, a: [f32; 2]| {
+        hprintln!(
+            "action {} {:08x} {:08x}",
+            row,
+            a[0].to_bits(),
+            a[1].to_bits()
+        )
+    };
+    if OBSERVATIONS.is_empty() {
+        for (row, g) in info.golden.iter().enumerate() {
+            print(row, actor.act(&g.obs));
+        }
+    } else {
+        for (row, chunk) in OBSERVATIONS.chunks_exact(4 * OBS).enumerate() {
+            print(row, actor.act(&read_obs::<OBS>(chunk)));
+        }
+    }
+
+    let probe = info.golden.first().map(|g| g.obs).unwrap_or([0.0; OBS]);
+    let stack = measure_stack(|| {
+        core::hint::black_box(actor.act(core::hint::black_box(&probe)));
+    });
+    hprintln!("stack control_step_bytes={}", stack);
+    let mut syst = cortex_m::Peripherals::take().map(|p| p.SYST);
+    if let Some(syst) = syst.as_mut() {
+        let ticks = systick_ticks(syst, || {
+            core::hint::black_box(actor.act(core::hint::black_box(&probe)));
+        });
+        // 100,000 single-cycle instructions, to turn ticks into instructions under QEMU's
+        // `-icount` (where every instruction advances the clock equally).
+        let calibration = systick_ticks(syst, || {
+            for _ in 0..100 {
+                // SAFETY: a thousand `nop`s touch no state.
+                unsafe { core::arch::asm!(".rept 1000", "nop", ".endr", options(nomem, nostack)) };
+            }
+        });
+        hprintln!(
+            "systick control_step_ticks={} nop100k_ticks={}",
+            ticks,
+            calibration
+        );
+    }
+    hprintln!("done");
+    true
+}
+
+/// One observation row from little-endian bytes.
+fn read_obs<const OBS: usize>(chunk: &[u8]) -> [f32; OBS] {
+    core::array::from_fn(|k| {
+        f32::from_le_bytes([
+            chunk[4 * k],
+            chunk[4 * k + 1],
+            chunk[4 * k + 2],
+            chunk[4 * k + 3],
+        ])
+    })
+}
+
+/// Stack bytes `f` uses below the caller's stack pointer: paint the free stack, call, and find
+/// the lowest word that changed. No interrupts are enabled, so nothing else writes there.
+#[inline(never)]
+fn measure_stack(f: impl FnOnce()) -> usize {
+    // SAFETY: [__sheap, sp − margin) is free RAM between the statics and the live stack; only
+    // this function touches it, with aligned word accesses, before and after `f` ran there.
+    let heap_start = ptr::addr_of!(__sheap) as usize;
+    let sp = cortex_m::register::msp::read() as usize;
+    let top = sp - PAINT_MARGIN;
+    let mut addr = heap_start;
+    while addr < top {
+        unsafe { ptr::write_volatile(addr as *mut u32, PAINT) };
+        addr += 4;
+    }
+    f();
+    let mut lowest = top;
+    let mut addr = heap_start;
+    while addr < top {
+        if unsafe { ptr::read_volatile(addr as *const u32) } != PAINT {
+            lowest = addr;
+            break;
+        }
+        addr += 4;
+    }
+    sp - lowest
+}
+
+/// SysTick ticks (core clock) that `f` takes; the counter runs down from 2²⁴−1.
+fn systick_ticks(syst: &mut SYST, f: impl FnOnce()) -> u32 {
+    syst.set_clock_source(SystClkSource::Core);
+    syst.set_reload(0x00FF_FFFF);
+    syst.clear_current();
+    syst.enable_counter();
+    let start = SYST::get_current();
+    f();
+    let end = SYST::get_current();
+    syst.disable_counter();
+    start.wrapping_sub(end) & 0x00FF_FFFF
+}
