@@ -139,19 +139,14 @@ pub fn soft_clamp_log_var<const D: usize>(raw: Tensor<D>) -> Tensor<D> {
     softplus(upper.sub_scalar(LOG_VAR_MIN), 1.0).add_scalar(LOG_VAR_MIN)
 }
 
-/// Floating-point operations of one member's forward pass on one row (multiply-adds count 2).
-///
-/// Bias additions and activations are included (one FLOP per output each); the clamp and the
-/// residual are not (they touch 2·(D_o+1) values, under 0.2 % of the total).
+/// Floating-point operations of one member's forward pass on one row: the matrix products,
+/// `2·in·out` per layer (a multiply-add counts 2). Bias additions, activations, the clamp and the
+/// residual add about 0.5 % and are left out, as in `nets::forward_flops_per_row`.
 pub fn forward_flops_per_row(input_dim: usize, obs_dim: usize, config: &ModelConfig) -> u64 {
-    let h = config.hidden as u64;
-    let mut flops = 0u64;
-    let mut fan_in = input_dim as u64;
-    for _ in 0..config.hidden_layers {
-        flops += 2 * fan_in * h + 2 * h; // matmul, bias, activation
-        fan_in = h;
-    }
-    flops + 2 * h * (2 * (obs_dim as u64 + 1)) + 2 * (obs_dim as u64 + 1)
+    layer_shapes(input_dim, obs_dim, config)
+        .iter()
+        .map(|&(i, o)| 2 * (i * o) as u64)
+        .sum()
 }
 
 /// Means and clamped log-variances of the prediction target `[o' | r]`, row-major
@@ -312,6 +307,11 @@ impl WorldModel {
             params,
             optimizer,
         })
+    }
+
+    /// The plain device the model runs on.
+    pub fn device(&self) -> &Device {
+        &self.device
     }
 
     /// Joint-observation dimension D_o.

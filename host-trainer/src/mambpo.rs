@@ -1,0 +1,1031 @@
+//! MAMBPO: the world model inside the training schedule (SPEC §6–§7).
+//!
+//! [`Mambpo`] is the trainer's [`ModelHook`]. At every learner call, after the transition is
+//! stored and before the gradient steps, it
+//! 1. trains the ensemble if `k % 250 == 0` and `|B_env| > 256`: 500 AMSGrad steps, each on 512
+//!    rows drawn uniformly with replacement from B_env (model stream);
+//! 2. if gradient steps follow, replaces B_model by fresh rollouts of length 1: a start row drawn
+//!    uniformly from B_env, the current online actors' stochastic actions, one uniformly chosen
+//!    member per row and a sample from that member's diagonal Gaussian.
+//!
+//! The G gradient steps then draw `batch − real_rows` (231) rows of each batch from B_model and
+//! `real_rows` (25) from B_env.
+//!
+//! # Exact shortcuts
+//! The reference fills B_model with M = 2000·G rows, evaluating all E members on every row and
+//! keeping one. Two shortcuts give the same training batches for a fraction of the work:
+//! * **chosen member only** (`model_chosen_member_only`): rows are grouped by their chosen member
+//!   and each member runs only on its own rows (E× less model work);
+//! * **drawn rows only** (`model_drawn_rows_only`): the gradient steps draw their B_model indices
+//!   from the replay stream, whose state the hook can read before they start. Replaying those
+//!   draws ([`drawn_model_indices`]) names the rows that will be used — about half of M for
+//!   G = 10 — and only those are generated. B_model still has M logical rows, so the batches'
+//!   index draws, and hence every other random stream, are unchanged.
+//!
+//! Every row's randomness (start row, member, action noise, observation and reward noise) comes
+//! from its own generator seeded by `(rollout key, row index)`, with the key drawn once per call
+//! from the model stream. A row is therefore the same whichever subset is generated and however
+//! rows are grouped, so the shortcut and reference paths produce identical rows (the tests check
+//! this), and either switch can be turned off for comparison.
+
+use crate::buffer::{Batch, ReplayBuffer, RowDims, TransitionSource};
+use crate::config::TrainConfig;
+use crate::masac::{Masac, ACT_DIM, N_AGENTS};
+use crate::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
+use crate::model_report::{one_step_samples, ModelQualityReport};
+use crate::nets::{actor_sample, Compute};
+use crate::rng::{index, unit_f64, Rng};
+use crate::trainer::{HookContext, ModelHook};
+use firmware_sim::world::{EnvConfig, EPISODE_LEN};
+use rand_core::{RngCore, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+/// The MAMBPO-specific part of the run configuration, resolved from [`TrainConfig`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MambpoSettings {
+    /// Ensemble and optimiser.
+    pub model: ModelConfig,
+    /// Learner calls between model trainings (250).
+    pub train_every: u64,
+    /// Training happens only when B_env holds more than this many rows (256).
+    pub train_min_rows: usize,
+    /// Adam steps per training (500).
+    pub train_steps: u32,
+    /// Rows per model batch (512).
+    pub train_batch: usize,
+    /// Rollouts per gradient step; M = this · G (2000).
+    pub rollouts_per_grad_step: usize,
+    /// Rows per actor-critic batch (256).
+    pub ac_batch: usize,
+    /// Real rows per actor-critic batch (25).
+    pub real_rows: usize,
+    /// Shortcut 1: evaluate only each row's chosen member.
+    pub chosen_member_only: bool,
+    /// Shortcut 2: generate only the rows the gradient steps will draw.
+    pub drawn_rows_only: bool,
+    /// Episodes between checkpoints, where the one-step R² is measured (250).
+    pub checkpoint_every: u64,
+    /// Evaluation episodes of each R² measurement (250; 0 = off).
+    pub r2_episodes: u64,
+    /// The world the R² episodes run in.
+    pub env: EnvConfig,
+    /// Run seed (derives the R² episodes' streams).
+    pub seed: u64,
+}
+
+impl MambpoSettings {
+    /// The settings of a run configuration.
+    pub fn from_config(cfg: &TrainConfig) -> Self {
+        Self {
+            model: ModelConfig {
+                members: cfg.model_ensemble,
+                hidden: cfg.model_hidden,
+                learning_rate: cfg.model_lr as f64,
+                weight_decay: cfg.model_weight_decay as f64,
+                ..ModelConfig::default()
+            },
+            train_every: cfg.model_train_every,
+            // SPEC §7: `|B_env| > 256`, the actor-critic batch size in the code.
+            train_min_rows: cfg.batch_size,
+            train_steps: cfg.model_train_steps,
+            train_batch: cfg.model_batch_size,
+            rollouts_per_grad_step: cfg.model_rollouts_per_grad_step,
+            ac_batch: cfg.batch_size,
+            real_rows: cfg.real_rows,
+            chosen_member_only: cfg.model_chosen_member_only,
+            drawn_rows_only: cfg.model_drawn_rows_only,
+            checkpoint_every: cfg.checkpoint_every,
+            r2_episodes: cfg.model_r2_episodes,
+            env: crate::trainer::env_config(cfg),
+            seed: cfg.seed,
+        }
+    }
+}
+
+/// The B_model indices that `grad_steps` gradient steps will draw from a source of `model_rows`
+/// rows, given the replay stream they start from; in draw order, with repeats.
+///
+/// This replays [`crate::masac::Masac::gradient_step`]'s sampling: per step, `2·N` batches (the
+/// critic batches of agents 0..N, then their actor batches), each drawing `batch − real_rows`
+/// AC indices and then `real_rows` real indices through [`crate::buffer::sample_batch`]. A test
+/// checks it against the indices a real gradient step requests.
+pub fn drawn_model_indices(
+    replay: &Rng,
+    grad_steps: u32,
+    batch: usize,
+    real_rows: usize,
+    model_rows: usize,
+    real_len: usize,
+) -> Vec<usize> {
+    let mut rng = replay.clone();
+    let ac_rows = batch - real_rows;
+    let mut out = Vec::with_capacity(grad_steps as usize * 2 * N_AGENTS * ac_rows);
+    for _ in 0..grad_steps {
+        for _ in 0..2 * N_AGENTS {
+            for _ in 0..ac_rows {
+                out.push(index(&mut rng, model_rows));
+            }
+            for _ in 0..real_rows {
+                index(&mut rng, real_len);
+            }
+        }
+    }
+    out
+}
+
+/// B_model: M logical rows, of which the generated ones are stored in `rows`.
+///
+/// `slot[i]` is where logical row `i` is stored, or [`NOT_GENERATED`]. Asking for a row that was
+/// not generated is a bug in the drawn-rows prediction; it is counted in `misses` and turned into
+/// an error at the next learner call, instead of silently training on a wrong row.
+#[derive(Debug)]
+pub struct ModelBuffer {
+    rows: ReplayBuffer,
+    slot: Vec<u32>,
+    logical_len: usize,
+    misses: AtomicUsize,
+}
+
+/// Marks a logical B_model row that was not generated.
+pub const NOT_GENERATED: u32 = u32::MAX;
+
+impl ModelBuffer {
+    fn new(dims: RowDims, capacity: usize) -> Self {
+        Self {
+            rows: ReplayBuffer::new(dims, capacity),
+            slot: vec![NOT_GENERATED; capacity],
+            logical_len: 0,
+            misses: AtomicUsize::new(0),
+        }
+    }
+
+    /// Rows actually generated at the last rollout.
+    pub fn generated(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// The stored copy of logical row `i`, if it was generated.
+    pub fn stored(&self, i: usize) -> Option<usize> {
+        match self.slot.get(i) {
+            Some(&s) if s != NOT_GENERATED => Some(s as usize),
+            _ => None,
+        }
+    }
+
+    /// The underlying storage of the generated rows (in generation order).
+    pub fn storage(&self) -> &ReplayBuffer {
+        &self.rows
+    }
+}
+
+impl TransitionSource for ModelBuffer {
+    fn len(&self) -> usize {
+        self.logical_len
+    }
+
+    fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {
+        match self.stored(idx) {
+            Some(s) => self.rows.copy_row(s, batch, row),
+            None => {
+                self.misses.fetch_add(1, Ordering::Relaxed);
+                // Keep the batch well-formed; the run stops at the next learner call.
+                self.rows.copy_row(0, batch, row);
+            }
+        }
+    }
+}
+
+/// Wall time and work of the hook, accumulated since the last [`Mambpo::take_profile`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MambpoProfile {
+    /// Time in model training.
+    pub model_train: Duration,
+    /// Time in rollout generation (actors, model, sampling).
+    pub rollout: Duration,
+    /// Model trainings run.
+    pub trainings: u64,
+    /// Rollout generations run.
+    pub rollouts: u64,
+    /// Rows generated.
+    pub rows_generated: u64,
+    /// FLOPs of model training (forward + backward ≈ 3 × forward).
+    pub model_train_flops: f64,
+    /// FLOPs of rollouts (model forward passes actually evaluated, plus actor forwards).
+    pub rollout_flops: f64,
+    /// Σ over trainings of the mean loss of that training's steps.
+    pub loss_sum: f64,
+}
+
+/// Bytes of the hook's checkpoint (postcard).
+#[derive(Serialize, Deserialize)]
+struct SavedHook {
+    model: ModelState,
+}
+
+/// The MAMBPO model hook: ensemble, B_model and their scratch.
+pub struct Mambpo {
+    settings: MambpoSettings,
+    model: WorldModel,
+    buffer: ModelBuffer,
+    obs_dim: usize,
+    train_batch: Batch,
+    train_x: Vec<f32>,
+    train_y: Vec<f32>,
+    profile: MambpoProfile,
+    /// The profile at the last `take_metrics`, for per-episode metrics.
+    reported: MambpoProfile,
+    /// The R² measured at this episode's checkpoint, until `take_metrics` reports it.
+    quality: Option<ModelQualityReport>,
+}
+
+/// The generator of logical row `row` of the rollout keyed `key`.
+fn row_rng(key: u64, row: usize) -> Rng {
+    Rng::seed_from_u64(splitmix(key ^ splitmix(row as u64 ^ 0x5EED_0F_B0DE1)))
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Fills `out` with standard normals by Box–Muller, using both values of each pair.
+fn fill_normal_pairs(rng: &mut Rng, out: &mut [f32]) {
+    let mut chunks = out.chunks_mut(2);
+    for pair in &mut chunks {
+        let u1 = 1.0 - unit_f64(rng);
+        let u2 = unit_f64(rng);
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        pair[0] = (r * c) as f32;
+        if pair.len() > 1 {
+            pair[1] = (r * s) as f32;
+        }
+    }
+}
+
+/// The random draws of one rollout row, in the order they are drawn from its generator.
+struct RowDraws {
+    start: usize,
+    member: usize,
+    /// Action noise (N·2), observation noise (D_o), reward noise (1).
+    noise: Vec<f32>,
+}
+
+fn draw_row(key: u64, row: usize, real_len: usize, members: usize, noise_len: usize) -> RowDraws {
+    let mut rng = row_rng(key, row);
+    let start = index(&mut rng, real_len);
+    let member = index(&mut rng, members);
+    let mut noise = vec![0.0; noise_len];
+    fill_normal_pairs(&mut rng, &mut noise);
+    RowDraws {
+        start,
+        member,
+        noise,
+    }
+}
+
+impl Mambpo {
+    /// A fresh hook for per-agent observations of `obs_dim`; the ensemble is initialised from
+    /// `init_rng`.
+    pub fn new(
+        settings: MambpoSettings,
+        obs_dim: usize,
+        init_rng: &mut impl RngCore,
+        cx: &Compute,
+    ) -> Result<Self, ModelError> {
+        let dims = RowDims {
+            obs: obs_dim * N_AGENTS,
+            act: ACT_DIM * N_AGENTS,
+        };
+        let model = WorldModel::new(
+            dims.obs,
+            dims.act,
+            settings.model.clone(),
+            init_rng,
+            cx.plain_device(),
+        )?;
+        let train_batch = Batch::new(dims, settings.train_batch);
+        let capacity = settings.rollouts_per_grad_step.max(1);
+        Ok(Self {
+            train_x: vec![0.0; settings.train_batch * (dims.obs + dims.act)],
+            train_y: vec![0.0; settings.train_batch * (dims.obs + 1)],
+            buffer: ModelBuffer::new(dims, capacity),
+            settings,
+            model,
+            obs_dim,
+            train_batch,
+            profile: MambpoProfile::default(),
+            reported: MambpoProfile::default(),
+            quality: None,
+        })
+    }
+
+    /// The ensemble.
+    pub fn model(&self) -> &WorldModel {
+        &self.model
+    }
+
+    /// The ensemble, mutably (tests and tools).
+    pub fn model_mut(&mut self) -> &mut WorldModel {
+        &mut self.model
+    }
+
+    /// B_model.
+    pub fn model_buffer(&self) -> &ModelBuffer {
+        &self.buffer
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &MambpoSettings {
+        &self.settings
+    }
+
+    /// Returns and resets the accumulated profile.
+    pub fn take_profile(&mut self) -> MambpoProfile {
+        self.reported = MambpoProfile::default();
+        std::mem::take(&mut self.profile)
+    }
+
+    /// Whether the schedule trains the model at learner call `k` with `real_len` rows in B_env.
+    pub fn training_due(&self, k: u64, real_len: usize) -> bool {
+        k % self.settings.train_every == 0 && real_len > self.settings.train_min_rows
+    }
+
+    /// One model training: `train_steps` Adam steps on batches drawn from `real` with `rng`.
+    /// Returns the mean loss over the steps.
+    pub fn train_model(&mut self, real: &ReplayBuffer, rng: &mut Rng) -> Result<f64, ModelError> {
+        let t0 = Instant::now();
+        let rows = self.settings.train_batch;
+        let (o, a) = (real.dims().obs, real.dims().act);
+        let (w, d) = (o + a, o + 1);
+        let mut loss_sum = 0.0;
+        for _ in 0..self.settings.train_steps {
+            for r in 0..rows {
+                real.copy_row(index(rng, real.len()), &mut self.train_batch, r);
+            }
+            let b = &self.train_batch;
+            for r in 0..rows {
+                self.train_x[r * w..r * w + o].copy_from_slice(&b.obs[r * o..(r + 1) * o]);
+                self.train_x[r * w + o..(r + 1) * w].copy_from_slice(&b.act[r * a..(r + 1) * a]);
+                self.train_y[r * d..r * d + o].copy_from_slice(&b.next_obs[r * o..(r + 1) * o]);
+                self.train_y[r * d + o] = b.rew[r];
+            }
+            loss_sum += self.model.train_step(&self.train_x, &self.train_y, rows)? as f64;
+        }
+        let steps = self.settings.train_steps.max(1) as f64;
+        let mean = loss_sum / steps;
+        self.profile.model_train += t0.elapsed();
+        self.profile.trainings += 1;
+        self.profile.loss_sum += mean;
+        self.profile.model_train_flops += 3.0
+            * self.settings.train_steps as f64
+            * rows as f64
+            * self.model.members() as f64
+            * self.model.forward_flops_per_row() as f64;
+        Ok(mean)
+    }
+
+    /// Replaces B_model by fresh rollouts for the coming `grad_steps` gradient steps.
+    ///
+    /// `key` seeds every row's generator; `replay` is the replay stream the gradient steps will
+    /// start from (used by the drawn-rows shortcut only).
+    pub fn generate_rollouts(
+        &mut self,
+        cx: &Compute,
+        masac: &Masac,
+        real: &ReplayBuffer,
+        key: u64,
+        replay: &Rng,
+        grad_steps: u32,
+    ) -> Result<(), ModelError> {
+        let t0 = Instant::now();
+        let s = &self.settings;
+        let m_rows = s.rollouts_per_grad_step * grad_steps as usize;
+        if self.buffer.slot.len() < m_rows {
+            let dims = real.dims();
+            self.buffer = ModelBuffer::new(dims, m_rows);
+        }
+        // Which logical rows to generate, each once, in ascending order.
+        let wanted: Vec<usize> = if s.drawn_rows_only {
+            let mut seen = vec![false; m_rows];
+            for i in drawn_model_indices(
+                replay,
+                grad_steps,
+                s.ac_batch,
+                s.real_rows,
+                m_rows,
+                real.len(),
+            ) {
+                seen[i] = true;
+            }
+            (0..m_rows).filter(|&i| seen[i]).collect()
+        } else {
+            (0..m_rows).collect()
+        };
+        let n = wanted.len();
+        let dims = real.dims();
+        let (o_dim, a_dim) = (dims.obs, dims.act);
+        let noise_len = a_dim + o_dim + 1;
+        let members = self.model.members();
+        let draws: Vec<RowDraws> = wanted
+            .iter()
+            .map(|&i| draw_row(key, i, real.len(), members, noise_len))
+            .collect();
+
+        // Start observations and the online actors' stochastic actions.
+        let mut obs = vec![0.0f32; n * o_dim];
+        for (r, d) in draws.iter().enumerate() {
+            obs[r * o_dim..(r + 1) * o_dim].copy_from_slice(real.obs_row(d.start));
+        }
+        let mut act = vec![0.0f32; n * a_dim];
+        let od = self.obs_dim;
+        let mut agent_obs = vec![0.0f32; n * od];
+        let mut eps = vec![0.0f32; n * ACT_DIM];
+        let mut agent_act = vec![0.0f32; n * ACT_DIM];
+        let mut logp = vec![0.0f32; n];
+        for j in 0..N_AGENTS {
+            for (r, d) in draws.iter().enumerate() {
+                agent_obs[r * od..(r + 1) * od].copy_from_slice(&obs[r * o_dim + j * od..][..od]);
+                eps[r * ACT_DIM..(r + 1) * ACT_DIM]
+                    .copy_from_slice(&d.noise[j * ACT_DIM..][..ACT_DIM]);
+            }
+            if n > 0 {
+                actor_sample(
+                    cx,
+                    &masac.agents[j].actor,
+                    masac.clamp(),
+                    &agent_obs,
+                    n,
+                    &eps,
+                    &mut agent_act,
+                    &mut logp,
+                );
+            }
+            for r in 0..n {
+                act[r * a_dim + j * ACT_DIM..][..ACT_DIM]
+                    .copy_from_slice(&agent_act[r * ACT_DIM..][..ACT_DIM]);
+            }
+        }
+
+        // Model inputs [o | a] and the chosen member's Gaussian per row.
+        let w = o_dim + a_dim;
+        let mut x = vec![0.0f32; n * w];
+        for r in 0..n {
+            x[r * w..r * w + o_dim].copy_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
+            x[r * w + o_dim..(r + 1) * w].copy_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
+        }
+        let d = o_dim + 1;
+        let mut mean = vec![0.0f32; n * d];
+        let mut log_var = vec![0.0f32; n * d];
+        let row_flops = self.model.forward_flops_per_row() as f64;
+        if s.chosen_member_only {
+            let mut group_x = Vec::with_capacity(n * w);
+            for m in 0..members {
+                let rows: Vec<usize> = (0..n).filter(|&r| draws[r].member == m).collect();
+                if rows.is_empty() {
+                    continue;
+                }
+                group_x.clear();
+                for &r in &rows {
+                    group_x.extend_from_slice(&x[r * w..(r + 1) * w]);
+                }
+                let p = self.model.predict_member(m, &group_x, rows.len())?;
+                for (g, &r) in rows.iter().enumerate() {
+                    mean[r * d..(r + 1) * d].copy_from_slice(&p.mean[g * d..(g + 1) * d]);
+                    log_var[r * d..(r + 1) * d].copy_from_slice(&p.log_var[g * d..(g + 1) * d]);
+                }
+            }
+            self.profile.rollout_flops += n as f64 * row_flops;
+        } else if n > 0 {
+            let Prediction {
+                mean: all_mean,
+                log_var: all_lv,
+                ..
+            } = self.model.predict_all(&x, n)?;
+            for (r, dr) in draws.iter().enumerate() {
+                let src = (dr.member * n + r) * d;
+                mean[r * d..(r + 1) * d].copy_from_slice(&all_mean[src..src + d]);
+                log_var[r * d..(r + 1) * d].copy_from_slice(&all_lv[src..src + d]);
+            }
+            self.profile.rollout_flops += (n * members) as f64 * row_flops;
+        }
+        self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
+
+        // Sample and store (o, a, r̂, ô', done = 0).
+        let buffer = &mut self.buffer;
+        buffer.rows.clear();
+        buffer.slot.iter_mut().for_each(|s| *s = NOT_GENERATED);
+        buffer.logical_len = m_rows;
+        let mut next = vec![0.0f32; o_dim];
+        for (r, dr) in draws.iter().enumerate() {
+            let noise = &dr.noise[a_dim..];
+            for k in 0..o_dim {
+                next[k] = mean[r * d + k] + (0.5 * log_var[r * d + k]).exp() * noise[k];
+            }
+            let reward = mean[r * d + o_dim] + (0.5 * log_var[r * d + o_dim]).exp() * noise[o_dim];
+            buffer.slot[wanted[r]] = buffer.rows.len() as u32;
+            buffer.rows.push(
+                &obs[r * o_dim..(r + 1) * o_dim],
+                &act[r * a_dim..(r + 1) * a_dim],
+                reward,
+                &next,
+                0.0,
+            );
+        }
+        self.profile.rollout += t0.elapsed();
+        self.profile.rollouts += 1;
+        self.profile.rows_generated += n as u64;
+        Ok(())
+    }
+}
+
+/// The trainer's hook factory for `algo = mambpo` ([`crate::run::RunOptions::model_hook`]).
+///
+/// The ensemble is initialised from its own stream, derived from the run seed, so adding the
+/// model does not shift the actor-critic initialisation of the same seed.
+pub fn make_hook(cfg: &TrainConfig, obs_dim: usize) -> Result<Box<dyn ModelHook>, String> {
+    let mut init = Rng::seed_from_u64(splitmix(cfg.seed ^ 0x4D4F_4445_4C49_4E49));
+    let hook = Mambpo::new(
+        MambpoSettings::from_config(cfg),
+        obs_dim,
+        &mut init,
+        &Compute::flex(),
+    )
+    .map_err(|e| format!("world model: {e}"))?;
+    Ok(Box::new(hook))
+}
+
+/// FLOPs of one actor forward on one row (for the rollout FLOP count).
+fn actor_flops_per_row(masac: &Masac) -> f64 {
+    crate::nets::forward_flops_per_row(&masac.agents[0].actor)
+}
+
+impl ModelHook for Mambpo {
+    fn before_policy_updates(&mut self, ctx: HookContext<'_>) -> Result<(), String> {
+        let misses = self.buffer.misses.swap(0, Ordering::Relaxed);
+        if misses > 0 {
+            return Err(format!(
+                "{misses} B_model rows were drawn that the drawn-rows shortcut did not generate \
+                 (its replay of the batch sampling is out of date; set model_drawn_rows_only = false)"
+            ));
+        }
+        let episode_start = ctx.k % EPISODE_LEN as u64 == 0;
+        let episode = ctx.k / EPISODE_LEN as u64;
+        if episode_start
+            && episode % self.settings.checkpoint_every == 0
+            && self.settings.r2_episodes > 0
+        {
+            // Before this call's training: the measured model is the checkpoint's.
+            self.quality = Some(
+                self.measure_quality(ctx.masac, ctx.cx, episode)
+                    .map_err(|e| e.to_string())?,
+            );
+        }
+        if self.training_due(ctx.k, ctx.real.len()) {
+            self.train_model(ctx.real, ctx.rng)
+                .map_err(|e| e.to_string())?;
+        }
+        if ctx.policy_due {
+            let key = ctx.rng.next_u64();
+            self.generate_rollouts(ctx.cx, ctx.masac, ctx.real, key, ctx.replay, ctx.grad_steps)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    fn ac_source(&self) -> &dyn TransitionSource {
+        &self.buffer
+    }
+
+    fn save_state(&self) -> Vec<u8> {
+        let state = self
+            .model
+            .state()
+            .expect("host readback of the Flex backend cannot fail");
+        postcard::to_stdvec(&SavedHook { model: state })
+            .expect("serialising plain numbers cannot fail")
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let saved: SavedHook = postcard::from_bytes(bytes)
+            .map_err(|e| format!("world-model state is corrupt: {e}"))?;
+        if saved.model.obs_dim != self.model.obs_dim()
+            || saved.model.act_dim != self.model.act_dim()
+            || saved.model.config != *self.model.config()
+        {
+            return Err(
+                "world-model state was saved with different dimensions or model settings".into(),
+            );
+        }
+        self.model =
+            WorldModel::from_state(saved.model, &self.model_device()).map_err(|e| e.to_string())?;
+        Ok(())
+    }
+
+    fn take_metrics(&mut self) -> Vec<(String, f64)> {
+        let now = self.profile;
+        let before = std::mem::replace(&mut self.reported, now);
+        let mut out = vec![
+            (
+                "time/model_train_s".to_string(),
+                (now.model_train - before.model_train).as_secs_f64(),
+            ),
+            (
+                "time/rollout_s".to_string(),
+                (now.rollout - before.rollout).as_secs_f64(),
+            ),
+            (
+                "model/rows_generated".to_string(),
+                (now.rows_generated - before.rows_generated) as f64,
+            ),
+        ];
+        let trainings = now.trainings - before.trainings;
+        if trainings > 0 {
+            out.push((
+                "losses/model_loss".to_string(),
+                (now.loss_sum - before.loss_sum) / trainings as f64,
+            ));
+        }
+        if let Some(q) = self.quality.take() {
+            out.extend(q.metrics());
+        }
+        out
+    }
+}
+
+impl Mambpo {
+    fn model_device(&self) -> burn::tensor::Device {
+        self.model.device().clone()
+    }
+
+    /// The SPEC §8 one-step R² of the current model and actors, at the checkpoint after
+    /// `episode` training episodes. Its streams are derived from (seed, episode) alone, so the
+    /// measurement does not disturb training and is the same on a resumed run.
+    pub fn measure_quality(
+        &self,
+        masac: &Masac,
+        cx: &Compute,
+        episode: u64,
+    ) -> Result<ModelQualityReport, ModelError> {
+        let eval_seed = splitmix(self.settings.seed ^ 0x0052_325F_4556_414C);
+        let mut rng = row_rng(eval_seed, episode as usize);
+        let samples = one_step_samples(
+            &self.model,
+            masac,
+            cx,
+            self.settings.env,
+            self.settings.r2_episodes,
+            eval_seed,
+            &mut rng,
+        )?;
+        Ok(samples.quality())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::buffer::sample_batch;
+    use crate::config::ScenarioName;
+    use crate::rng::{stream_rng, Stream};
+    use std::cell::RefCell;
+
+    const OBS: usize = 16; // simple_tag_coop per-agent observation
+
+    fn small_config() -> TrainConfig {
+        TrainConfig {
+            scenario: ScenarioName::SimpleTagCoop,
+            algo: crate::config::Algo::Mambpo,
+            grad_steps: 2,
+            batch_size: 32,
+            real_rows: 5,
+            actor_hidden: 16,
+            critic_hidden: 16,
+            model_hidden: 16,
+            model_ensemble: 4,
+            model_rollouts_per_grad_step: 40,
+            model_train_steps: 3,
+            model_batch_size: 16,
+            model_r2_episodes: 4,
+            threads: 1,
+            ..TrainConfig::default()
+        }
+    }
+
+    fn dims() -> RowDims {
+        RowDims {
+            obs: OBS * N_AGENTS,
+            act: ACT_DIM * N_AGENTS,
+        }
+    }
+
+    /// A real buffer of `n` rows whose values tag the row: obs = row + k/100, reward = row.
+    fn real_buffer(n: usize) -> ReplayBuffer {
+        let d = dims();
+        let mut buf = ReplayBuffer::new(d, n);
+        for r in 0..n {
+            let obs: Vec<f32> = (0..d.obs)
+                .map(|k| (r as f32 + k as f32 / 100.0) * 0.01)
+                .collect();
+            let act: Vec<f32> = (0..d.act)
+                .map(|k| ((r + k) % 7) as f32 / 7.0 - 0.5)
+                .collect();
+            let next: Vec<f32> = obs.iter().map(|o| o + 0.05).collect();
+            buf.push(&obs, &act, r as f32, &next, 0.0);
+        }
+        buf
+    }
+
+    fn setup(cfg: &TrainConfig) -> (Mambpo, Masac, Compute) {
+        let cx = Compute::flex();
+        let masac = Masac::new(cfg, OBS, &mut stream_rng(1, Stream::Init));
+        let hook = Mambpo::new(
+            MambpoSettings::from_config(cfg),
+            OBS,
+            &mut stream_rng(2, Stream::Init),
+            &cx,
+        )
+        .unwrap();
+        (hook, masac, cx)
+    }
+
+    /// A source that records which rows the batch sampling asks for.
+    struct Recording {
+        len: usize,
+        asked: RefCell<Vec<usize>>,
+        inner: ReplayBuffer,
+    }
+
+    impl TransitionSource for Recording {
+        fn len(&self) -> usize {
+            self.len
+        }
+        fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {
+            self.asked.borrow_mut().push(idx);
+            self.inner.copy_row(idx % self.inner.len(), batch, row);
+        }
+    }
+
+    /// The replayed draws are exactly the indices real gradient steps request.
+    #[test]
+    fn drawn_indices_match_real_gradient_steps() {
+        let cfg = small_config();
+        let (_, mut masac, cx) = setup(&cfg);
+        let real = real_buffer(70);
+        let source = Recording {
+            len: 80,
+            asked: RefCell::new(Vec::new()),
+            inner: real_buffer(80),
+        };
+        let mut replay = stream_rng(3, Stream::Replay);
+        let predicted =
+            drawn_model_indices(&replay, 2, cfg.batch_size, cfg.real_rows, 80, real.len());
+        let mut learner = stream_rng(3, Stream::Learner);
+        for _ in 0..2 {
+            masac
+                .gradient_step(&cx, &source, &real, &mut replay, &mut learner)
+                .unwrap();
+        }
+        assert_eq!(predicted.len(), 2 * 6 * 27);
+        assert_eq!(*source.asked.borrow(), predicted);
+    }
+
+    fn rollout(
+        cfg: &TrainConfig,
+        chosen: bool,
+        drawn: bool,
+        key: u64,
+    ) -> (Mambpo, Rng, ReplayBuffer) {
+        let cfg = TrainConfig {
+            model_chosen_member_only: chosen,
+            model_drawn_rows_only: drawn,
+            ..cfg.clone()
+        };
+        let (mut hook, masac, cx) = setup(&cfg);
+        let real = real_buffer(50);
+        let replay = stream_rng(4, Stream::Replay);
+        hook.generate_rollouts(&cx, &masac, &real, key, &replay, cfg.grad_steps)
+            .unwrap();
+        (hook, replay, real)
+    }
+
+    fn assert_rows_close(a: &ModelBuffer, b: &ModelBuffer, logical: usize) {
+        let d = dims();
+        let mut ba = Batch::new(d, 1);
+        let mut bb = Batch::new(d, 1);
+        a.copy_row(logical, &mut ba, 0);
+        b.copy_row(logical, &mut bb, 0);
+        assert_eq!(ba.obs, bb.obs, "start obs of row {logical}");
+        assert_eq!(ba.act, bb.act, "actions of row {logical}");
+        for (x, y) in ba
+            .next_obs
+            .iter()
+            .zip(&bb.next_obs)
+            .chain([(&ba.rew[0], &bb.rew[0])])
+        {
+            assert!((x - y).abs() < 1e-5, "row {logical}: {x} vs {y}");
+        }
+    }
+
+    /// Shortcut 1: evaluating only the chosen member gives the same rows as evaluating all
+    /// members and keeping one (same key, so same draws).
+    #[test]
+    fn chosen_member_only_gives_the_reference_rows() {
+        let cfg = small_config();
+        let (full, _, _) = rollout(&cfg, false, false, 77);
+        let (short, _, _) = rollout(&cfg, true, false, 77);
+        assert_eq!(full.model_buffer().generated(), 80);
+        assert_eq!(short.model_buffer().generated(), 80);
+        for i in 0..80 {
+            assert_rows_close(full.model_buffer(), short.model_buffer(), i);
+        }
+        // The model work differs by the ensemble size: 80·(4 − 1) fewer member evaluations.
+        let (f, s) = (full.profile.rollout_flops, short.profile.rollout_flops);
+        let row = full.model().forward_flops_per_row() as f64;
+        assert_eq!(f - s, 80.0 * 3.0 * row, "full {f} vs chosen-only {s}");
+    }
+
+    /// Shortcut 2: generating only the drawn rows yields the same batches as generating all M.
+    #[test]
+    fn drawn_rows_only_gives_the_reference_batches() {
+        let cfg = small_config();
+        let (full, replay, real) = rollout(&cfg, true, false, 91);
+        let (short, replay2, _) = rollout(&cfg, true, true, 91);
+        assert_eq!(replay, replay2);
+        let generated = short.model_buffer().generated();
+        assert!(
+            generated < 80,
+            "only drawn rows are generated ({generated})"
+        );
+        assert_eq!(full.model_buffer().len(), short.model_buffer().len());
+        // Every batch of the coming gradient steps is identical.
+        let (mut r1, mut r2) = (replay.clone(), replay);
+        let mut b1 = Batch::new(dims(), cfg.batch_size);
+        let mut b2 = Batch::new(dims(), cfg.batch_size);
+        for _ in 0..cfg.grad_steps as usize * 2 * N_AGENTS {
+            sample_batch(full.model_buffer(), &real, cfg.real_rows, &mut r1, &mut b1);
+            sample_batch(short.model_buffer(), &real, cfg.real_rows, &mut r2, &mut b2);
+            assert_eq!(b1.obs, b2.obs);
+            assert_eq!(b1.act, b2.act);
+            for (x, y) in b1
+                .next_obs
+                .iter()
+                .zip(&b2.next_obs)
+                .chain(b1.rew.iter().zip(&b2.rew))
+            {
+                assert!((x - y).abs() < 1e-5);
+            }
+        }
+        assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 0);
+        // The rows not drawn are absent, and asking for one is recorded as an error.
+        let missing = (0..80)
+            .find(|&i| short.model_buffer().stored(i).is_none())
+            .unwrap();
+        short.model_buffer().copy_row(missing, &mut b2, 0);
+        assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 1);
+    }
+
+    /// B_model rows: start obs from B_env, fresh actions in (−1, 1), done 0, replaced per call;
+    /// the batches hold batch − real_rows model rows then real_rows real rows.
+    #[test]
+    fn rollout_buffer_composition() {
+        let cfg = small_config();
+        let (mut hook, masac, cx) = setup(&cfg);
+        let real = real_buffer(50);
+        let replay = stream_rng(5, Stream::Replay);
+        hook.generate_rollouts(&cx, &masac, &real, 1, &replay, 2)
+            .unwrap();
+        let d = dims();
+        let stored = hook.model_buffer().storage();
+        let starts: Vec<Vec<f32>> = (0..50).map(|i| real.obs_row(i).to_vec()).collect();
+        let mut row = Batch::new(d, 1);
+        for s in 0..stored.len() {
+            stored.copy_row(s, &mut row, 0);
+            assert!(starts.contains(&row.obs), "start row {s} comes from B_env");
+            assert!(row.act.iter().all(|a| a.abs() < 1.0));
+            assert_eq!(row.done[0], 0.0);
+            // The model's prediction, not the stored successor (+0.05) or reward (row index).
+            assert!(row.next_obs.iter().all(|x| x.is_finite()));
+        }
+        let first: Vec<f32> = stored.obs_row(0).to_vec();
+        let mut batch = Batch::new(d, cfg.batch_size);
+        let mut r = replay.clone();
+        sample_batch(
+            hook.model_buffer(),
+            &real,
+            cfg.real_rows,
+            &mut r,
+            &mut batch,
+        );
+        for i in 0..cfg.batch_size {
+            let is_real = (0..50).any(|j| {
+                let mut b = Batch::new(d, 1);
+                real.copy_row(j, &mut b, 0);
+                b.next_obs == batch.next_obs[i * d.obs..(i + 1) * d.obs] && b.rew[0] == batch.rew[i]
+            });
+            assert_eq!(is_real, i >= cfg.batch_size - cfg.real_rows, "row {i}");
+        }
+        // A new call replaces B_model (new key: new rows), same logical size.
+        hook.generate_rollouts(&cx, &masac, &real, 2, &replay, 2)
+            .unwrap();
+        assert_eq!(hook.model_buffer().len(), 80);
+        let mut b = Batch::new(d, 1);
+        hook.model_buffer().storage().copy_row(0, &mut b, 0);
+        assert!(b.obs != first || b.next_obs != row.next_obs);
+    }
+
+    #[test]
+    fn training_schedule_follows_the_spec() {
+        let cfg = TrainConfig::default();
+        let hook = Mambpo::new(
+            MambpoSettings::from_config(&cfg),
+            OBS,
+            &mut stream_rng(0, Stream::Init),
+            &Compute::flex(),
+        )
+        .unwrap();
+        // 24 rows per episode: k = 250 has 240 rows (no), k = 500 has 480 (yes).
+        assert!(!hook.training_due(250, 240));
+        assert!(hook.training_due(500, 480));
+        assert!(!hook.training_due(501, 480));
+        assert!(!hook.training_due(0, 0));
+        assert!(hook.training_due(750, 720));
+        assert!(!hook.training_due(500, 256));
+        assert!(hook.training_due(500, 257));
+    }
+
+    /// Rows are drawn uniformly over members, and the sampled successors follow the member's
+    /// Gaussian: standardised residuals have mean 0 and variance 1.
+    #[test]
+    fn rollout_samples_have_the_model_distribution() {
+        let cfg = TrainConfig {
+            model_rollouts_per_grad_step: 2000,
+            grad_steps: 1,
+            model_drawn_rows_only: false,
+            ..small_config()
+        };
+        let (mut hook, masac, cx) = setup(&cfg);
+        let real = real_buffer(50);
+        hook.generate_rollouts(&cx, &masac, &real, 5, &stream_rng(6, Stream::Replay), 1)
+            .unwrap();
+        let n = 2000;
+        let mut counts = [0usize; 4];
+        let (mut sum, mut sum_sq, mut count) = (0.0f64, 0.0f64, 0usize);
+        let d = dims();
+        let w = d.obs + d.act;
+        let mut b = Batch::new(d, 1);
+        for i in 0..n {
+            let draws = draw_row(5, i, real.len(), 4, d.act + d.obs + 1);
+            counts[draws.member] += 1;
+            hook.model_buffer().copy_row(i, &mut b, 0);
+            let mut x = b.obs.clone();
+            x.extend_from_slice(&b.act);
+            assert_eq!(x.len(), w);
+            let p = hook.model().predict_member(draws.member, &x, 1).unwrap();
+            for k in 0..d.obs {
+                let z = (b.next_obs[k] - p.mean[k]) as f64 / (0.5 * p.log_var[k] as f64).exp();
+                sum += z;
+                sum_sq += z * z;
+                count += 1;
+            }
+        }
+        // Each member expects 500 of 2000 (SD ≈ 19).
+        assert!(
+            counts.iter().all(|&c| (400..600).contains(&c)),
+            "{counts:?}"
+        );
+        let mean = sum / count as f64;
+        let var = sum_sq / count as f64 - mean * mean;
+        // 96,000 values: SE of the mean 0.0032, of the variance 0.0046.
+        assert!(mean.abs() < 0.02, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.03, "var {var}");
+    }
+
+    #[test]
+    fn hook_state_round_trips_and_rejects_corruption() {
+        let cfg = small_config();
+        let (mut hook, _, _) = setup(&cfg);
+        let real = real_buffer(50);
+        hook.train_model(&real, &mut stream_rng(7, Stream::Model))
+            .unwrap();
+        let bytes = hook.save_state();
+        let (mut other, _, _) = setup(&cfg);
+        other.load_state(&bytes).unwrap();
+        assert_eq!(
+            other.model().parameters().unwrap(),
+            hook.model().parameters().unwrap()
+        );
+        assert_eq!(other.model().optimizer_steps(), 3);
+        assert!(other.load_state(&bytes[..bytes.len() / 2]).is_err());
+        let bigger = TrainConfig {
+            model_hidden: 17,
+            ..cfg
+        };
+        let (mut mismatched, _, _) = setup(&bigger);
+        assert!(mismatched.load_state(&bytes).is_err());
+    }
+}
