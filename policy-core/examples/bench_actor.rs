@@ -119,25 +119,24 @@ fn run_baseline(actor: &Baseline, obs: &[[f32; OBS]], n: usize) -> f32 {
     sink
 }
 
-/// 8 independent 8-wide accumulators: enough chains to hide FMA latency on two ports.
+/// 64 independent accumulators (8 AVX vectors, 16 SSE vectors): enough chains to hide FMA
+/// latency on two ports. One flat array, so LLVM's loop vectoriser (not SLP) handles it.
 #[inline(never)]
 fn mac_peak_loop(iters: usize) -> f32 {
     let x = black_box(0.999_9f32);
     let y = black_box(1e-4f32);
-    let mut acc = [[1.0f32; 8]; 8];
+    let mut acc = [1.0f32; 64];
     for _ in 0..iters {
-        for chain in acc.iter_mut() {
-            for v in chain.iter_mut() {
-                // A fused multiply-add where the target has one (target-cpu=native), else mul+add.
-                *v = if cfg!(target_feature = "fma") {
-                    v.mul_add(x, y)
-                } else {
-                    *v * x + y
-                };
-            }
+        for v in acc.iter_mut() {
+            // A fused multiply-add where the target has one (target-cpu=native), else mul+add.
+            *v = if cfg!(target_feature = "fma") {
+                v.mul_add(x, y)
+            } else {
+                *v * x + y
+            };
         }
     }
-    acc.iter().flatten().sum()
+    acc.iter().sum()
 }
 
 fn median(v: &mut [f64]) -> f64 {
