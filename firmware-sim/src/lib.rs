@@ -3,7 +3,7 @@
 //! - [`world`]: the two scenarios (`simple_spread`, `simple_tag_coop`) behind one [`world::Env`]
 //!   interface shared by the trainer, the firmware runner, replay and the benchmark;
 //! - [`replay`]: the conformance/debugging replay of a JSON trace (`firmware-sim replay`);
-//! - [`bench`]: the environment-throughput benchmark (`firmware-sim bench`);
+//! - [`bench`](mod@bench): the environment-throughput benchmark (`firmware-sim bench`);
 //! - [`firmware`]: one `policy-core` firmware instance per robot, booted from its own blob and
 //!   acting on its own observation only, and the swarm that runs them (`firmware-sim run`);
 //! - [`validate`] with the [`trajectory`] file type: onboard actions and closed-loop episodes

@@ -7,7 +7,7 @@
 //!   benchmark info, plus its world step (fixed-size arrays, no allocation);
 //! - [`prey`]: the scripted prey of `simple_tag_coop` (the random force that actually ran, and the
 //!   intended fleeing heuristic);
-//! - [`env`]: [`Env`], the one interface that the trainer, the firmware runner, replay and the
+//! - [`env`](mod@env): [`Env`], the one interface that the trainer, the firmware runner, replay and the
 //!   benchmark all drive;
 //! - [`episode`]: per-episode success bookkeeping ([`EpisodeTracker`]) and the shared evaluation RNG
 //!   ([`episode_rng`]).
