@@ -232,7 +232,7 @@ mod tests {
         PolicyCheckpoint {
             config: TrainConfig::default(),
             episode: 250,
-            actors: vec![net(10), net(10), net(10)],
+            actors: vec![net(12), net(12), net(12)],
             critics: (0..3)
                 .map(|_| {
                     let c = Net {

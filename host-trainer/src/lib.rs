@@ -10,11 +10,15 @@
 //! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`bench`]: the program's outputs.
 
 pub mod adam;
+pub mod bench;
 pub mod buffer;
 pub mod checkpoint;
 pub mod config;
+pub mod eval;
 pub mod experiments;
+pub mod export;
 pub mod mambpo;
+pub mod mambpo_bench;
 pub mod masac;
 pub mod metrics;
 pub mod model;

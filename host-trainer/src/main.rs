@@ -24,7 +24,7 @@ struct Overrides {
     /// Task: simple_spread or simple_tag_coop.
     #[arg(long)]
     scenario: Option<String>,
-    /// Algorithm: masac (mambpo once its hook is built in).
+    /// Algorithm: masac or mambpo.
     #[arg(long)]
     algo: Option<String>,
     /// Run seed.
@@ -60,8 +60,97 @@ enum Command {
         #[command(flatten)]
         overrides: Overrides,
     },
+    /// Deterministic evaluation of a checkpoint (success metric of SPEC §8), printed and written
+    /// as JSON (default RUN/eval/ep_K_seed_S.json).
+    Eval {
+        /// Run directory.
+        run: PathBuf,
+        /// Checkpoint: episodes trained (e.g. 1250), or `last`.
+        #[arg(long, default_value = "last")]
+        checkpoint: String,
+        /// Evaluation episodes.
+        #[arg(long, default_value_t = 250)]
+        episodes: u64,
+        /// Evaluation seed (episode e uses episode_rng(seed, e)).
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+        /// JSON output path.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Exports a checkpoint: robot_<i>.blob per robot and trajectories.json for
+    /// `firmware-sim validate`.
+    Export {
+        /// Run directory.
+        run: PathBuf,
+        /// Checkpoint: episodes trained, or `last`.
+        #[arg(long, default_value = "last")]
+        checkpoint: String,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Closed-loop evaluation episodes recorded in the trajectory file.
+        #[arg(long, default_value_t = 3)]
+        episodes: u64,
+        /// Seed of those episodes.
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+    },
+    /// A short end-to-end demo: train a few hundred episodes, evaluate, export blobs.
+    Quickstart {
+        /// Task: simple_spread or simple_tag_coop.
+        #[arg(long, default_value = "simple_spread")]
+        scenario: String,
+        /// Run directory (the export goes to RUN/export).
+        #[arg(long, default_value = "runs/quickstart")]
+        out: PathBuf,
+        /// Training episodes (the first 100 are the warm-up of SPEC §7).
+        #[arg(long, default_value_t = 200)]
+        episodes: u64,
+        /// Run seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Writes RUN/curve.svg from RUN/metrics.jsonl.
     Plot {
+        /// Run directory.
+        run: PathBuf,
+    },
+    /// Milliseconds per env step after warm-up, by phase, vs the FLOP floor.
+    Bench {
+        /// Episodes measured per repeat (25 env steps each).
+        #[arg(long, default_value_t = 4)]
+        measure_episodes: u64,
+        /// Repeats per thread count (median reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Thread counts to measure; the first is the baseline.
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads_list: Vec<usize>,
+        /// MAMBPO only: env steps measured per repeat and shortcut combination.
+        #[arg(long, default_value_t = 5)]
+        mambpo_env_steps: usize,
+        /// MAMBPO only: model Adam steps measured (then amortised as 500 per 250 calls).
+        #[arg(long, default_value_t = 20)]
+        mambpo_train_steps: u32,
+        /// JSON report path (written atomically).
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Config file (TOML or JSON); flags override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        overrides: Overrides,
+    },
+    /// Runs a manifest of training runs as child processes (skips complete runs, resumes
+    /// interrupted ones); see experiments/README.md.
+    Sweep(host_trainer::experiments::cli::SweepArgs),
+    /// The paper's figures and tables (Fig. 3, ratio, Table 1, Fig. 5, Table 3, SUMMARY.md)
+    /// from run directories.
+    Report(host_trainer::experiments::cli::ReportArgs),
+    /// MAMBPO world-model report of a run: RUN/model_report.svg (R² over the learning curve,
+    /// Fig. 5), RUN/model_report.md and .json (R² per checkpoint, reward-bias table, Table 3).
+    ModelReport {
         /// Run directory.
         run: PathBuf,
     },
@@ -154,11 +243,11 @@ fn train(out: PathBuf, config: Option<PathBuf>, resume: bool, o: &Overrides) -> 
         }
     };
     let cfg = resolve(base, o).map_err(input)?;
-    if cfg.algo == Algo::Mambpo {
-        return Err(input(anyhow!(
-            "algo mambpo: the world-model hook is not wired into this binary yet"
-        )));
-    }
+    let mambpo_hook = &host_trainer::mambpo::make_hook;
+    let model_hook: Option<&run::ModelHookFactory> = match cfg.algo {
+        Algo::Mambpo => Some(mambpo_hook),
+        Algo::Masac => None,
+    };
     static STOP: AtomicBool = AtomicBool::new(false);
     ctrlc::set_handler(|| {
         if STOP.swap(true, Ordering::SeqCst) {
@@ -177,7 +266,7 @@ fn train(out: PathBuf, config: Option<PathBuf>, resume: bool, o: &Overrides) -> 
         stop: &STOP,
         progress_bar: std::io::stderr().is_terminal(),
         log_every: 50,
-        model_hook: None,
+        model_hook,
     };
     match run::train_run(cfg, &opts)? {
         RunEnd::Finished { episodes } => {
@@ -192,6 +281,266 @@ fn train(out: PathBuf, config: Option<PathBuf>, resume: bool, o: &Overrides) -> 
     Ok(())
 }
 
+fn find_checkpoint(run: &std::path::Path, which: &str) -> Result<(u64, PathBuf), Failure> {
+    let dir = run::checkpoint_dir(run);
+    let available = host_trainer::checkpoint::list_policy_checkpoints(&dir);
+    let episode = if which == "last" {
+        *available.last().ok_or_else(|| {
+            input(anyhow!("{}: no checkpoints (is {} a run directory?)", dir.display(), run.display()))
+        })?
+    } else {
+        which
+            .parse::<u64>()
+            .map_err(|_| input(anyhow!("--checkpoint {which:?}: expected an episode count or `last`")))?
+    };
+    if !available.contains(&episode) {
+        return Err(input(anyhow!(
+            "no checkpoint after {episode} episodes in {}; available: {:?}",
+            dir.display(),
+            available
+        )));
+    }
+    Ok((episode, dir.join(host_trainer::checkpoint::policy_file_name(episode))))
+}
+
+fn load_checkpoint(run: &std::path::Path, which: &str) -> Result<host_trainer::checkpoint::PolicyCheckpoint, Failure> {
+    let (_, path) = find_checkpoint(run, which)?;
+    host_trainer::checkpoint::load_policy(&path).map_err(|e| input(e.into()))
+}
+
+fn eval(
+    run: &std::path::Path,
+    which: &str,
+    episodes: u64,
+    seed: u64,
+    out: Option<PathBuf>,
+) -> Result<host_trainer::eval::EvalReport, Failure> {
+    if episodes == 0 {
+        return Err(input(anyhow!("--episodes must be at least 1")));
+    }
+    let ckpt = load_checkpoint(run, which)?;
+    let report = host_trainer::eval::evaluate(&host_trainer::nets::Compute::flex(), &ckpt, episodes, seed);
+    let out = out.unwrap_or_else(|| {
+        run.join("eval")
+            .join(format!("ep_{:06}_seed_{seed}.json", ckpt.episode))
+    });
+    let label = if report.nav_failures.is_some() { "success" } else { "catch rate" };
+    println!(
+        "{} checkpoint {} episodes: {label} {:.1}% over {} deterministic episodes (seed {seed}), mean return {:.2}",
+        report.scenario,
+        report.checkpoint_episode,
+        100.0 * report.success_rate,
+        report.episodes,
+        report.mean_return
+    );
+    if let Some(n) = &report.nav_failures {
+        println!(
+            "  failures {}: collision only {:.1}%, not covered only {:.1}%, both {:.1}%",
+            n.failed,
+            100.0 * n.collision_only,
+            100.0 * n.not_covered_only,
+            100.0 * n.both
+        );
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating {}", dir.display()))
+            .map_err(input)?;
+    }
+    host_trainer::checkpoint::write_atomic(&out, serde_json::to_string_pretty(&report).unwrap().as_bytes())
+        .with_context(|| format!("writing {}", out.display()))
+        .map_err(input)?;
+    println!("wrote {}", out.display());
+    Ok(report)
+}
+
+fn export(run: &std::path::Path, which: &str, out: &std::path::Path, episodes: u64, seed: u64) -> Result<(), Failure> {
+    let ckpt = load_checkpoint(run, which)?;
+    let provenance = format!(
+        "host-trainer export {} --checkpoint {} (commit {})",
+        run.display(),
+        ckpt.episode,
+        shell("git", &["rev-parse", "HEAD"])
+    );
+    let summary = host_trainer::export::export(&host_trainer::nets::Compute::flex(), &ckpt, out, episodes, seed, &provenance)
+        .map_err(|e| match e {
+            host_trainer::export::ExportError::Write { .. } => input(e.into()),
+            other => Failure { status: 1, error: other.into() },
+        })?;
+    for b in &summary.blobs {
+        println!("wrote {}", b.display());
+    }
+    println!(
+        "wrote {} ({} closed-loop episodes, seed {seed})",
+        summary.trajectories.display(),
+        summary.episodes
+    );
+    Ok(())
+}
+
+fn quickstart(scenario: &str, out: &std::path::Path, episodes: u64, seed: u64) -> Result<(), Failure> {
+    let overrides = Overrides {
+        scenario: Some(scenario.to_string()),
+        seed: Some(seed),
+        episodes: Some(episodes),
+        ..Overrides::default()
+    };
+    train(out.to_path_buf(), None, false, &overrides)?;
+    eval(out, "last", 50, 1_000_000, None)?;
+    export(out, "last", &out.join("export"), 3, 1_000_000)
+}
+
+fn shell(cmd: &str, args: &[&str]) -> String {
+    std::process::Command::new(cmd)
+        .args(args)
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+fn machine_description() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    format!("{cpu}, {cores} logical cores available")
+}
+
+/// `bench --algo mambpo`: every shortcut combination, the reference (both off) first.
+fn bench_mambpo(cfg: &TrainConfig, (env_steps, train_steps): (usize, u32), repeats: usize, json: Option<PathBuf>) -> Result<(), Failure> {
+    if env_steps == 0 || train_steps == 0 || repeats == 0 {
+        return Err(input(anyhow!("--mambpo-env-steps, --mambpo-train-steps and --repeats must be positive")));
+    }
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    println!(
+        "bench mambpo: {} G={} M={} E={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
+        cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
+        cfg.model_ensemble, env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
+    );
+    let combos = [(false, false), (true, false), (false, true), (true, true)];
+    let results = host_trainer::mambpo_bench::bench_mambpo(cfg, &combos, env_steps, repeats, train_steps, cores)
+        .map_err(|e| Failure { status: 1, error: anyhow!("bench: {e}") })?;
+    for r in &results {
+        println!(
+            "chosen-member-only {} drawn-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x); speed-up vs reference {:.2}x",
+            r.chosen_member_only, r.drawn_rows_only, r.ms_per_env_step, r.ms_gradient_steps, r.ms_rollouts, r.rows_generated,
+            r.ms_model_training, r.gflop_gradient_steps, r.gflop_rollouts, r.gflop_model_training, r.achieved_gflops,
+            r.floor_ms_per_env_step, r.ratio_to_floor, results[0].ms_per_env_step / r.ms_per_env_step
+        );
+    }
+    if let Some(path) = json {
+        let doc = serde_json::json!({
+            "command": std::env::args().collect::<Vec<_>>().join(" "),
+            "commit": shell("git", &["rev-parse", "HEAD"]),
+            "dirty_tree": !shell("git", &["status", "--porcelain", "--untracked-files=no"]).is_empty(),
+            "machine": machine_description(),
+            "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
+            "cores": cores,
+            "config": cfg,
+            "results": results,
+        });
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display())).map_err(input)?;
+        }
+        host_trainer::checkpoint::write_atomic(&path, serde_json::to_string_pretty(&doc).unwrap().as_bytes())
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(input)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn bench(
+    episodes: u64,
+    mambpo: (usize, u32),
+    repeats: usize,
+    threads_list: &[usize],
+    json: Option<PathBuf>,
+    config: Option<PathBuf>,
+    o: &Overrides,
+) -> Result<(), Failure> {
+    let base = match &config {
+        Some(p) => TrainConfig::from_file(p).map_err(|e| input(e.into()))?,
+        None => TrainConfig::default(),
+    };
+    let cfg = resolve(base, o).map_err(input)?;
+    if cfg.algo == Algo::Mambpo {
+        return bench_mambpo(&cfg, mambpo, repeats, json);
+    }
+    if threads_list.is_empty() || threads_list.contains(&0) || repeats == 0 || episodes == 0 {
+        return Err(input(anyhow!("--threads-list, --repeats and --measure-episodes must be positive")));
+    }
+    println!(
+        "bench: {} G={} batch={} ({} episodes x {} repeats per thread count)",
+        cfg.scenario.as_str(),
+        cfg.grad_steps,
+        cfg.batch_size,
+        episodes,
+        repeats
+    );
+    let mut results = Vec::new();
+    for &threads in threads_list {
+        let r = host_trainer::bench::bench(&cfg, threads, episodes, repeats).map_err(|e| Failure {
+            status: 1,
+            error: anyhow!("bench: {e}"),
+        })?;
+        println!(
+            "threads {}: {:.2} ms/env step (repeats {:?}) = sampling {:.2} + critic {:.2} + actor {:.2} + alpha {:.2} + target {:.2} + env/other {:.2}; {:.3} GFLOP/grad step, {:.1} GFLOP/s achieved; floor {:.2} ms ({:.2}x)",
+            r.threads, r.ms_per_env_step, r.repeats_ms, r.ms_sampling, r.ms_critic, r.ms_actor, r.ms_alpha,
+            r.ms_target, r.ms_other, r.gflop_per_grad_step, r.achieved_gflops, r.floor_ms_per_env_step,
+            r.ms_per_env_step / r.floor_ms_per_env_step
+        );
+        results.push(r);
+    }
+    if results.len() > 1 {
+        for r in &results[1..] {
+            println!(
+                "speed-up of {} threads over {} thread(s), same run: {:.2}x",
+                r.threads,
+                results[0].threads,
+                results[0].ms_per_env_step / r.ms_per_env_step
+            );
+        }
+    }
+    if let Some(path) = json {
+        let doc = serde_json::json!({
+            "command": std::env::args().collect::<Vec<_>>().join(" "),
+            "commit": shell("git", &["rev-parse", "HEAD"]),
+            "dirty_tree": !shell("git", &["status", "--porcelain", "--untracked-files=no"]).is_empty(),
+            "machine": machine_description(),
+            "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
+            "config": cfg,
+            "results": results,
+        });
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating {}", dir.display()))
+                .map_err(input)?;
+        }
+        host_trainer::checkpoint::write_atomic(&path, serde_json::to_string_pretty(&doc).unwrap().as_bytes())
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(input)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// Maps a sweep/report error to its exit status (2 bad input, 1 failed runs or writes).
+fn experiment_failure(e: host_trainer::experiments::cli::CliError) -> Failure {
+    Failure {
+        status: e.exit_status(),
+        error: anyhow!(e),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -204,6 +553,53 @@ fn main() -> ExitCode {
         Command::Plot { run } => run::write_plot(&run)
             .map(|p| println!("wrote {}", p.display()))
             .map_err(Failure::from),
+        Command::Bench {
+            measure_episodes,
+            repeats,
+            threads_list,
+            mambpo_env_steps,
+            mambpo_train_steps,
+            json,
+            config,
+            overrides,
+        } => bench(
+            measure_episodes,
+            (mambpo_env_steps, mambpo_train_steps),
+            repeats,
+            &threads_list,
+            json,
+            config,
+            &overrides,
+        ),
+        Command::Sweep(args) => host_trainer::experiments::cli::sweep(&args).map_err(experiment_failure),
+        Command::Report(args) => {
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            let commit = Some(shell("git", &["rev-parse", "HEAD"])).filter(|c| c != "unknown");
+            host_trainer::experiments::cli::report(&args, command, commit).map_err(experiment_failure)
+        }
+        Command::Eval {
+            run,
+            checkpoint,
+            episodes,
+            seed,
+            out,
+        } => eval(&run, &checkpoint, episodes, seed, out).map(|_| ()),
+        Command::Export {
+            run,
+            checkpoint,
+            out,
+            episodes,
+            seed,
+        } => export(&run, &checkpoint, &out, episodes, seed),
+        Command::Quickstart {
+            scenario,
+            out,
+            episodes,
+            seed,
+        } => quickstart(&scenario, &out, episodes, seed),
+        Command::ModelReport { run } => host_trainer::model_report::write_model_report(&run)
+            .map(|paths| paths.iter().for_each(|p| println!("wrote {}", p.display())))
+            .map_err(|e| input(anyhow!(e))),
         Command::DefaultConfig => {
             print!("{}", TrainConfig::default().to_toml());
             Ok(())

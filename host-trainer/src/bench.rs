@@ -1,0 +1,136 @@
+//! `host-trainer bench`: milliseconds per env step of MASAC after warm-up, split by phase, with
+//! achieved GFLOP/s against the machine's FLOP floor.
+//!
+//! FLOPs are counted from the layer sizes: a forward pass costs `2·in·out` per row per layer, a
+//! backward pass about twice its forward. Per agent and gradient step, with `B` rows, actor
+//! forward `Fa` and critic forward `Fc` per row:
+//! - critic phase: 3 target-actor forwards + 2 target-critic forwards + 2 critic updates
+//!   (forward + backward) = `B(3Fa + 2Fc + 6Fc)`;
+//! - actor phase: actor forward + backward, two critic forwards and their input-gradient
+//!   backward (no weight gradients) = `B(3Fa + 4Fc)`;
+//! - α phase: one actor forward = `B·Fa`.
+//!
+//! Each configuration is measured `repeats` times on a fresh trainer (same seed) and the median
+//! is reported; the serial (1-thread) run is the baseline measured in the same invocation.
+
+use crate::config::TrainConfig;
+use crate::masac::{PhaseTimes, N_AGENTS};
+use crate::nets::{forward_flops_per_row, Compute};
+use crate::trainer::{TrainError, Trainer};
+use serde::Serialize;
+use std::time::Instant;
+
+/// Reference FLOP rate of one core of the reference machine (FMA loop), GFLOP/s.
+pub const CORE_PEAK_GFLOPS: f64 = 44.6;
+
+/// One measured configuration.
+#[derive(Serialize, Debug, Clone)]
+pub struct BenchResult {
+    /// Worker threads.
+    pub threads: usize,
+    /// Gradient steps per env step.
+    pub grad_steps: u32,
+    /// Median wall ms per env step (everything: env, behaviour actions, learning).
+    pub ms_per_env_step: f64,
+    /// Median ms per env step in each phase.
+    pub ms_sampling: f64,
+    /// Critic targets and updates.
+    pub ms_critic: f64,
+    /// Actor updates.
+    pub ms_actor: f64,
+    /// α updates.
+    pub ms_alpha: f64,
+    /// Soft target updates.
+    pub ms_target: f64,
+    /// Everything else (env step, behaviour actions, buffer push).
+    pub ms_other: f64,
+    /// FLOPs per gradient step (all agents).
+    pub gflop_per_grad_step: f64,
+    /// Achieved GFLOP/s over the learning phases.
+    pub achieved_gflops: f64,
+    /// The FLOP floor: ms per env step at `threads × 44.6` GFLOP/s.
+    pub floor_ms_per_env_step: f64,
+    /// Every repeat's ms per env step.
+    pub repeats_ms: Vec<f64>,
+}
+
+/// FLOPs of one gradient step of all agents.
+pub fn flops_per_grad_step(t: &Trainer) -> f64 {
+    let a = &t.masac.agents[0];
+    let fa = forward_flops_per_row(&a.actor);
+    let fc = forward_flops_per_row(&a.critics[0]);
+    let b = t.cfg.batch_size as f64;
+    N_AGENTS as f64 * b * (7.0 * fa + 12.0 * fc)
+}
+
+fn median(xs: &mut [f64]) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    }
+}
+
+/// Measures `episodes` training episodes after a short warm-up (`warmup_calls` learner calls,
+/// enough for one batch), `repeats` times, with `threads` workers.
+pub fn bench(
+    base: &TrainConfig,
+    threads: usize,
+    episodes: u64,
+    repeats: usize,
+) -> Result<BenchResult, TrainError> {
+    let cfg = TrainConfig {
+        threads,
+        // The buffer only needs one batch of rows; the cost of a step does not depend on content.
+        warmup_calls: base.batch_size as u64 + 50,
+        ..base.clone()
+    };
+    let warm_episodes = cfg.warmup_calls.div_ceil(25) + 1;
+    let mut runs: Vec<(f64, PhaseTimes)> = Vec::new();
+    let mut flops = 0.0;
+    for _ in 0..repeats {
+        let mut t = Trainer::new(cfg.clone(), Compute::flex());
+        for _ in 0..warm_episodes {
+            t.run_episode()?;
+        }
+        t.masac.times = PhaseTimes::default();
+        let start = Instant::now();
+        for _ in 0..episodes {
+            t.run_episode()?;
+        }
+        runs.push((start.elapsed().as_secs_f64(), t.masac.times));
+        flops = flops_per_grad_step(&t);
+    }
+    let steps = (episodes * 25) as f64;
+    let per = |f: &dyn Fn(&(f64, PhaseTimes)) -> f64| {
+        let mut v: Vec<f64> = runs.iter().map(|r| f(r) * 1e3 / steps).collect();
+        median(&mut v)
+    };
+    let mut repeats_ms: Vec<f64> = runs.iter().map(|r| r.0 * 1e3 / steps).collect();
+    let ms_total = median(&mut repeats_ms.clone());
+    let ms_sampling = per(&|r| r.1.sampling.as_secs_f64());
+    let ms_critic = per(&|r| r.1.critic.as_secs_f64());
+    let ms_actor = per(&|r| r.1.actor.as_secs_f64());
+    let ms_alpha = per(&|r| r.1.alpha.as_secs_f64());
+    let ms_target = per(&|r| r.1.target.as_secs_f64());
+    let learn_ms = ms_critic + ms_actor + ms_alpha;
+    let g = cfg.grad_steps as f64;
+    repeats_ms.iter_mut().for_each(|x| *x = (*x * 1000.0).round() / 1000.0);
+    Ok(BenchResult {
+        threads,
+        grad_steps: cfg.grad_steps,
+        ms_per_env_step: ms_total,
+        ms_sampling,
+        ms_critic,
+        ms_actor,
+        ms_alpha,
+        ms_target,
+        ms_other: ms_total - ms_sampling - learn_ms - ms_target,
+        gflop_per_grad_step: flops / 1e9,
+        achieved_gflops: flops * g / 1e9 / (learn_ms / 1e3),
+        floor_ms_per_env_step: flops * g / 1e9 / (threads as f64 * CORE_PEAK_GFLOPS) * 1e3,
+        repeats_ms,
+    })
+}

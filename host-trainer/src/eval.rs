@@ -1,0 +1,122 @@
+//! Deterministic evaluation of a policy checkpoint with the success metric of SPEC §8.
+//!
+//! Episode `e` of an evaluation with seed `S` is reset and stepped with
+//! `firmware_sim::world::episode_rng(S, e)` (the same generator the firmware runner uses), every
+//! agent acts with `tanh(μ)`, and success is read from the world's benchmark flags:
+//! navigation = covered ∧ ¬collision, predator–prey = caught. Navigation failures are broken down
+//! into collision-only, not-covered-only and both, as fractions of the failed episodes.
+
+use crate::checkpoint::PolicyCheckpoint;
+use crate::masac::{ACT_DIM, N_AGENTS};
+use crate::nets::{actor_deterministic, Compute, LogStdClamp, Net};
+use crate::trainer::env_config;
+use firmware_sim::world::{episode_rng, Env, EpisodeOutcome, EpisodeTracker, NavFailure, ObsBuf, EPISODE_LEN, MAX_OBS_DIM};
+use serde::Serialize;
+
+/// Navigation failure breakdown, fractions of the failed episodes (all 0 when none failed).
+#[derive(Serialize, Debug, Clone, PartialEq)]
+pub struct NavBreakdown {
+    /// Failed episodes.
+    pub failed: u64,
+    /// Covered but collided.
+    pub collision_only: f64,
+    /// No collision but never covered.
+    pub not_covered_only: f64,
+    /// Never covered and collided.
+    pub both: f64,
+}
+
+/// The result of an evaluation.
+#[derive(Serialize, Debug, Clone, PartialEq)]
+pub struct EvalReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Episodes the checkpoint was trained for.
+    pub checkpoint_episode: u64,
+    /// Evaluation seed passed to `episode_rng`.
+    pub seed: u64,
+    /// Evaluation episodes.
+    pub episodes: u64,
+    /// Fraction of successful episodes (navigation success or catch rate).
+    pub success_rate: f64,
+    /// Mean episode return (sum of 25 team rewards).
+    pub mean_return: f64,
+    /// Navigation only.
+    pub nav_failures: Option<NavBreakdown>,
+}
+
+/// Drives one deterministic episode, calling `on_step(t, obs, actions, env)` before each step.
+pub fn deterministic_episode(
+    cx: &Compute,
+    actors: &[Net],
+    clamp: LogStdClamp,
+    env: &mut Env,
+    seed: u64,
+    episode: u64,
+    mut on_step: impl FnMut(usize, &[Vec<f32>; N_AGENTS], &[[f32; ACT_DIM]; N_AGENTS], &Env),
+) -> EpisodeOutcome {
+    let mut rng = episode_rng(seed, episode);
+    env.reset(&mut rng);
+    let d = env.obs_dim();
+    let mut tracker = EpisodeTracker::new(env.scenario());
+    let mut obs: [ObsBuf; N_AGENTS] = [[0.0; MAX_OBS_DIM]; N_AGENTS];
+    let mut obs32: [Vec<f32>; N_AGENTS] = [vec![0.0; d], vec![0.0; d], vec![0.0; d]];
+    let mut act = [[0.0f32; ACT_DIM]; N_AGENTS];
+    for t in 0..EPISODE_LEN {
+        env.observe_all(&mut obs);
+        for i in 0..N_AGENTS {
+            for (dst, &src) in obs32[i].iter_mut().zip(&obs[i][..d]) {
+                *dst = src as f32;
+            }
+            actor_deterministic(cx, &actors[i], clamp, &obs32[i], 1, &mut act[i]);
+        }
+        on_step(t, &obs32, &act, env);
+        let actions = act.map(|a| [a[0] as f64, a[1] as f64]);
+        let info = env.step(&actions, &mut rng);
+        tracker.record(&info);
+    }
+    tracker.outcome()
+}
+
+/// Evaluates `ckpt` for `episodes` deterministic episodes seeded `seed`.
+pub fn evaluate(cx: &Compute, ckpt: &PolicyCheckpoint, episodes: u64, seed: u64) -> EvalReport {
+    let cfg = &ckpt.config;
+    let mut env = Env::new(env_config(cfg));
+    let clamp = LogStdClamp {
+        min: cfg.log_std_min,
+        max: cfg.log_std_max,
+    };
+    let (mut successes, mut ret_sum) = (0u64, 0.0f64);
+    let (mut col, mut cov, mut both) = (0u64, 0u64, 0u64);
+    for e in 0..episodes {
+        let out = deterministic_episode(cx, &ckpt.actors, clamp, &mut env, seed, e, |_, _, _, _| {});
+        successes += out.success() as u64;
+        ret_sum += out.ret;
+        match out.nav_failure() {
+            Some(NavFailure::CollisionOnly) => col += 1,
+            Some(NavFailure::NotCoveredOnly) => cov += 1,
+            Some(NavFailure::Both) => both += 1,
+            None => {}
+        }
+    }
+    let n = episodes.max(1) as f64;
+    let nav = (cfg.scenario == crate::config::ScenarioName::SimpleSpread).then(|| {
+        let failed = col + cov + both;
+        let frac = |c: u64| if failed == 0 { 0.0 } else { c as f64 / failed as f64 };
+        NavBreakdown {
+            failed,
+            collision_only: frac(col),
+            not_covered_only: frac(cov),
+            both: frac(both),
+        }
+    });
+    EvalReport {
+        scenario: cfg.scenario.as_str().into(),
+        checkpoint_episode: ckpt.episode,
+        seed,
+        episodes,
+        success_rate: successes as f64 / n,
+        mean_return: ret_sum / n,
+        nav_failures: nav,
+    }
+}

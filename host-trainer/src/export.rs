@@ -1,0 +1,242 @@
+//! Export of a policy checkpoint for the robots: one policy-core blob per robot and a trajectory
+//! file for `firmware-sim validate`.
+//!
+//! Blob weights are in PyTorch `nn.Linear` order `W[out][in]` row-major (W1, b1, W2, b2, W_mean,
+//! b_mean, W_logstd, b_logstd); the trainer stores `W[in][out]`, so every weight is transposed
+//! here. Golden pairs and every action in the trajectory file come from the trainer's own
+//! forward pass (the burn kernels in `nets`), on observations from deterministic evaluation
+//! episodes. Everything is computed in memory first; files are then written atomically, blobs
+//! last-to-first never partially.
+
+use crate::checkpoint::{write_atomic, PolicyCheckpoint};
+use crate::config::{Algo, ScenarioName};
+use crate::eval::deterministic_episode;
+use crate::masac::N_AGENTS;
+use crate::nets::{actor_deterministic, actor_sample, Compute, LogStdClamp, Net};
+use crate::rng::{fill_normal, stream_rng, Stream};
+use crate::trainer::env_config;
+use firmware_sim::trajectory::{
+    ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryFile, TRAJECTORY_FORMAT_VERSION,
+};
+use firmware_sim::world::Env;
+use policy_core::blob::{self, Algorithm, BlobMeta, GoldenRef, LayerSizes, Scenario, MAX_GOLDEN};
+use std::path::{Path, PathBuf};
+
+/// Why an export failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// The checkpoint holds something that must not reach a robot.
+    #[error("refusing to export: {0}")]
+    Refused(String),
+    /// Encoding a blob failed.
+    #[error("encoding the blob of robot {robot}: {source:?}")]
+    Blob {
+        /// Robot index.
+        robot: usize,
+        /// The encoder's error.
+        source: policy_core::BlobError,
+    },
+    /// Writing failed.
+    #[error("{path}: {message}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// What an export wrote.
+#[derive(Debug, Clone)]
+pub struct ExportSummary {
+    /// Blob files, robot order.
+    pub blobs: Vec<PathBuf>,
+    /// The trajectory file.
+    pub trajectories: PathBuf,
+    /// Closed-loop episodes recorded.
+    pub episodes: usize,
+}
+
+/// The flat blob weight vector of an actor: transposes each `W[in][out]` to `W[out][in]`.
+pub fn blob_weights(actor: &Net) -> Vec<f32> {
+    let mut out = Vec::with_capacity(actor.len());
+    for l in 0..actor.shapes.len() {
+        let (i, o) = actor.shapes[l];
+        let (w, b) = actor.layer(l);
+        for row in 0..o {
+            for col in 0..i {
+                out.push(w[col * o + row]);
+            }
+        }
+        out.extend_from_slice(b);
+    }
+    out
+}
+
+/// A 16-byte run identifier: hex of an FNV-1a hash of the run's configuration.
+fn run_id(ckpt: &PolicyCheckpoint) -> [u8; 16] {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in ckpt.config.to_toml().bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    let mut id = [0u8; 16];
+    id.copy_from_slice(format!("{h:016x}").as_bytes());
+    id
+}
+
+/// Exports `ckpt` into `dir`: `robot_<i>.blob` and `trajectories.json` with `episodes`
+/// closed-loop evaluation episodes seeded `seed`.
+pub fn export(
+    cx: &Compute,
+    ckpt: &PolicyCheckpoint,
+    dir: &Path,
+    episodes: u64,
+    seed: u64,
+    provenance: &str,
+) -> Result<ExportSummary, ExportError> {
+    for (i, a) in ckpt.actors.iter().enumerate() {
+        if !a.is_finite() {
+            return Err(ExportError::Refused(format!("actor {i} has non-finite weights")));
+        }
+        if a.shapes.len() != 4 || a.shapes[2].1 != 2 || a.shapes[3].1 != 2 {
+            return Err(ExportError::Refused(format!("actor {i} is not an obs→h→h→(2,2) network")));
+        }
+    }
+    let cfg = &ckpt.config;
+    let clamp = LogStdClamp {
+        min: cfg.log_std_min,
+        max: cfg.log_std_max,
+    };
+    let mut env = Env::new(env_config(cfg));
+    let scenario = env.scenario();
+
+    // Closed-loop deterministic episodes; every visited observation becomes an open-loop record.
+    let mut robots: Vec<RobotTrajectory> = (0..N_AGENTS)
+        .map(|agent| RobotTrajectory {
+            agent,
+            records: Vec::new(),
+        })
+        .collect();
+    let mut closed = Vec::new();
+    let mut noise = stream_rng(cfg.seed, Stream::Export);
+    for e in 0..episodes {
+        let mut positions = Vec::new();
+        let mut actions = Vec::new();
+        let out = deterministic_episode(cx, &ckpt.actors, clamp, &mut env, seed, e, |_, obs, act, env| {
+            positions.push(env.agent_positions().to_vec());
+            actions.push(*act);
+            for (i, robot) in robots.iter_mut().enumerate() {
+                let mut eps = [0.0f32; 2];
+                fill_normal(&mut noise, &mut eps);
+                let mut sampled = [0.0f32; 2];
+                let mut logp = [0.0f32];
+                actor_sample(cx, &ckpt.actors[i], clamp, &obs[i], 1, &eps, &mut sampled, &mut logp);
+                robot.records.push(ActionRecord {
+                    obs: obs[i].clone(),
+                    det_action: act[i],
+                    eps,
+                    sampled_action: sampled,
+                });
+            }
+        });
+        let _ = out;
+        positions.push(env.agent_positions().to_vec());
+        closed.push(ClosedLoopEpisode {
+            seed,
+            episode: e,
+            positions,
+            actions,
+        });
+    }
+    let file = TrajectoryFile {
+        format_version: TRAJECTORY_FORMAT_VERSION,
+        scenario,
+        provenance: provenance.to_string(),
+        robots,
+        episodes: closed,
+    };
+
+    // Blobs, encoded in memory before anything is written.
+    let blob_scenario = match cfg.scenario {
+        ScenarioName::SimpleSpread => Scenario::SimpleSpread,
+        ScenarioName::SimpleTagCoop => Scenario::SimpleTagCoop,
+    };
+    let mut encoded = Vec::new();
+    for (i, actor) in ckpt.actors.iter().enumerate() {
+        let (obs_dim, h1) = actor.shapes[0];
+        let h2 = actor.shapes[1].1;
+        let sizes = LayerSizes {
+            obs: obs_dim as u16,
+            h1: h1 as u16,
+            h2: h2 as u16,
+            act: 2,
+        };
+        let meta = BlobMeta {
+            scenario: blob_scenario,
+            agent_index: i as u8,
+            algorithm: match cfg.algo {
+                Algo::Masac => Algorithm::Masac,
+                Algo::Mambpo => Algorithm::Mambpo,
+            },
+            sizes,
+            log_std_min: cfg.log_std_min,
+            log_std_max: cfg.log_std_max,
+            action_scale: blob_scenario.action_scale(),
+            seed: cfg.seed,
+            episodes_trained: ckpt.episode,
+            run_id: run_id(ckpt),
+        };
+        // Golden pairs: spread over the recorded observations (or synthetic ones if none).
+        let recs = &file.robots[i].records;
+        let golden_obs: Vec<Vec<f32>> = if recs.is_empty() {
+            (0..MAX_GOLDEN)
+                .map(|k| (0..obs_dim).map(|d| ((k * 7 + d * 3) % 11) as f32 * 0.1 - 0.5).collect())
+                .collect()
+        } else {
+            (0..MAX_GOLDEN.min(recs.len()))
+                .map(|k| recs[k * recs.len() / MAX_GOLDEN.min(recs.len())].obs.clone())
+                .collect()
+        };
+        let golden_act: Vec<[f32; 2]> = golden_obs
+            .iter()
+            .map(|o| {
+                let mut a = [0.0f32; 2];
+                actor_deterministic(cx, actor, clamp, o, 1, &mut a);
+                a
+            })
+            .collect();
+        let golden: Vec<GoldenRef<'_>> = golden_obs
+            .iter()
+            .zip(&golden_act)
+            .map(|(o, a)| GoldenRef { obs: o, action: a })
+            .collect();
+        let bytes = blob::encode(&meta, &blob_weights(actor), &golden)
+            .map_err(|source| ExportError::Blob { robot: i, source })?;
+        encoded.push(bytes);
+    }
+
+    std::fs::create_dir_all(dir).map_err(|e| ExportError::Write {
+        path: dir.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let trajectories = dir.join("trajectories.json");
+    file.write(&trajectories).map_err(|e| ExportError::Write {
+        path: trajectories.clone(),
+        message: e.to_string(),
+    })?;
+    let mut blobs = Vec::new();
+    for (i, bytes) in encoded.iter().enumerate() {
+        let path = dir.join(format!("robot_{i}.blob"));
+        write_atomic(&path, bytes).map_err(|e| ExportError::Write {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        blobs.push(path);
+    }
+    Ok(ExportSummary {
+        blobs,
+        trajectories,
+        episodes: episodes as usize,
+    })
+}
