@@ -560,15 +560,16 @@ fn dense_le<const IN: usize, const OUT: usize>(
     }
 }
 
-/// Dot product of little-endian f32 bytes with `x`, four independent accumulators.
+/// Dot product of little-endian f32 bytes with `x`, eight independent accumulators (so the
+/// additions do not wait on each other and LLVM can keep them in vector registers).
 fn dot_le(row: &[u8], x: &[f32]) -> f32 {
-    let mut acc = [0.0f32; 4];
-    let rows = row.chunks_exact(16);
-    let xs = x.chunks_exact(4);
+    let mut acc = [0.0f32; 8];
+    let rows = row.chunks_exact(32);
+    let xs = x.chunks_exact(8);
     let (row_tail, x_tail) = (rows.remainder(), xs.remainder());
     for (r, xc) in rows.zip(xs) {
-        for k in 0..4 {
-            acc[k] += read_f32(&r[4 * k..4 * k + 4]) * xc[k];
+        for ((a, w), &xi) in acc.iter_mut().zip(r.chunks_exact(4)).zip(xc) {
+            *a += read_f32(w) * xi;
         }
     }
     let mut total = acc.iter().sum::<f32>();

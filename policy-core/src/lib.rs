@@ -15,9 +15,37 @@
 //! * Weights: 19,460 f32 = 77,840 bytes. In an owned [`Actor`] (77,848 bytes with the two
 //!   log-std bounds; checked by a `size_of` test) kept in a `static`/`Box`/caller buffer and
 //!   filled in place, or not in RAM at all with [`blob::ActorView`] reading flash.
-//! * Stack per action: the two hidden activations, `4·(128+128)` = 1 KiB, plus a few scalars;
-//!   the budget is 2 KiB. Decoding copies at most [`blob::MAX_GOLDEN`] golden pairs
+//! * Stack per action: the two hidden activations, `4·(128+128)` = 1 KiB, plus the owned
+//!   actor's list of nonzero layer inputs (`[u16; 128]`, 256 bytes) and a few scalars; the budget
+//!   is 2 KiB. Decoding copies at most [`blob::MAX_GOLDEN`] golden pairs
 //!   (8·20·4 = 640 bytes) into the returned [`blob::BlobInfo`].
+//!
+//! # Example
+//! ```
+//! use policy_core::blob::{self, Algorithm, BlobMeta, GoldenRef, LayerSizes, Scenario};
+//! use policy_core::{Policy, SpreadActor};
+//!
+//! // Trainer side: flat weights in blob order (here all 0.01) and one golden pair.
+//! let flat = vec![0.01f32; SpreadActor::PARAM_COUNT];
+//! let meta = BlobMeta {
+//!     scenario: Scenario::SimpleSpread, agent_index: 0, algorithm: Algorithm::Mambpo,
+//!     sizes: LayerSizes { obs: 18, h1: 128, h2: 128, act: 2 },
+//!     log_std_min: -20.0, log_std_max: 2.0, action_scale: 5.0,
+//!     seed: 1, episodes_trained: 100, run_id: *b"example-run-0001",
+//! };
+//! let obs = [0.5f32; 18];
+//! let mut reference = SpreadActor::boxed_zeroed();
+//! reference.load_flat(&flat).unwrap();
+//! let action = reference.act(&obs);
+//! let bytes = blob::encode(&meta, &flat, &[GoldenRef { obs: &obs, action: &action }]).unwrap();
+//!
+//! // Robot side: check what the blob is, then run it in place from the bytes.
+//! assert_eq!(blob::inspect(&bytes).unwrap().scenario, Scenario::SimpleSpread);
+//! let (actor, info) = blob::view::<18, 128, 128, 2>(&bytes).unwrap();
+//! blob::self_test(&actor, &info.golden, blob::SELF_TEST_TOLERANCE).unwrap();
+//! let force = actor.act(&obs).map(|a| a * info.meta.action_scale);
+//! assert!(force.iter().all(|f| f.abs() < 5.0));
+//! ```
 //!
 //! # Features
 //! `alloc` (default) adds [`blob::encode`] and [`Actor::boxed_zeroed`]; firmware builds with
