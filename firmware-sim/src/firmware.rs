@@ -309,6 +309,11 @@ impl Robot {
         a.map(f64::from)
     }
 
+    /// Whether the robot samples its actions (see [`Robot::with_noise`]).
+    pub fn is_stochastic(&self) -> bool {
+        self.noise.is_some()
+    }
+
     /// Robot (agent) index.
     pub fn agent(&self) -> usize {
         self.agent
@@ -385,6 +390,9 @@ pub struct EpisodeTrace {
     pub outcome: EpisodeOutcome,
 }
 
+/// One action per robot, in agent order, in (−1, 1)².
+pub type Actions = [[f64; ACT_DIM]; N_AGENTS];
+
 /// The three robots of a team.
 #[derive(Clone, Debug)]
 pub struct Swarm {
@@ -435,7 +443,7 @@ impl Swarm {
 
     /// One decentralised control step: robot i sees only its own observation, written into a
     /// buffer of its own. Allocates nothing.
-    pub fn act(&mut self, env: &Env) -> [[f64; ACT_DIM]; N_AGENTS] {
+    pub fn act(&mut self, env: &Env) -> Actions {
         let mut actions = [[0.0; ACT_DIM]; N_AGENTS];
         for (robot, action) in self.robots.iter_mut().zip(&mut actions) {
             let mut own_obs: ObsBuf = [0.0; crate::world::MAX_OBS_DIM];
@@ -447,14 +455,14 @@ impl Swarm {
 
     /// Runs evaluation episode `episode` of a run seeded `seed`: the env is reset and the prey
     /// driven by [`episode_rng`]`(seed, episode)`, exactly as the trainer's evaluation does.
-    /// `record` receives each step's state (after the step) for tracing; pass `|_, _| {}` to
-    /// record nothing.
+    /// `record` sees the reset state (with `None`), then after every step the new state with
+    /// the actions taken and the step's info; pass `|_, _| {}` to record nothing.
     pub fn run_episode(
         &mut self,
         env: &mut Env,
         seed: u64,
         episode: u64,
-        mut record: impl FnMut(&Env, Option<&StepInfo>),
+        mut record: impl FnMut(&Env, Option<(&Actions, &StepInfo)>),
     ) -> EpisodeOutcome {
         let mut rng = episode_rng(seed, episode);
         env.reset(&mut rng);
@@ -464,7 +472,7 @@ impl Swarm {
             let actions = self.act(env);
             let info = env.step(&actions, &mut rng);
             tracker.record(&info);
-            record(env, Some(&info));
+            record(env, Some((&actions, &info)));
         }
         tracker.outcome()
     }
@@ -475,7 +483,7 @@ impl Swarm {
         let mut infos = Vec::with_capacity(EPISODE_LEN);
         let outcome = self.run_episode(env, seed, episode, |env, info| {
             positions.push(env.agent_positions().to_vec());
-            infos.extend(info.copied());
+            infos.extend(info.map(|(_, i)| *i));
         });
         EpisodeTrace {
             scenario: self.scenario,

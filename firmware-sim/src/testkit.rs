@@ -173,3 +173,74 @@ pub fn random_team(scenario: Scenario, seed: u64) -> [ReferencePolicy; 3] {
 pub fn team_blobs(team: &[ReferencePolicy; 3], golden: usize) -> [Vec<u8>; 3] {
     [0u8, 1, 2].map(|k| team[k as usize].blob(k, golden))
 }
+
+/// A trajectory file as a trainer would write it, with `team` as the trainer: closed-loop
+/// episodes `0..episodes` of `seed` driven by the f64 reference actions (rounded to f32, as the
+/// trainer's networks output them), and every visited observation as an open-loop record with a
+/// seeded ε.
+pub fn reference_trajectories(
+    team: &[ReferencePolicy; 3],
+    seed: u64,
+    episodes: u64,
+) -> crate::trajectory::TrajectoryFile {
+    use crate::trajectory::{
+        ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryFile, TRAJECTORY_FORMAT_VERSION,
+    };
+    use crate::world::{episode_rng, Env, EnvConfig, MAX_OBS_DIM};
+    let scenario = team[0].scenario;
+    let mut env = Env::new(EnvConfig::new(scenario));
+    let mut noise = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0xE95);
+    let mut robots: Vec<RobotTrajectory> = (0..3)
+        .map(|agent| RobotTrajectory {
+            agent,
+            records: Vec::new(),
+        })
+        .collect();
+    let mut closed = Vec::new();
+    for episode in 0..episodes {
+        let mut rng = episode_rng(seed, episode);
+        env.reset(&mut rng);
+        let mut positions = vec![env.agent_positions().to_vec()];
+        let mut actions = Vec::new();
+        for _ in 0..crate::world::EPISODE_LEN {
+            let mut act = [[0.0f32; 2]; 3];
+            for (i, robot) in robots.iter_mut().enumerate() {
+                let mut obs = [0.0; MAX_OBS_DIM];
+                env.observe(i, &mut obs);
+                let obs: Vec<f32> = obs[..scenario.obs_dim()]
+                    .iter()
+                    .map(|&v| v as f32)
+                    .collect();
+                act[i] = team[i].act_f64(&obs).map(|a| a as f32);
+                // A crude but seeded normal: sum of uniforms minus its mean (only its
+                // reproducibility matters here).
+                let eps = [0, 1]
+                    .map(|_| (0..12).map(|_| uniform(&mut noise, 0.0, 1.0)).sum::<f32>() - 6.0);
+                let sampled = team[i].act_with_eps_f64(&obs, &eps).map(|a| a as f32);
+                robot.records.push(ActionRecord {
+                    obs,
+                    det_action: act[i],
+                    eps,
+                    sampled_action: sampled,
+                });
+            }
+            let act64 = act.map(|a| a.map(f64::from));
+            env.step(&act64, &mut rng);
+            actions.push(act);
+            positions.push(env.agent_positions().to_vec());
+        }
+        closed.push(ClosedLoopEpisode {
+            seed,
+            episode,
+            positions,
+            actions,
+        });
+    }
+    TrajectoryFile {
+        format_version: TRAJECTORY_FORMAT_VERSION,
+        scenario,
+        provenance: "testkit reference policies".into(),
+        robots,
+        episodes: closed,
+    }
+}
