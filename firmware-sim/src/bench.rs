@@ -40,7 +40,7 @@ pub struct ScenarioResult {
     pub naive_env_steps_per_s: f64,
     /// `env_steps_per_s / naive_env_steps_per_s`.
     pub speedup_vs_naive: f64,
-    /// Every run's env steps per second, `Env` then naive, in run order.
+    /// Every run's env steps per second of [`Env`], in run order.
     pub env_runs: Vec<f64>,
     /// Every run's env steps per second of the naive baseline.
     pub naive_runs: Vec<f64>,
