@@ -68,12 +68,27 @@ fn write_run(root: &Path, r: &HandRun) -> PathBuf {
     }
     std::fs::create_dir_all(dir.join(rundir::EVAL_DIR)).unwrap();
     for (c, episodes, successes, failures) in &r.evals {
-        let breakdown = failures
-            .map(|[a, b, c]| format!(",\"collision_only\":{a},\"uncovered_only\":{b},\"both\":{c}"))
-            .unwrap_or_default();
+        // The JSON form of `eval::EvalReport`: a rate and fractions of the failed episodes.
+        let nav = match failures {
+            Some([a, b, both]) => {
+                let failed = a + b + both;
+                let frac = |k: u32| f64::from(k) / f64::from(failed);
+                format!(
+                    "{{\"failed\":{failed},\"collision_only\":{},\"not_covered_only\":{},\"both\":{}}}",
+                    frac(*a),
+                    frac(*b),
+                    frac(*both)
+                )
+            }
+            None => "null".to_owned(),
+        };
         std::fs::write(
-            dir.join(rundir::EVAL_DIR).join(format!("ep{c:06}.json")),
-            format!("{{\"checkpoint_episodes\":{c},\"episodes\":{episodes},\"successes\":{successes}{breakdown}}}"),
+            dir.join(rundir::EVAL_DIR).join(format!("ep_{c:06}_seed_1000000.json")),
+            format!(
+                "{{\"scenario\":\"{}\",\"checkpoint_episode\":{c},\"seed\":1000000,\"episodes\":{episodes},\"success_rate\":{},\"mean_return\":-1.0,\"nav_failures\":{nav}}}",
+                r.scenario,
+                f64::from(*successes) / f64::from(*episodes)
+            ),
         )
         .unwrap();
     }
@@ -355,5 +370,70 @@ fn broken_run_directories_give_clear_errors() {
     let e = rundir::load(&dir).unwrap_err().to_string();
     assert!(e.contains("config.toml"), "{e}");
     assert!(report::build(vec![]).is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn table3_pools_the_reward_samples_of_all_runs() {
+    let root = scratch("report-bias");
+    // (seed, n, true mean, true std, predicted mean, predicted std). Run 0 stands for the true
+    // rewards [1, 2, 3] (mean 2, sample std 1), run 1 for [5, 7] (mean 6, sample std sqrt 2);
+    // the predictions are the same samples shifted by +0.5.
+    let stats = [
+        (0u64, 3, 2.0, 1.0, 2.5, 1.0),
+        (1, 2, 6.0, 2f64.sqrt(), 6.5, 2f64.sqrt()),
+    ];
+    for (seed, n, tm, ts, pm, ps) in stats {
+        let dir = write_run(
+            &root,
+            &HandRun {
+                name: &format!("tag-mambpo-g10-s{seed}"),
+                scenario: "simple_tag_coop",
+                algo: "mambpo",
+                grad_steps: 10,
+                seed,
+                planned: 300,
+                returns: vec![5.0; 300],
+                checkpoints: vec![250],
+                evals: vec![],
+                model: vec![],
+            },
+        );
+        let line = format!(
+            "{{\"episode\":250,\"model/r2_reward\":0.5,\"model/r2_obs_mean\":0.8,\
+             \"model/r2_samples\":{n},\"model/reward_true_mean\":{tm},\"model/reward_true_std\":{ts},\
+             \"model/reward_pred_mean\":{pm},\"model/reward_pred_std\":{ps}}}\n"
+        );
+        let mut metrics = std::fs::read_to_string(dir.join(rundir::METRICS_FILE)).unwrap();
+        metrics += &line;
+        std::fs::write(dir.join(rundir::METRICS_FILE), metrics).unwrap();
+    }
+    let runs: Vec<_> = rundir::expand_run_dirs(&[root.clone()])
+        .unwrap()
+        .iter()
+        .map(|d| rundir::load(d).unwrap())
+        .collect();
+    let r = report::build(runs).unwrap();
+    assert_eq!(r.bias.len(), 1);
+    let b = &r.bias[0];
+    // Only checkpoint 250 has the statistics, so it is used instead of 5000 (and noted).
+    assert_eq!((b.episodes, b.runs), (250, 2));
+    // Union of the true rewards [1,2,3,5,7]: mean 3.6, sample variance 23.2/4 = 5.8. The
+    // predictions [1.5,2.5,3.5,5.5,7.5]: mean 4.1, same variance. Bias (4.1−3.6)/3.6.
+    assert_eq!(b.real.n, 5);
+    assert!(close(b.real.mean, 3.6));
+    assert!(close(b.real.std, 5.8f64.sqrt()));
+    assert!(close(b.predicted.mean, 4.1));
+    assert!(close(b.predicted.std, 5.8f64.sqrt()));
+    assert!(close(b.bias_percent(), 0.5 / 3.6 * 100.0));
+    assert!(
+        r.notes
+            .iter()
+            .any(|n| n.contains("Table 3 uses checkpoint 250")),
+        "{:?}",
+        r.notes
+    );
+    // The learning curve ignores the model-only line: 300 returns, all 5.
+    assert_eq!(r.groups[0].smoothed.common_length(), 300);
     let _ = std::fs::remove_dir_all(&root);
 }

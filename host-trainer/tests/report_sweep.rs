@@ -134,7 +134,11 @@ fn run_state_fresh_resume_complete() {
     assert_eq!(sweep::run_state(run).unwrap(), RunState::Complete);
 
     let planned = sweep::plan(&runs).unwrap();
-    assert!(planned[0].args().is_none());
+    assert!(
+        planned[0].is_done(),
+        "4-episode runs have no Table 1 checkpoint to evaluate"
+    );
+    assert!(planned[0].commands().is_empty());
     assert_eq!(planned[1].state, RunState::Fresh);
     let one = sweep::select_index(planned.clone(), 4).unwrap();
     assert_eq!(one[0].spec.name, "tag-masac-g1-s3");
@@ -166,5 +170,78 @@ fn pool_runs_every_incomplete_run_once_and_reports_failures() {
         sweep::execute(Path::new("/nonexistent/trainer"), &planned[..1], 1, &|_| {}).unwrap();
     assert!(matches!(report.outcomes[0].1, RunOutcome::NotStarted(_)));
     assert!(sweep::execute(Path::new("echo"), &planned, 0, &|_| {}).is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn evaluations_follow_training_and_are_skipped_once_written() {
+    let root = scratch("sweep-evals");
+    let text = format!(
+        "name = \"e\"\nruns_dir = \"{}\"\n[[group]]\nalgorithm = \"masac\"\ngrad_steps = 1\n\
+         scenarios = [\"spread\"]\nseeds = [0]\nepisodes = 6\neval_checkpoints = [2, 6]\n\
+         eval_episodes = 5\n[group.overrides]\ncheckpoint_every = 2\n",
+        root.display()
+    );
+    let runs = Manifest::parse(&text).unwrap().runs().unwrap();
+    let run = &runs[0];
+    assert_eq!(run.eval_checkpoints, [2, 6]);
+    let dir = run.dir.display().to_string();
+    let planned = sweep::plan(&runs).unwrap();
+    let cmds = planned[0].commands();
+    assert_eq!(cmds.len(), 3, "train, then two evaluations");
+    assert_eq!(cmds[0][0], "train");
+    assert_eq!(
+        cmds[2],
+        ["eval", &dir, "--checkpoint", "6", "--episodes", "5"]
+    );
+
+    // Trained, one evaluation present: only the other one is left.
+    std::fs::create_dir_all(run.dir.join(rundir::EVAL_DIR)).unwrap();
+    let line = |e: u32| format!("{{\"episode\":{e},\"charts/episodic_return\":-1.5}}\n");
+    let metrics: String = (0..6).map(line).collect();
+    std::fs::write(run.dir.join(rundir::METRICS_FILE), metrics).unwrap();
+    std::fs::write(
+        run.dir
+            .join(rundir::EVAL_DIR)
+            .join("ep_000002_seed_1000000.json"),
+        "{}",
+    )
+    .unwrap();
+    let planned = sweep::plan(&runs).unwrap();
+    assert_eq!(planned[0].state, RunState::Complete);
+    assert_eq!(
+        planned[0].commands(),
+        [["eval", &dir, "--checkpoint", "6", "--episodes", "5"]]
+    );
+    std::fs::write(
+        run.dir.join(rundir::EVAL_DIR).join("ep_000006_seed_7.json"),
+        "{}",
+    )
+    .unwrap();
+    assert!(sweep::plan(&runs).unwrap()[0].is_done());
+
+    // The default evaluation checkpoints are Table 1's, as far as the run goes.
+    let full =
+        "name = \"f\"\nruns_dir = \"r\"\n[[group]]\nalgorithm = \"mambpo\"\ngrad_steps = 10\n\
+                scenarios = [\"tag\"]\nseeds = [0]\nepisodes = 5002\n";
+    let runs = Manifest::parse(full).unwrap().runs().unwrap();
+    assert_eq!(runs[0].eval_checkpoints, [1250, 2500, 5000]);
+    assert_eq!(runs[0].eval_episodes, 250);
+    let short = full.replace("5002", "2000");
+    assert_eq!(
+        Manifest::parse(&short).unwrap().runs().unwrap()[0].eval_checkpoints,
+        [1250]
+    );
+    // A checkpoint the run never writes is rejected up front.
+    let bad = full.replace(
+        "episodes = 5002",
+        "episodes = 5002\neval_checkpoints = [1000, 1300]",
+    );
+    let e = Manifest::parse(&bad)
+        .unwrap()
+        .runs()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("1300"), "{e}");
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -21,7 +21,8 @@ pub struct SweepArgs {
     /// Print what would be done (skip / resume / new, with each command) and run nothing.
     #[arg(long)]
     pub dry_run: bool,
-    /// Print one shell command per incomplete run and nothing else (for a cluster scheduler).
+    /// Print one shell command line per incomplete run (training and evaluations joined with
+    /// `&&`) and nothing else, for a cluster scheduler.
     #[arg(long, conflicts_with = "dry_run")]
     pub print_commands: bool,
     /// Only the run at this 0-based position in the manifest (one run per scheduler job, e.g.
@@ -107,33 +108,34 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
     };
     let program_name = display_program(&program, args.trainer.is_some());
     if args.print_commands {
-        for p in &planned {
-            if let Some(a) = p.args() {
-                println!("{}", command_line(&program_name, &a));
-            }
+        let mut text = String::new();
+        for p in planned.iter().filter(|p| !p.is_done()) {
+            let chain: Vec<String> = p
+                .commands()
+                .iter()
+                .map(|a| command_line(&program_name, a))
+                .collect();
+            text += &chain.join(" && ");
+            text.push('\n');
         }
-        return Ok(());
+        return print_listing(&text);
     }
     if args.dry_run {
+        let mut text = String::new();
         for (i, p) in planned.iter().enumerate() {
             let index = args.index.unwrap_or(i);
-            match p.args() {
-                Some(a) => println!(
-                    "[{index}] {} ({}): {}",
-                    p.spec.name,
-                    describe(&p.state),
-                    command_line(&program_name, &a)
-                ),
-                None => println!("[{index}] {} ({})", p.spec.name, describe(&p.state)),
+            text += &format!("[{index}] {} ({})\n", p.spec.name, describe(p));
+            for a in p.commands() {
+                text += &format!("    {}\n", command_line(&program_name, &a));
             }
         }
-        return Ok(());
+        return print_listing(&text);
     }
     let jobs = match args.jobs {
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, usize::from),
     };
-    let skipped = planned.iter().filter(|p| p.args().is_none()).count();
+    let skipped = planned.iter().filter(|p| p.is_done()).count();
     eprintln!(
         "sweep {}: {} runs, {skipped} already complete, {jobs} at a time",
         manifest.name,
@@ -155,6 +157,17 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
             report.outcomes.len(),
             failed.join(", ")
         )))
+    }
+}
+
+/// Writes a listing to stdout; a reader that stops early (`| head`) is not an error.
+fn print_listing(text: &str) -> Result<(), CliError> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(CliError::Failed(format!("cannot write to stdout: {e}")))
+        }
+        _ => Ok(()),
     }
 }
 

@@ -13,19 +13,25 @@
 //! scenarios = ["spread", "tag"]
 //! seeds = [0]
 //! episodes = 1250
-//! [group.overrides]         # optional config keys, passed on as `--set key=value`
-//! "model.ensemble_size" = 10
+//! eval_checkpoints = [1250]  # optional; default: Table 1's 1250/2500/5000 up to `episodes`
+//! eval_episodes = 250        # optional; default 250
+//! [group.overrides]         # optional config fields, passed on as `--set field=value`
+//! threads = 1
 //! ```
 //!
-//! Every run gets the directory `runs_dir/<scenario>-<algorithm>-g<G>-s<seed>` and a command line
-//! that depends on nothing but the manifest, so the same list can be run by `host-trainer sweep`
-//! or handed to a cluster scheduler one run per job.
+//! Every run gets the directory `runs_dir/<scenario>-<algorithm>-g<G>-s<seed>`, one training
+//! command and one `host-trainer eval` command per evaluation checkpoint; the command lines
+//! depend on nothing but the manifest, so the same list can be run by `host-trainer sweep` or
+//! handed to a cluster scheduler one run per job.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use thiserror::Error;
+
+use super::paper;
+use crate::config::TrainConfig;
 
 /// Scenario names the trainer accepts (SPEC §2, §3).
 pub const SCENARIOS: [&str; 2] = ["spread", "tag"];
@@ -112,10 +118,20 @@ pub struct RunGroup {
     pub seeds: Vec<u64>,
     /// Training episodes per run.
     pub episodes: u32,
+    /// Checkpoints (training episodes) to evaluate with `host-trainer eval` after training.
+    /// Default: those of Table 1 (1250, 2500, 5000) that the run reaches.
+    #[serde(default)]
+    pub eval_checkpoints: Option<Vec<u64>>,
+    /// Deterministic episodes per evaluation. Default 250 (SPEC §8).
+    #[serde(default)]
+    pub eval_episodes: Option<u32>,
     /// Extra configuration keys, passed to the trainer as `--set key=value`.
     #[serde(default)]
     pub overrides: BTreeMap<String, toml::Value>,
 }
+
+/// Deterministic evaluation episodes per checkpoint (SPEC §8).
+pub const DEFAULT_EVAL_EPISODES: u32 = 250;
 
 /// One fully specified training run.
 #[derive(Debug, Clone, PartialEq)]
@@ -136,6 +152,10 @@ pub struct RunSpec {
     pub episodes: u32,
     /// Configuration overrides as `key=value` strings, in key order.
     pub overrides: Vec<String>,
+    /// Checkpoints to evaluate after training, ascending.
+    pub eval_checkpoints: Vec<u64>,
+    /// Episodes per evaluation.
+    pub eval_episodes: u32,
 }
 
 impl Manifest {
@@ -186,6 +206,11 @@ impl Manifest {
                 .iter()
                 .map(|(k, v)| override_arg(k, v).map_err(invalid))
                 .collect::<Result<Vec<_>, _>>()?;
+            let eval_checkpoints = eval_checkpoints(g).map_err(invalid)?;
+            let eval_episodes = g.eval_episodes.unwrap_or(DEFAULT_EVAL_EPISODES);
+            if eval_episodes == 0 {
+                return Err(invalid("eval_episodes must be at least 1".into()));
+            }
             for scenario in &g.scenarios {
                 if !SCENARIOS.contains(&scenario.as_str()) {
                     return Err(invalid(format!(
@@ -210,6 +235,8 @@ impl Manifest {
                         seed,
                         episodes: g.episodes,
                         overrides: overrides.clone(),
+                        eval_checkpoints: eval_checkpoints.clone(),
+                        eval_episodes,
                     });
                 }
             }
@@ -219,6 +246,41 @@ impl Manifest {
         }
         Ok(runs)
     }
+}
+
+/// The group's evaluation checkpoints, checked against its length and checkpoint spacing.
+fn eval_checkpoints(g: &RunGroup) -> Result<Vec<u64>, String> {
+    let every = match g.overrides.get("checkpoint_every") {
+        Some(toml::Value::Integer(i)) if *i > 0 => *i as u64,
+        Some(other) => {
+            return Err(format!(
+                "checkpoint_every must be a positive integer, got {other}"
+            ))
+        }
+        None => TrainConfig::default().checkpoint_every,
+    };
+    let episodes = u64::from(g.episodes);
+    let mut list = match &g.eval_checkpoints {
+        Some(list) => {
+            for &k in list {
+                if k > episodes || k % every != 0 {
+                    return Err(format!(
+                        "eval checkpoint {k} is not a checkpoint of a {episodes}-episode run \
+                         (checkpoints every {every} episodes)"
+                    ));
+                }
+            }
+            list.clone()
+        }
+        None => paper::TABLE1_EPISODES
+            .iter()
+            .map(|&e| u64::from(e))
+            .filter(|&e| e <= episodes && e % every == 0)
+            .collect(),
+    };
+    list.sort_unstable();
+    list.dedup();
+    Ok(list)
 }
 
 /// Renders one override as `key=value`, with the value in TOML syntax (strings quoted).
@@ -265,6 +327,21 @@ impl RunSpec {
             args.push("--resume".to_owned());
         }
         args
+    }
+}
+
+impl RunSpec {
+    /// The evaluation command's arguments for checkpoint `episodes` (written by the trainer to
+    /// `<run dir>/eval/ep_NNNNNN_seed_S.json`).
+    pub fn eval_args(&self, episodes: u64) -> Vec<String> {
+        vec![
+            "eval".to_owned(),
+            self.dir.display().to_string(),
+            "--checkpoint".to_owned(),
+            episodes.to_string(),
+            "--episodes".to_owned(),
+            self.eval_episodes.to_string(),
+        ]
     }
 }
 

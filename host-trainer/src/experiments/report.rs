@@ -209,7 +209,7 @@ pub fn build(runs: Vec<RunData>) -> Result<Report, ReportError> {
                 ));
             }
         }
-        let label = key.label();
+        let label = format!("{} {}", scenario_stem(key.scenario), key.label());
         for r in runs.iter() {
             if (r.returns.len() as u64) < r.episodes_planned {
                 notes.push(format!(
@@ -264,8 +264,16 @@ pub fn build(runs: Vec<RunData>) -> Result<Report, ReportError> {
                 .collect(),
             smoothed: band,
         });
-        for &episodes in &paper::TABLE1_EPISODES {
-            table1.push(table1_entry(*key, runs, u64::from(episodes))?);
+        // Table 1's checkpoints, plus any other checkpoint some run was evaluated at.
+        let mut checkpoints: Vec<u64> = paper::TABLE1_EPISODES
+            .iter()
+            .map(|&e| u64::from(e))
+            .collect();
+        checkpoints.extend(runs.iter().flat_map(|r| r.evals.keys().copied()));
+        checkpoints.sort_unstable();
+        checkpoints.dedup();
+        for episodes in checkpoints {
+            table1.push(table1_entry(*key, runs, episodes)?);
         }
         if key.algo == Algo::Mambpo {
             model_curves.push((*key, model_points(runs)));
@@ -424,7 +432,8 @@ fn bias_entry(key: GroupKey, runs: &[RunData], notes: &mut Vec<String>) -> Optio
             .map(|(e, _)| *e)
             .find(|e| common(*e))?;
         notes.push(format!(
-            "{}: Table 3 uses checkpoint {latest}, not {target} (not every run has it)",
+            "{} {}: Table 3 uses checkpoint {latest}, not {target} (not every run has it)",
+            scenario_stem(key.scenario),
             key.label()
         ));
         latest

@@ -20,8 +20,8 @@ use thiserror::Error;
 
 use crate::config::TrainConfig;
 
-use super::aggregate::{EvalCounts, FailureCounts};
-use super::rundata::{ModelQuality, RunData};
+use super::aggregate::{EvalCounts, FailureCounts, SampleSummary};
+use super::rundata::{ModelQuality, RewardBias, RunData};
 
 /// The resolved configuration of a run.
 pub const CONFIG_FILE: &str = "config.toml";
@@ -36,10 +36,18 @@ pub const RESUME_STATE: &str = "resume.state";
 
 /// Tag of the training-episode return.
 pub const TAG_RETURN: &str = "charts/episodic_return";
-/// Tag of the model's reward R².
-pub const TAG_R2_REWARD: &str = "model/r2_reward";
-/// Tag of the model's mean observation R².
-pub const TAG_R2_OBS_MEAN: &str = "model/r2_obs_mean";
+pub use crate::model_report::{TAG_R2_OBS_MEAN, TAG_R2_REWARD};
+/// Table 3 inputs logged with the R² (see `model_report`): pairs, and mean and sample std of
+/// the true and the sampled per-step rewards.
+pub const TAG_BIAS_SAMPLES: &str = "model/r2_samples";
+/// Mean true per-step reward.
+pub const TAG_REWARD_TRUE_MEAN: &str = "model/reward_true_mean";
+/// Sample std of the true per-step reward.
+pub const TAG_REWARD_TRUE_STD: &str = "model/reward_true_std";
+/// Mean sampled per-step reward.
+pub const TAG_REWARD_PRED_MEAN: &str = "model/reward_pred_mean";
+/// Sample std of the sampled per-step reward.
+pub const TAG_REWARD_PRED_STD: &str = "model/reward_pred_std";
 
 /// Why a run directory could not be read.
 #[derive(Debug, Error)]
@@ -211,12 +219,33 @@ fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
         if let (Some(r2_reward), Some(r2_obs_mean)) =
             (number(TAG_R2_REWARD)?, number(TAG_R2_OBS_MEAN)?)
         {
+            let bias = match (
+                number(TAG_BIAS_SAMPLES)?,
+                number(TAG_REWARD_TRUE_MEAN)?,
+                number(TAG_REWARD_TRUE_STD)?,
+                number(TAG_REWARD_PRED_MEAN)?,
+                number(TAG_REWARD_PRED_STD)?,
+            ) {
+                (Some(n), Some(tm), Some(ts), Some(pm), Some(ps)) if n >= 1.0 => Some(RewardBias {
+                    real: SampleSummary {
+                        n: n as u64,
+                        mean: tm,
+                        std: ts,
+                    },
+                    predicted: SampleSummary {
+                        n: n as u64,
+                        mean: pm,
+                        std: ps,
+                    },
+                }),
+                _ => None,
+            };
             model_quality.insert(
                 episode,
                 ModelQuality {
                     r2_reward,
                     r2_obs_mean,
-                    bias: None,
+                    bias,
                 },
             );
         }
@@ -256,19 +285,49 @@ fn read_evals(dir: &Path) -> Result<BTreeMap<u64, EvalCounts>, RunDirError> {
         path: edir.clone(),
         source,
     })?;
-    for entry in entries.filter_map(Result::ok) {
-        let path = entry.path();
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if name.starts_with('.') || !name.ends_with(".json") {
-            continue;
-        }
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| {
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+            name.is_some_and(|n| !n.starts_with('.') && n.ends_with(".json"))
+        })
+        .collect();
+    // With several evaluation seeds for one checkpoint, the first file by name is used, so the
+    // choice does not depend on directory order.
+    files.sort();
+    for path in files {
         let (episodes, counts) = read_eval(&path)?;
-        out.insert(episodes, counts);
+        out.entry(episodes).or_insert(counts);
     }
     Ok(out)
 }
 
-/// Reads one evaluation file: its checkpoint (training episodes) and outcome counts.
+/// Whether `dir` has an evaluation of the checkpoint after `episodes` episodes.
+pub fn has_eval(dir: &Path, episodes: u64) -> bool {
+    let prefix = eval_file_prefix(episodes);
+    std::fs::read_dir(dir.join(EVAL_DIR))
+        .into_iter()
+        .flatten()
+        .filter_map(Result::ok)
+        .any(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.starts_with(&prefix) && name.ends_with(".json")
+        })
+}
+
+/// Start of the file name `host-trainer eval` gives the evaluation of checkpoint `episodes`
+/// (`ep_NNNNNN_seed_S.json`).
+pub fn eval_file_prefix(episodes: u64) -> String {
+    format!("ep_{episodes:06}_")
+}
+
+/// Reads one evaluation file written by `host-trainer eval` (the JSON form of
+/// `eval::EvalReport`): its checkpoint (training episodes) and outcome counts.
+///
+/// The file stores the success rate and the failure causes as fractions; they are turned back
+/// into counts (`rate · episodes` and `fraction · failed` are whole numbers up to rounding), and
+/// counts that do not add up are rejected.
 pub fn read_eval(path: &Path) -> Result<(u64, EvalCounts), RunDirError> {
     let text = std::fs::read_to_string(path).map_err(|source| RunDirError::Io {
         path: path.to_owned(),
@@ -279,27 +338,48 @@ pub fn read_eval(path: &Path) -> Result<(u64, EvalCounts), RunDirError> {
         message,
     };
     let v: Value = serde_json::from_str(&text).map_err(|e| malformed(format!("not JSON: {e}")))?;
-    let int = |key: &str| -> Result<u64, RunDirError> {
+    let int = |v: &Value, key: &str| -> Result<u64, RunDirError> {
         v.get(key)
             .and_then(Value::as_u64)
             .ok_or_else(|| malformed(format!("no integer {key:?}")))
     };
-    let small = |key: &str| -> Result<u32, RunDirError> {
-        u32::try_from(int(key)?).map_err(|_| malformed(format!("{key:?} is too large")))
+    let fraction = |v: &Value, key: &str| -> Result<f64, RunDirError> {
+        v.get(key)
+            .and_then(Value::as_f64)
+            .filter(|f| (0.0..=1.0).contains(f))
+            .ok_or_else(|| malformed(format!("{key:?} is not a fraction in [0, 1]")))
     };
-    let episodes = small("episodes")?;
-    let successes = small("successes")?;
-    let failures = if v.get("collision_only").is_some() {
-        Some(FailureCounts {
-            collision_only: small("collision_only")?,
-            uncovered_only: small("uncovered_only")?,
-            both: small("both")?,
-        })
-    } else {
-        None
+    let small = |x: u64, what: &str| -> Result<u32, RunDirError> {
+        u32::try_from(x).map_err(|_| malformed(format!("{what} {x} is too large")))
+    };
+    let episodes = small(int(&v, "episodes")?, "episodes")?;
+    if episodes == 0 {
+        return Err(malformed("zero evaluation episodes".into()));
+    }
+    let successes = (fraction(&v, "success_rate")? * f64::from(episodes)).round() as u32;
+    let failures = match v.get("nav_failures") {
+        None | Some(Value::Null) => None,
+        Some(nav) => {
+            let failed = small(int(nav, "failed")?, "failed")?;
+            let count = |key: &str| -> Result<u32, RunDirError> {
+                Ok((fraction(nav, key)? * f64::from(failed)).round() as u32)
+            };
+            let f = FailureCounts {
+                collision_only: count("collision_only")?,
+                uncovered_only: count("not_covered_only")?,
+                both: count("both")?,
+            };
+            if f.total() != failed || successes + failed != episodes {
+                return Err(malformed(format!(
+                    "{successes} successes and {failed} failures ({} + {} + {}) do not make {episodes} episodes",
+                    f.collision_only, f.uncovered_only, f.both
+                )));
+            }
+            Some(f)
+        }
     };
     Ok((
-        int("checkpoint_episodes")?,
+        int(&v, "checkpoint_episode")?,
         EvalCounts {
             episodes,
             successes,

@@ -3,7 +3,9 @@
 //!
 //! Each run is a separate `host-trainer train` process writing only to its own directory, so runs
 //! cannot disturb each other and any one of them can be rerun alone (or on a cluster, one per job)
-//! with the identical command. A child's stdout and stderr are appended to `<run dir>/sweep.log`.
+//! with the identical command. After training, each of the run's evaluation checkpoints that has
+//! no evaluation file yet is evaluated with `host-trainer eval`. A child's stdout and stderr are
+//! appended to `<run dir>/sweep.log`.
 
 use std::fs::OpenOptions;
 use std::path::{Path, PathBuf};
@@ -35,18 +37,29 @@ pub enum RunState {
 pub struct PlannedRun {
     /// The run.
     pub spec: RunSpec,
-    /// Its state on disk when the plan was made.
+    /// Its training state on disk when the plan was made.
     pub state: RunState,
+    /// Evaluation checkpoints that have no evaluation file yet.
+    pub pending_evals: Vec<u64>,
 }
 
 impl PlannedRun {
-    /// Trainer arguments for this run, or `None` when it is complete.
-    pub fn args(&self) -> Option<Vec<String>> {
+    /// The commands still to run, in order (training first, then each pending evaluation);
+    /// empty when the run is complete and evaluated.
+    pub fn commands(&self) -> Vec<Vec<String>> {
+        let mut out = Vec::new();
         match self.state {
-            RunState::Complete => None,
-            RunState::Resume { .. } => Some(self.spec.train_args(true)),
-            RunState::Fresh => Some(self.spec.train_args(false)),
+            RunState::Complete => {}
+            RunState::Resume { .. } => out.push(self.spec.train_args(true)),
+            RunState::Fresh => out.push(self.spec.train_args(false)),
         }
+        out.extend(self.pending_evals.iter().map(|&k| self.spec.eval_args(k)));
+        out
+    }
+
+    /// True when nothing is left to do.
+    pub fn is_done(&self) -> bool {
+        self.state == RunState::Complete && self.pending_evals.is_empty()
     }
 }
 
@@ -82,9 +95,16 @@ pub fn plan(runs: &[RunSpec]) -> Result<Vec<PlannedRun>, SweepError> {
                 run: spec.name.clone(),
                 source,
             })?;
+            let pending_evals = spec
+                .eval_checkpoints
+                .iter()
+                .copied()
+                .filter(|&k| !rundir::has_eval(&spec.dir, k))
+                .collect();
             Ok(PlannedRun {
                 spec: spec.clone(),
                 state,
+                pending_evals,
             })
         })
         .collect()
@@ -152,10 +172,11 @@ pub fn execute(
     if jobs == 0 {
         return Err(SweepError::ZeroJobs);
     }
-    let todo: Vec<(usize, &PlannedRun, Vec<String>)> = planned
+    let todo: Vec<(usize, &PlannedRun, Vec<Vec<String>>)> = planned
         .iter()
         .enumerate()
-        .filter_map(|(i, p)| p.args().map(|a| (i, p, a)))
+        .filter(|(_, p)| !p.is_done())
+        .map(|(i, p)| (i, p, p.commands()))
         .collect();
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<(usize, String, RunOutcome)>> = Mutex::new(Vec::new());
@@ -164,16 +185,23 @@ pub fn execute(
         for _ in 0..jobs.min(todo.len()) {
             scope.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::SeqCst);
-                let Some((index, run, args)) = todo.get(k) else {
+                let Some((index, run, commands)) = todo.get(k) else {
                     break;
                 };
-                progress(&format!(
-                    "start  {} ({}): {}",
-                    run.spec.name,
-                    describe(&run.state),
-                    command_line(&program_name, args)
-                ));
-                let outcome = run_child(program, &run.spec.dir, args);
+                let mut outcome = RunOutcome::NotStarted("no commands".into());
+                for args in commands {
+                    progress(&format!(
+                        "start  {} ({}): {}",
+                        run.spec.name,
+                        describe(run),
+                        command_line(&program_name, args)
+                    ));
+                    outcome = run_child(program, &run.spec.dir, args);
+                    // Evaluating a run whose training failed would only add a second error.
+                    if !matches!(outcome, RunOutcome::Exited(s) if s.success()) {
+                        break;
+                    }
+                }
                 progress(&format!(
                     "finish {}: {}",
                     run.spec.name,
@@ -232,14 +260,19 @@ fn run_child(program: &Path, dir: &PathBuf, args: &[String]) -> RunOutcome {
     }
 }
 
-/// A short word for a run state, for progress lines and dry runs.
-pub fn describe(state: &RunState) -> String {
-    match state {
-        RunState::Complete => "complete, skipped".to_owned(),
+/// A short description of what the sweep does with a run, for progress lines and dry runs.
+pub fn describe(run: &PlannedRun) -> String {
+    let train = match run.state {
+        RunState::Complete => "trained".to_owned(),
         RunState::Resume {
             checkpoint_episodes,
         } => format!("resume from checkpoint at episode {checkpoint_episodes}"),
         RunState::Fresh => "new".to_owned(),
+    };
+    match (run.is_done(), run.pending_evals.len()) {
+        (true, _) => "complete, skipped".to_owned(),
+        (false, 0) => train,
+        (false, n) => format!("{train}; {n} evaluation(s) to do"),
     }
 }
 
