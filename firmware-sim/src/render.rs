@@ -1,0 +1,447 @@
+//! Pictures of episodes in the style of the paper's Fig. 4, as self-contained SVG.
+//!
+//! One picture per episode: the landmarks (spread; with the 0.1 occupancy radius dashed) or
+//! the obstacles and the prey's path (tag), each robot's path over the 25 steps with a hollow
+//! start and a filled end marker drawn at the robot's true size, and the contacts that count
+//! against or for the team: in spread a red cross at the midpoint of every pair of robots closer
+//! than 0.3 (a collision, SPEC §2), in tag a red cross where a predator touches the prey
+//! (within 0.125, SPEC §3). Hand-written SVG; any browser shows it.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::firmware::EpisodeTrace;
+use crate::world::{Scenario, Vec2, N_AGENTS};
+
+/// Width and height of the picture in pixels.
+const CANVAS: f64 = 640.0;
+/// Pixels kept free around the world's bounding box.
+const MARGIN: f64 = 40.0;
+/// One colour per robot.
+const ROBOT_COLOURS: [&str; N_AGENTS] = ["#1f77b4", "#ff7f0e", "#9467bd"];
+/// Spread: centre distance below which two robots collide (sizes 0.15 + 0.15).
+const SPREAD_COLLISION: f64 = 0.30;
+/// Spread: robot radius.
+const SPREAD_ROBOT_SIZE: f64 = 0.15;
+/// Spread: landmark radius and the occupancy radius of the benchmark.
+const LANDMARK_SIZE: f64 = 0.05;
+const OCCUPIED_RADIUS: f64 = 0.1;
+/// Tag: predator and prey radii, obstacle radius, touching distance.
+const PREDATOR_SIZE: f64 = 0.075;
+const PREY_SIZE: f64 = 0.05;
+const OBSTACLE_SIZE: f64 = 0.2;
+const TOUCH: f64 = 0.125;
+
+/// World → pixel mapping that keeps the aspect ratio and puts +y up.
+struct Frame {
+    min: Vec2,
+    scale: f64,
+}
+
+impl Frame {
+    fn fit(points: impl Iterator<Item = Vec2>, pad: f64) -> Frame {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in points {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        if !(lo[0].is_finite() && lo[1].is_finite() && hi[0].is_finite() && hi[1].is_finite()) {
+            (lo, hi) = ([-1.0; 2], [1.0; 2]);
+        }
+        let span = (hi[0] - lo[0]).max(hi[1] - lo[1]) + 2.0 * pad;
+        let scale = (CANVAS - 2.0 * MARGIN) / span.max(1e-9);
+        let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+        Frame {
+            min: [centre[0] - span / 2.0, centre[1] - span / 2.0],
+            scale,
+        }
+    }
+
+    fn x(&self, p: Vec2) -> f64 {
+        MARGIN + (p[0] - self.min[0]) * self.scale
+    }
+
+    fn y(&self, p: Vec2) -> f64 {
+        CANVAS - MARGIN - (p[1] - self.min[1]) * self.scale
+    }
+
+    fn len(&self, world: f64) -> f64 {
+        world * self.scale
+    }
+}
+
+fn distance(a: Vec2, b: Vec2) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Escapes text for XML content and attribute values.
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A red cross of half-size `r` pixels at world point `p`.
+fn cross(svg: &mut String, f: &Frame, p: Vec2, r: f64, title: &str) {
+    let (x, y) = (f.x(p), f.y(p));
+    let _ = writeln!(
+        svg,
+        r#"<g class="contact"><title>{}</title><line x1="{:.2}" y1="{:.2}" x2="{:.2}" y2="{:.2}" stroke="red" stroke-width="2"/><line x1="{:.2}" y1="{:.2}" x2="{:.2}" y2="{:.2}" stroke="red" stroke-width="2"/></g>"#,
+        escape(title),
+        x - r,
+        y - r,
+        x + r,
+        y + r,
+        x - r,
+        y + r,
+        x + r,
+        y - r
+    );
+}
+
+fn polyline(svg: &mut String, f: &Frame, path: &[Vec2], class: &str, colour: &str, dash: &str) {
+    let points: Vec<String> = path
+        .iter()
+        .map(|&p| format!("{:.2},{:.2}", f.x(p), f.y(p)))
+        .collect();
+    let _ = writeln!(
+        svg,
+        r#"<polyline class="{class}" points="{}" fill="none" stroke="{colour}" stroke-width="2"{dash}/>"#,
+        points.join(" ")
+    );
+}
+
+/// Title line text for an episode picture.
+pub fn caption(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
+    let o = &trace.outcome;
+    let result = match trace.scenario {
+        Scenario::SimpleSpread => format!(
+            "{} (covered: {}, collision: {})",
+            if o.success() { "success" } else { "failure" },
+            o.covered,
+            o.collision
+        ),
+        Scenario::SimpleTagCoop => {
+            if o.caught {
+                "prey caught".to_owned()
+            } else {
+                "prey not caught".to_owned()
+            }
+        }
+    };
+    format!(
+        "{} seed {seed} episode {episode}: return {:.2}, {result}",
+        trace.scenario, o.ret
+    )
+}
+
+/// The SVG document of one episode.
+pub fn episode_svg(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
+    let spread = trace.scenario == Scenario::SimpleSpread;
+    let frame = Frame::fit(
+        trace
+            .positions
+            .iter()
+            .flatten()
+            .chain(&trace.landmarks)
+            .copied(),
+        if spread {
+            SPREAD_ROBOT_SIZE
+        } else {
+            OBSTACLE_SIZE
+        },
+    );
+    let mut svg = String::new();
+    let _ = writeln!(svg, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{CANVAS}" height="{CANVAS}" viewBox="0 0 {CANVAS} {CANVAS}">"#
+    );
+    let _ = writeln!(
+        svg,
+        r#"<rect width="{CANVAS}" height="{CANVAS}" fill="white"/>"#
+    );
+    let _ = writeln!(
+        svg,
+        r#"<text x="{MARGIN}" y="22" font-family="sans-serif" font-size="14">{}</text>"#,
+        escape(&caption(trace, seed, episode))
+    );
+
+    // Static entities first, so paths are drawn over them.
+    for (l, &p) in trace.landmarks.iter().enumerate() {
+        let (x, y) = (frame.x(p), frame.y(p));
+        if spread {
+            let _ = writeln!(
+                svg,
+                r##"<circle class="landmark" cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="#444"><title>landmark {l}</title></circle>"##,
+                frame.len(LANDMARK_SIZE)
+            );
+            let _ = writeln!(
+                svg,
+                r##"<circle cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="none" stroke="#444" stroke-dasharray="3,3"/>"##,
+                frame.len(OCCUPIED_RADIUS)
+            );
+        } else {
+            let _ = writeln!(
+                svg,
+                r##"<circle class="obstacle" cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="#bbb" stroke="#666"><title>obstacle {l}</title></circle>"##,
+                frame.len(OBSTACLE_SIZE)
+            );
+        }
+    }
+
+    let world_agents = trace.positions.first().map_or(0, Vec::len);
+    let path_of = |k: usize| -> Vec<Vec2> { trace.positions.iter().map(|row| row[k]).collect() };
+    for k in 0..world_agents {
+        let path = path_of(k);
+        let is_prey = !spread && k == N_AGENTS;
+        let (class, colour, size, dash) = if is_prey {
+            (
+                "prey-path",
+                "#2ca02c",
+                PREY_SIZE,
+                r#" stroke-dasharray="6,3""#,
+            )
+        } else if spread {
+            (
+                "robot-path",
+                ROBOT_COLOURS[k % N_AGENTS],
+                SPREAD_ROBOT_SIZE,
+                "",
+            )
+        } else {
+            ("robot-path", ROBOT_COLOURS[k % N_AGENTS], PREDATOR_SIZE, "")
+        };
+        polyline(&mut svg, &frame, &path, class, colour, dash);
+        let name = if is_prey {
+            "prey".to_owned()
+        } else {
+            format!("robot {k}")
+        };
+        if let (Some(&start), Some(&end)) = (path.first(), path.last()) {
+            let _ = writeln!(
+                svg,
+                r#"<circle class="start" cx="{:.2}" cy="{:.2}" r="{:.2}" fill="none" stroke="{colour}" stroke-width="1.5"><title>{name} start</title></circle>"#,
+                frame.x(start),
+                frame.y(start),
+                frame.len(size)
+            );
+            let _ = writeln!(
+                svg,
+                r#"<circle class="end" cx="{:.2}" cy="{:.2}" r="{:.2}" fill="{colour}" fill-opacity="0.5" stroke="{colour}"><title>{name} end</title></circle>"#,
+                frame.x(end),
+                frame.y(end),
+                frame.len(size)
+            );
+        }
+    }
+
+    // Contacts, on the post-step states only (the reset state is never judged, SPEC §2).
+    for (t, row) in trace.positions.iter().enumerate().skip(1) {
+        if spread {
+            for i in 0..row.len() {
+                for j in i + 1..row.len() {
+                    if distance(row[i], row[j]) < SPREAD_COLLISION {
+                        let mid = [(row[i][0] + row[j][0]) / 2.0, (row[i][1] + row[j][1]) / 2.0];
+                        cross(
+                            &mut svg,
+                            &frame,
+                            mid,
+                            5.0,
+                            &format!("collision robots {i} and {j}, step {t}"),
+                        );
+                    }
+                }
+            }
+        } else if row.len() > N_AGENTS {
+            for i in 0..N_AGENTS {
+                if distance(row[i], row[N_AGENTS]) < TOUCH {
+                    cross(
+                        &mut svg,
+                        &frame,
+                        row[N_AGENTS],
+                        5.0,
+                        &format!("robot {i} touches the prey, step {t}"),
+                    );
+                }
+            }
+        }
+    }
+    let _ = writeln!(svg, "</svg>");
+    svg
+}
+
+/// File name of an episode picture.
+pub fn episode_file_name(scenario: Scenario, seed: u64, episode: u64) -> String {
+    format!("{}_seed{seed}_episode{episode:04}.svg", scenario.name())
+}
+
+/// Writes the picture of one episode into `dir` (atomically) and returns its path.
+pub fn write_episode_svg(
+    dir: &Path,
+    trace: &EpisodeTrace,
+    seed: u64,
+    episode: u64,
+) -> std::io::Result<PathBuf> {
+    let path = dir.join(episode_file_name(trace.scenario, seed, episode));
+    crate::atomic_file::write_atomic(&path, episode_svg(trace, seed, episode).as_bytes())?;
+    Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::firmware::Swarm;
+    use crate::testkit::{random_team, team_blobs};
+    use crate::world::{Env, EnvConfig};
+
+    /// A small well-formedness checker: every `<name …>` is closed by `</name>` in nesting order
+    /// or self-closed, attribute quotes are balanced, and there is exactly one root element.
+    /// Returns the element names in document order.
+    fn check_well_formed(doc: &str) -> Vec<String> {
+        let mut stack: Vec<String> = Vec::new();
+        let mut names = Vec::new();
+        let mut roots = 0;
+        let mut rest = doc;
+        while let Some(open) = rest.find('<') {
+            let text = &rest[..open];
+            assert!(!text.contains('>'), "stray '>' in text {text:?}");
+            if !stack.is_empty() {
+                for (k, _) in text.match_indices('&') {
+                    let entity = &text[k..];
+                    assert!(
+                        ["&amp;", "&lt;", "&gt;", "&quot;"]
+                            .iter()
+                            .any(|e| entity.starts_with(e)),
+                        "bare & in {text:?}"
+                    );
+                }
+            }
+            let close = rest[open..].find('>').expect("unterminated tag") + open;
+            let tag = &rest[open + 1..close];
+            assert_eq!(
+                tag.matches('"').count() % 2,
+                0,
+                "unbalanced quotes in <{tag}>"
+            );
+            assert!(!tag.contains('<'), "'<' inside tag <{tag}>");
+            if tag.starts_with('?') {
+                assert!(tag.ends_with('?'), "processing instruction <{tag}>");
+            } else if let Some(name) = tag.strip_prefix('/') {
+                let top = stack.pop().expect("closing tag without opening");
+                assert_eq!(top, name.trim(), "mis-nested </{name}>");
+            } else {
+                let name: String = tag
+                    .chars()
+                    .take_while(|c| !c.is_whitespace() && *c != '/')
+                    .collect();
+                assert!(!name.is_empty(), "empty tag name");
+                if stack.is_empty() {
+                    roots += 1;
+                }
+                names.push(name.clone());
+                if !tag.ends_with('/') {
+                    stack.push(name);
+                }
+            }
+            rest = &rest[close + 1..];
+        }
+        assert!(stack.is_empty(), "unclosed {stack:?}");
+        assert_eq!(roots, 1, "one root element");
+        names
+    }
+
+    #[test]
+    fn the_checker_rejects_broken_documents() {
+        for bad in [
+            "<svg><g></svg></g>",
+            "<svg>",
+            "<svg a=\"1></svg>",
+            "<a/><b/>",
+        ] {
+            assert!(
+                std::panic::catch_unwind(|| check_well_formed(bad)).is_err(),
+                "{bad}"
+            );
+        }
+    }
+
+    fn trace(scenario: Scenario, episode: u64) -> EpisodeTrace {
+        let team = random_team(scenario, 2);
+        let mut swarm = Swarm::boot(&team_blobs(&team, 1), scenario, None).unwrap();
+        swarm.trace_episode(&mut Env::new(EnvConfig::new(scenario)), 5, episode)
+    }
+
+    #[test]
+    fn pictures_are_well_formed_with_one_path_per_moving_agent() {
+        for (scenario, robots, prey, statics) in [
+            (Scenario::SimpleSpread, 3, 0, "landmark"),
+            (Scenario::SimpleTagCoop, 3, 1, "obstacle"),
+        ] {
+            let t = trace(scenario, 0);
+            assert_eq!(t.positions.len(), 26);
+            let svg = episode_svg(&t, 5, 0);
+            let names = check_well_formed(&svg);
+            assert_eq!(names[0], "svg");
+            assert_eq!(
+                names.iter().filter(|n| *n == "polyline").count(),
+                robots + prey
+            );
+            assert_eq!(svg.matches(r#"class="robot-path""#).count(), robots);
+            assert_eq!(svg.matches(r#"class="prey-path""#).count(), prey);
+            assert_eq!(svg.matches(r#"class="start""#).count(), robots + prey);
+            assert_eq!(svg.matches(r#"class="end""#).count(), robots + prey);
+            assert_eq!(
+                svg.matches(&format!(r#"class="{statics}""#)).count(),
+                scenario.n_landmarks()
+            );
+            // Every polyline visits all 26 states.
+            for line in svg.lines().filter(|l| l.starts_with("<polyline")) {
+                let points = line.split("points=\"").nth(1).unwrap();
+                let points = points.split('"').next().unwrap();
+                assert_eq!(points.split(' ').count(), 26);
+            }
+        }
+    }
+
+    #[test]
+    fn collisions_are_marked_where_robots_are_closer_than_the_collision_distance() {
+        let mut t = trace(Scenario::SimpleSpread, 1);
+        // Put robots 0 and 1 on top of each other at step 3 and robot 2 far away throughout:
+        // the picture then has at least that one collision cross; and count exactly.
+        t.positions[3][1] = [t.positions[3][0][0] + 0.1, t.positions[3][0][1]];
+        let expected: usize = t
+            .positions
+            .iter()
+            .skip(1)
+            .map(|row| {
+                let mut n = 0;
+                for i in 0..3 {
+                    for j in i + 1..3 {
+                        n += usize::from(distance(row[i], row[j]) < 0.3);
+                    }
+                }
+                n
+            })
+            .sum();
+        assert!(expected >= 1);
+        let svg = episode_svg(&t, 5, 1);
+        check_well_formed(&svg);
+        assert_eq!(svg.matches(r#"class="contact""#).count(), expected);
+        assert!(svg.contains("collision robots 0 and 1, step 3"));
+    }
+
+    #[test]
+    fn written_files_are_named_by_scenario_seed_and_episode() {
+        let dir = std::env::temp_dir().join(format!("render_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let t = trace(Scenario::SimpleTagCoop, 2);
+        let path = write_episode_svg(&dir, &t, 5, 2).unwrap();
+        assert!(path.ends_with("simple_tag_coop_seed5_episode0002.svg"));
+        check_well_formed(&std::fs::read_to_string(&path).unwrap());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
