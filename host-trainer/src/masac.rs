@@ -547,3 +547,201 @@ fn actor_update(cx: &Compute, h: &Hyper, i: usize, agent: &mut AgentState, s: &m
         s.failure = Some(("gradient", String::new()));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stream_rng, Stream};
+
+    const OBS: usize = 3;
+
+    fn tiny_config() -> TrainConfig {
+        TrainConfig {
+            actor_hidden: 5,
+            critic_hidden: 6,
+            batch_size: 4,
+            real_rows: 1,
+            ..TrainConfig::default()
+        }
+    }
+
+    /// Plain f64 forward of a ReLU MLP (hidden layers 0..2), written independently of `nets`.
+    fn forward(net: &Net, layers: &[usize], x: &[f64]) -> Vec<f64> {
+        let mut h = x.to_vec();
+        for (n, &l) in layers.iter().enumerate() {
+            let (i, o) = net.shapes[l];
+            let (w, b) = net.layer(l);
+            let out: Vec<f64> = (0..o)
+                .map(|k| b[k] as f64 + (0..i).map(|j| h[j] * w[j * o + k] as f64).sum::<f64>())
+                .collect();
+            h = if n < 2 { out.into_iter().map(|v| v.max(0.0)).collect() } else { out };
+        }
+        h
+    }
+
+    /// Plain tanh-Gaussian sample: (action, log-prob) from the SPEC §5 formula.
+    fn plain_policy(actor: &Net, obs: &[f64], eps: [f64; 2]) -> ([f64; 2], f64) {
+        let mu = forward(actor, &[0, 1, 2], obs);
+        let rho = forward(actor, &[0, 1, 3], obs);
+        let mut a = [0.0; 2];
+        let mut logp = 0.0;
+        for d in 0..2 {
+            let ls = rho[d].clamp(-20.0, 2.0);
+            let u = mu[d] + ls.exp() * eps[d];
+            a[d] = u.tanh();
+            logp += -0.5 * eps[d] * eps[d] - ls - 0.5 * (2.0 * std::f64::consts::PI).ln();
+            logp -= 2.0 * (2f64.ln() - u - (-2.0 * u).exp().ln_1p());
+        }
+        (a, logp)
+    }
+
+    fn filled_learner() -> (Masac, TrainConfig) {
+        let cfg = tiny_config();
+        let mut rng = stream_rng(11, Stream::Init);
+        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        // Make the targets differ from the online networks so the test can tell them apart.
+        for a in m.agents.iter_mut() {
+            for p in a.actor_target.params.iter_mut() {
+                *p *= 0.7;
+            }
+            for c in a.critic_targets.iter_mut() {
+                for p in c.params.iter_mut() {
+                    *p += 0.05;
+                }
+            }
+            a.log_alpha = -0.4;
+        }
+        let mut data = stream_rng(12, Stream::Replay);
+        for s in m.scratch.iter_mut() {
+            for v in s
+                .critic_batch
+                .obs
+                .iter_mut()
+                .chain(s.critic_batch.next_obs.iter_mut())
+                .chain(s.actor_batch.obs.iter_mut())
+            {
+                *v = crate::rng::standard_normal(&mut data);
+            }
+            for v in s.critic_batch.act.iter_mut().chain(s.actor_batch.act.iter_mut()) {
+                *v = crate::rng::standard_normal(&mut data).tanh();
+            }
+            for (r, v) in s.critic_batch.rew.iter_mut().enumerate() {
+                *v = r as f32 - 1.5;
+            }
+            s.critic_batch.done.fill(0.0);
+            fill_normal(&mut data, &mut s.target_eps);
+            fill_normal(&mut data, &mut s.actor_eps);
+        }
+        (m, cfg)
+    }
+
+    #[test]
+    fn critic_target_matches_plain_computation() {
+        let (mut m, cfg) = filled_learner();
+        let cx = Compute::flex();
+        let rows = cfg.batch_size;
+        for i in 0..N_AGENTS {
+            let targets: Vec<&Net> = m.agents.iter().map(|a| &a.actor_target).collect();
+            let h = m.hyper;
+            let agent = m.agents[i].clone();
+            critic_target(&cx, &h, i, &targets, &agent, &mut m.scratch[i]);
+            let s = &m.scratch[i];
+            let b = &s.critic_batch;
+            for r in 0..rows {
+                let next_obs: Vec<f64> =
+                    b.next_obs[r * 9..(r + 1) * 9].iter().map(|&v| v as f64).collect();
+                let mut joint_act = Vec::new();
+                let mut own_logp = 0.0;
+                for (j, a) in m.agents.iter().enumerate() {
+                    let k = (j * rows + r) * 2;
+                    let eps = [s.target_eps[k] as f64, s.target_eps[k + 1] as f64];
+                    let (act, lp) = plain_policy(&a.actor_target, &next_obs[j * 3..j * 3 + 3], eps);
+                    joint_act.extend_from_slice(&act);
+                    if j == i {
+                        own_logp = lp;
+                    }
+                }
+                let x: Vec<f64> = next_obs.iter().copied().chain(joint_act).collect();
+                let q1 = forward(&agent.critic_targets[0], &[0, 1, 2], &x)[0];
+                let q2 = forward(&agent.critic_targets[1], &[0, 1, 2], &x)[0];
+                let alpha = (-0.4f64).exp();
+                let y = b.rew[r] as f64 + 0.95 * (q1.min(q2) - alpha * own_logp);
+                assert!((s.y[r] as f64 - y).abs() < 1e-4, "agent {i} row {r}: {} vs {y}", s.y[r]);
+            }
+        }
+    }
+
+    /// The actor loss of agent i with its own action resampled and the others from the batch.
+    fn plain_actor_loss(m: &Masac, i: usize, actor: &Net) -> f64 {
+        let s = &m.scratch[i];
+        let b = &s.actor_batch;
+        let rows = b.rows;
+        let alpha = (m.agents[i].log_alpha as f64).exp();
+        let mut total = 0.0;
+        for r in 0..rows {
+            let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9].iter().map(|&v| v as f64).collect();
+            let eps = [s.actor_eps[2 * r] as f64, s.actor_eps[2 * r + 1] as f64];
+            let (a_i, logp) = plain_policy(actor, &obs[i * 3..i * 3 + 3], eps);
+            let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6].iter().map(|&v| v as f64).collect();
+            act[2 * i..2 * i + 2].copy_from_slice(&a_i);
+            let x: Vec<f64> = obs.iter().copied().chain(act).collect();
+            let q1 = forward(&m.agents[i].critics[0], &[0, 1, 2], &x)[0];
+            let q2 = forward(&m.agents[i].critics[1], &[0, 1, 2], &x)[0];
+            total += alpha * logp - q1.min(q2);
+        }
+        total / rows as f64
+    }
+
+    #[test]
+    fn actor_loss_and_gradient_match_plain_computation() {
+        let (mut m, _) = filled_learner();
+        let cx = Compute::flex();
+        let h = m.hyper;
+        for i in 0..N_AGENTS {
+            let before = m.agents[i].actor.clone();
+            let want = plain_actor_loss(&m, i, &before);
+            // Run the kernel with a zero learning rate so the actor stays put.
+            let mut h0 = h;
+            h0.actor_opt.lr = 0.0;
+            let mut agent = m.agents[i].clone();
+            actor_update(&cx, &h0, i, &mut agent, &mut m.scratch[i]);
+            let got = m.scratch[i].actor_out.0 as f64;
+            assert!((got - want).abs() < 1e-4, "agent {i}: loss {got} vs {want}");
+            // Gradient against central differences of the plain loss (before clipping, which
+            // acts in place on the scratch; recompute the raw gradient).
+            let mut grads = vec![0.0f32; before.len()];
+            let s = &m.scratch[i];
+            let b = &s.actor_batch;
+            let left_cols = 9 + 2 * i;
+            let right_cols = 4 - 2 * i;
+            let mut obs_i = vec![0.0; b.rows * 3];
+            agent_obs(&b.obs, 3, i, b.rows, &mut obs_i);
+            let inputs = ActorLossInputs {
+                obs: &obs_i,
+                eps: &s.actor_eps,
+                left: &s.left[..b.rows * left_cols],
+                left_cols,
+                right: &s.right[..b.rows * right_cols],
+                right_cols,
+                rows: b.rows,
+                alpha: m.agents[i].log_alpha.exp(),
+            };
+            let critics = [&m.agents[i].critics[0], &m.agents[i].critics[1]];
+            actor_loss_grad(&cx, &before, h.clamp, critics, &inputs, &mut grads);
+            for &k in &[0usize, 4, 17, before.len() - 3, before.len() - 1] {
+                let step = 1e-3f32;
+                let mut plus = before.clone();
+                plus.params[k] += step;
+                let mut minus = before.clone();
+                minus.params[k] -= step;
+                let fd = (plain_actor_loss(&m, i, &plus) - plain_actor_loss(&m, i, &minus))
+                    / (2.0 * step as f64);
+                assert!(
+                    (grads[k] as f64 - fd).abs() < 2e-3 * (1.0 + fd.abs()),
+                    "agent {i} param {k}: {} vs {fd}",
+                    grads[k]
+                );
+            }
+        }
+    }
+}
