@@ -27,6 +27,13 @@ bin=target/release/examples/bench_actor
     rm -f "$cg"
     echo "  $which: $((ir / n)) instructions/action"
   done
+  echo
+  echo "same benchmark built with RUSTFLAGS='-C target-cpu=native' (own target dir, so the shared"
+  echo "one is not rebuilt); its peak loop uses fused multiply-adds, i.e. measures the FMA peak:"
+  native_dir=${TMPDIR:-/tmp}/policy-core-native-target
+  CARGO_TARGET_DIR=$native_dir RUSTFLAGS="-C target-cpu=native" \
+    cargo build --release -p policy-core --example bench_actor 2>/dev/null
+  "$native_dir/release/examples/bench_actor" --runs 11 --actions 20000
 } >"$tmp"
 mv "$tmp" "$out"
 trap - EXIT
