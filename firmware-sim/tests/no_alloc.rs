@@ -1,10 +1,10 @@
 //! The hot path (reset, step with the scripted prey of either policy, step with a given prey
 //! force, observations, info, episode bookkeeping) performs no heap allocation. A counting global
-//! allocator sees every allocation of this test binary; the test runs single-threaded on its
-//! own so no other test's allocations are counted.
+//! allocator counts per thread, so allocations by the test harness's other threads are not
+//! attributed to the code under test.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use firmware_sim::world::{
     episode_rng, Env, EnvConfig, EpisodeTracker, ObsBuf, PreyPolicy, Scenario, MAX_OBS_DIM,
@@ -13,11 +13,19 @@ use firmware_sim::world::{
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Const-initialised, so touching it from inside the allocator never allocates.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // `try_with`: the slot is gone while a thread is being torn down.
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -31,9 +39,9 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn env_hot_path_does_not_allocate() {
     // Control: the counter does see allocations.
-    let start = ALLOCATIONS.load(Ordering::SeqCst);
+    let start = allocations();
     std::hint::black_box(Vec::<u8>::with_capacity(8));
-    assert!(ALLOCATIONS.load(Ordering::SeqCst) > start);
+    assert!(allocations() > start);
 
     let configs = [
         EnvConfig::new(Scenario::SimpleSpread),
@@ -47,7 +55,7 @@ fn env_hot_path_does_not_allocate() {
         let mut env = Env::new(cfg);
         let mut rng = episode_rng(1, 2);
         let mut obs: [ObsBuf; N_AGENTS] = [[0.0; MAX_OBS_DIM]; N_AGENTS];
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = allocations();
         let mut checksum = 0.0;
         for episode in 0..20 {
             env.reset(&mut rng);
@@ -66,7 +74,7 @@ fn env_hot_path_does_not_allocate() {
             }
             checksum += tracker.outcome().ret;
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = allocations();
         assert!(checksum.is_finite());
         assert_eq!(after - before, 0, "{cfg:?}: {} allocations", after - before);
     }
