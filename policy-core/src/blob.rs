@@ -530,7 +530,7 @@ pub fn view<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize
 
 /// An actor whose weights are the validated blob bytes themselves (e.g. in flash), read in the
 /// blob's `[out][in]` order; only activations use RAM. Built by [`view`].
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy)]
 pub struct ActorView<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> {
     w1: &'a [u8],
     b1: &'a [u8],
@@ -542,6 +542,18 @@ pub struct ActorView<'a, const OBS: usize, const H1: usize, const H2: usize, con
     b_log_std: &'a [u8],
     log_std_min: f32,
     log_std_max: f32,
+}
+
+/// Prints the sizes, not the ~78 KB of weight bytes.
+impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> core::fmt::Debug
+    for ActorView<'_, OBS, H1, H2, ACT>
+{
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ActorView")
+            .field("sizes", &[OBS, H1, H2, ACT])
+            .field("log_std_bounds", &(self.log_std_min, self.log_std_max))
+            .finish_non_exhaustive()
+    }
 }
 
 /// `out[j] = b[j] + W[j]·x` with W `[out][in]` little-endian bytes.

@@ -47,6 +47,13 @@
 //! assert!(force.iter().all(|f| f.abs() < 5.0));
 //! ```
 //!
+//! A wrong observation size is a compile error, not a run-time one:
+//! ```compile_fail
+//! use policy_core::{Policy, SpreadActor};
+//! let actor = SpreadActor::boxed_zeroed();
+//! actor.act(&[0.0f32; 16]); // a tag observation given to the spread actor
+//! ```
+//!
 //! # Features
 //! `alloc` (default) adds [`blob::encode`] and [`Actor::boxed_zeroed`]; firmware builds with
 //! `--no-default-features` (the no-allocation [`blob::encode_into`] is always there).
