@@ -71,7 +71,7 @@ pub struct AgentStats {
     pub alpha_loss: f64,
     /// Σ entropy estimates −mean(log π).
     pub entropy: f64,
-    /// Σ mean Q of critic 1 on its batch.
+    /// Σ mean critic target y over the critic batch.
     pub q1_mean: f64,
     /// Gradient steps summed.
     pub count: u64,
@@ -133,22 +133,66 @@ struct Scratch {
     actor_eps: Vec<f32>,
     alpha_eps: Vec<f32>,
     obs_slice: Vec<f32>,
-    next_act: Vec<f32>,
-    next_logp_all: Vec<f32>,
     logp: Vec<f32>,
     act_tmp: Vec<f32>,
     /// Critic input `[o|a]`, rows × (obs + act).
+    x: Vec<f32>,
+    y: Vec<f32>,
+    /// Mean critic target y of the batch (metrics).
+    q1_mean: f32,
+    critic_grads: [Vec<f32>; 2],
+    actor_grads: Vec<f32>,
+    /// The two row ranges of the batch, each its own task (see [`Part`]).
+    parts: [Part; 2],
+    /// Results of the tasks, read back on the calling thread.
+    critic_loss: [f32; 2],
+    actor_out: (f32, f32),
+    failure: Option<&'static str>,
+}
+
+/// Scratch for one row range `start..start + rows` of an agent's batch.
+///
+/// The critic targets and the actor loss are split into two fixed halves of the batch so that
+/// every phase has 2·N equal tasks (balanced on two cores). The split does not depend on the
+/// thread count, so results are identical for any number of threads; the actor gradient of the
+/// whole batch is the row-weighted mean of the two halves' gradients.
+struct Part {
+    start: usize,
+    rows: usize,
+    obs_slice: Vec<f32>,
+    act_tmp: Vec<f32>,
+    next_logp_all: Vec<f32>,
+    next_act: Vec<f32>,
     x: Vec<f32>,
     q: [Vec<f32>; 2],
     y: Vec<f32>,
     left: Vec<f32>,
     right: Vec<f32>,
-    critic_grads: [Vec<f32>; 2],
-    actor_grads: Vec<f32>,
-    /// Results of the tasks, read back on the calling thread.
-    critic_loss: [f32; 2],
-    actor_out: (f32, f32),
-    failure: Option<(&'static str, String)>,
+    grads: Vec<f32>,
+    loss: f32,
+    mean_logp: f32,
+}
+
+impl Part {
+    fn new(start: usize, rows: usize, obs_dim: usize, dims: RowDims, actor_len: usize) -> Self {
+        let critic_in = dims.obs + dims.act;
+        Self {
+            start,
+            rows,
+            obs_slice: vec![0.0; rows * obs_dim],
+            act_tmp: vec![0.0; rows * ACT_DIM],
+            next_logp_all: vec![0.0; N_AGENTS * rows],
+            next_act: vec![0.0; rows * dims.act],
+            x: vec![0.0; rows * critic_in],
+            q: [vec![0.0; rows], vec![0.0; rows]],
+            y: vec![0.0; rows],
+            left: vec![0.0; rows * critic_in],
+            right: vec![0.0; rows * dims.act],
+            grads: vec![0.0; actor_len],
+            loss: 0.0,
+            mean_logp: 0.0,
+        }
+    }
 }
 
 /// Writes `[obs | act]` rows of `batch` into `x` (critic input).
@@ -233,6 +277,7 @@ impl Masac {
             alpha_opt: AdamConfig::new(cfg.lr_alpha),
             threads: cfg.threads,
         };
+        let half = rows / 2;
         let scratch = agents
             .iter()
             .map(|a| Scratch {
@@ -242,17 +287,17 @@ impl Masac {
                 actor_eps: vec![0.0; rows * ACT_DIM],
                 alpha_eps: vec![0.0; rows * ACT_DIM],
                 obs_slice: vec![0.0; rows * obs_dim],
-                next_act: vec![0.0; rows * dims.act],
-                next_logp_all: vec![0.0; N_AGENTS * rows],
                 logp: vec![0.0; rows],
                 act_tmp: vec![0.0; rows * ACT_DIM],
                 x: vec![0.0; rows * critic_in],
-                q: [vec![0.0; rows], vec![0.0; rows]],
                 y: vec![0.0; rows],
-                left: vec![0.0; rows * critic_in],
-                right: vec![0.0; rows * dims.act],
+                q1_mean: 0.0,
                 critic_grads: [vec![0.0; a.critics[0].len()], vec![0.0; a.critics[1].len()]],
                 actor_grads: vec![0.0; a.actor.len()],
+                parts: [
+                    Part::new(0, half, obs_dim, dims, a.actor.len()),
+                    Part::new(half, rows - half, obs_dim, dims, a.actor.len()),
+                ],
                 critic_loss: [0.0; 2],
                 actor_out: (0.0, 0.0),
                 failure: None,
@@ -319,13 +364,34 @@ impl Masac {
         }
         let t1 = Instant::now();
 
-        // 1a. Critic targets y_i (target actors and target critics only).
+        // 1a. Critic targets y_i (target actors and target critics only), two row halves per
+        // agent.
         {
             let targets: Vec<&Net> = self.agents.iter().map(|a| &a.actor_target).collect();
-            let mut tasks: Vec<_> = self.agents.iter().zip(self.scratch.iter_mut()).enumerate().collect();
-            for_each_parallel(&mut tasks, h.threads, |(i, (agent, s))| {
-                critic_target(cx, &h, *i, &targets, agent, s);
+            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
+                let Scratch {
+                    critic_batch,
+                    target_eps,
+                    parts,
+                    ..
+                } = s;
+                let [p0, p1] = parts;
+                let (batch, eps) = (&*critic_batch, &*target_eps);
+                tasks.push((i, agent, batch, eps, p0));
+                tasks.push((i, agent, batch, eps, p1));
+            }
+            for_each_parallel(&mut tasks, h.threads, |(i, agent, batch, eps, part)| {
+                critic_target_part(cx, &h, *i, &targets, agent, batch, eps, part);
             });
+        }
+        for s in self.scratch.iter_mut() {
+            for p in &s.parts {
+                s.y[p.start..p.start + p.rows].copy_from_slice(&p.y);
+            }
+            s.q1_mean = s.y.iter().sum::<f32>() / rows as f32;
+            let b = &s.critic_batch;
+            joint_input(&b.obs, &b.act, h.dims, rows, &mut s.x);
         }
         // 1b. Six critic regressions.
         {
@@ -364,7 +430,11 @@ impl Masac {
         for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter()).enumerate() {
             for c in 0..2 {
                 if !s.critic_loss[c].is_finite() {
-                    return Err(diverged(step, format!("critic {} of agent {i}", c + 1), "loss or gradient"));
+                    return Err(diverged(
+                        step,
+                        format!("critic {} of agent {i}", c + 1),
+                        "loss or gradient",
+                    ));
                 }
                 if !agent.critics[c].is_finite() {
                     return Err(diverged(step, format!("critic {} of agent {i}", c + 1), "weights"));
@@ -373,15 +443,32 @@ impl Masac {
         }
         let t2 = Instant::now();
 
-        // 2. Actors, each on its own batch, through its own updated critics.
+        // 2. Actors, each on its own batch through its own updated critics: the two halves'
+        // gradients in parallel, then the combination and the Adam step per agent.
         {
-            let mut tasks: Vec<_> = self.agents.iter_mut().zip(self.scratch.iter_mut()).enumerate().collect();
-            for_each_parallel(&mut tasks, h.threads, |(i, (agent, s))| {
-                actor_update(cx, &h, *i, agent, s);
+            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
+                let Scratch {
+                    actor_batch,
+                    actor_eps,
+                    parts,
+                    ..
+                } = s;
+                let [p0, p1] = parts;
+                let (batch, eps) = (&*actor_batch, &*actor_eps);
+                tasks.push((i, agent, batch, eps, p0));
+                tasks.push((i, agent, batch, eps, p1));
+            }
+            for_each_parallel(&mut tasks, h.threads, |(i, agent, batch, eps, part)| {
+                actor_loss_part(cx, &h, *i, agent, batch, eps, part);
             });
         }
+        for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
+            combine_actor_parts(s, rows);
+            apply_actor_step(&h, agent, s);
+        }
         for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
-            if let Some((what, _)) = s.failure.take() {
+            if let Some(what) = s.failure.take() {
                 return Err(diverged(step, format!("actor of agent {i}"), what));
             }
             if !agent.actor.is_finite() {
@@ -438,7 +525,7 @@ impl Masac {
             st.qf2_loss += s.critic_loss[1] as f64;
             st.actor_loss += s.actor_out.0 as f64;
             st.entropy += -s.actor_out.1 as f64;
-            st.q1_mean += s.q[0].iter().map(|&q| q as f64).sum::<f64>() / rows as f64;
+            st.q1_mean += s.q1_mean as f64;
             st.count += 1;
         }
         self.times.sampling += t1 - t0;
@@ -459,70 +546,89 @@ fn diverged(grad_step: u64, network: String, what: &'static str) -> Divergence {
     }
 }
 
-/// y_i = r + γ(1−d)(min(Q'^1_i, Q'^2_i)(o', a') − α_i·log π'_i(a'_i|o'_i)), with a'_j from the
-/// target actors; also stages the critic input `[o|a]` of the batch.
-fn critic_target(
+/// y_i = r + γ(1−d)(min(Q'^1_i, Q'^2_i)(o', a') − α_i·log π'_i(a'_i|o'_i)) for the rows of
+/// `part`, with a'_j from the target actors and noise `eps` (agent-major, whole batch).
+#[allow(clippy::too_many_arguments)]
+fn critic_target_part(
     cx: &Compute,
     h: &Hyper,
     i: usize,
     target_actors: &[&Net],
     agent: &AgentState,
-    s: &mut Scratch,
+    batch: &Batch,
+    eps: &[f32],
+    p: &mut Part,
 ) {
-    let rows = h.batch;
-    let b = &s.critic_batch;
+    let (start, rows, full) = (p.start, p.rows, batch.rows);
+    if rows == 0 {
+        return;
+    }
+    let next_obs = &batch.next_obs[start * h.dims.obs..(start + rows) * h.dims.obs];
     for (j, actor) in target_actors.iter().enumerate() {
-        agent_obs(&b.next_obs, h.obs_dim, j, rows, &mut s.obs_slice);
-        let eps = &s.target_eps[j * rows * ACT_DIM..(j + 1) * rows * ACT_DIM];
+        agent_obs(next_obs, h.obs_dim, j, rows, &mut p.obs_slice);
+        let e = &eps[(j * full + start) * ACT_DIM..(j * full + start + rows) * ACT_DIM];
         actor_sample(
             cx,
             actor,
             h.clamp,
-            &s.obs_slice,
+            &p.obs_slice,
             rows,
-            eps,
-            &mut s.act_tmp,
-            &mut s.next_logp_all[j * rows..(j + 1) * rows],
+            e,
+            &mut p.act_tmp,
+            &mut p.next_logp_all[j * rows..(j + 1) * rows],
         );
         for r in 0..rows {
-            s.next_act[r * h.dims.act + j * ACT_DIM..r * h.dims.act + (j + 1) * ACT_DIM]
-                .copy_from_slice(&s.act_tmp[r * ACT_DIM..(r + 1) * ACT_DIM]);
+            p.next_act[r * h.dims.act + j * ACT_DIM..r * h.dims.act + (j + 1) * ACT_DIM]
+                .copy_from_slice(&p.act_tmp[r * ACT_DIM..(r + 1) * ACT_DIM]);
         }
     }
-    joint_input(&b.next_obs, &s.next_act, h.dims, rows, &mut s.x);
+    joint_input(next_obs, &p.next_act, h.dims, rows, &mut p.x);
     for c in 0..2 {
-        critic_value(cx, &agent.critic_targets[c], &s.x, rows, &mut s.q[c]);
+        critic_value(cx, &agent.critic_targets[c], &p.x, rows, &mut p.q[c]);
     }
     let alpha = agent.log_alpha.exp();
-    let own_logp = &s.next_logp_all[i * rows..(i + 1) * rows];
+    let own_logp = &p.next_logp_all[i * rows..(i + 1) * rows];
     for r in 0..rows {
-        let min_q = s.q[0][r].min(s.q[1][r]);
-        s.y[r] = b.rew[r] + h.gamma * (1.0 - b.done[r]) * (min_q - alpha * own_logp[r]);
+        let min_q = p.q[0][r].min(p.q[1][r]);
+        let (rew, done) = (batch.rew[start + r], batch.done[start + r]);
+        p.y[r] = rew + h.gamma * (1.0 - done) * (min_q - alpha * own_logp[r]);
     }
-    joint_input(&b.obs, &b.act, h.dims, rows, &mut s.x);
 }
 
-/// The actor update of agent i: resample its own action, keep the others' from the batch.
-fn actor_update(cx: &Compute, h: &Hyper, i: usize, agent: &mut AgentState, s: &mut Scratch) {
-    let rows = h.batch;
-    let b = &s.actor_batch;
-    agent_obs(&b.obs, h.obs_dim, i, rows, &mut s.obs_slice);
+/// The actor loss of agent i and its gradient on the rows of `part`: its own action resampled,
+/// the other agents' actions from the batch.
+fn actor_loss_part(
+    cx: &Compute,
+    h: &Hyper,
+    i: usize,
+    agent: &AgentState,
+    batch: &Batch,
+    eps: &[f32],
+    p: &mut Part,
+) {
+    let (start, rows) = (p.start, p.rows);
+    if rows == 0 {
+        return;
+    }
+    let obs = &batch.obs[start * h.dims.obs..(start + rows) * h.dims.obs];
+    let act = &batch.act[start * h.dims.act..(start + rows) * h.dims.act];
+    agent_obs(obs, h.obs_dim, i, rows, &mut p.obs_slice);
     let left_cols = h.dims.obs + i * ACT_DIM;
     let right_cols = (N_AGENTS - 1 - i) * ACT_DIM;
     for r in 0..rows {
-        let o = &b.obs[r * h.dims.obs..(r + 1) * h.dims.obs];
-        let a = &b.act[r * h.dims.act..(r + 1) * h.dims.act];
-        let left = &mut s.left[r * left_cols..(r + 1) * left_cols];
+        let o = &obs[r * h.dims.obs..(r + 1) * h.dims.obs];
+        let a = &act[r * h.dims.act..(r + 1) * h.dims.act];
+        let left = &mut p.left[r * left_cols..(r + 1) * left_cols];
         left[..h.dims.obs].copy_from_slice(o);
         left[h.dims.obs..].copy_from_slice(&a[..i * ACT_DIM]);
-        s.right[r * right_cols..(r + 1) * right_cols].copy_from_slice(&a[(i + 1) * ACT_DIM..]);
+        p.right[r * right_cols..(r + 1) * right_cols].copy_from_slice(&a[(i + 1) * ACT_DIM..]);
     }
     let inputs = ActorLossInputs {
-        obs: &s.obs_slice,
-        eps: &s.actor_eps,
-        left: &s.left[..rows * left_cols],
+        obs: &p.obs_slice,
+        eps: &eps[start * ACT_DIM..(start + rows) * ACT_DIM],
+        left: &p.left[..rows * left_cols],
         left_cols,
-        right: &s.right[..rows * right_cols],
+        right: &p.right[..rows * right_cols],
         right_cols,
         rows,
         alpha: agent.log_alpha.exp(),
@@ -533,18 +639,39 @@ fn actor_update(cx: &Compute, h: &Hyper, i: usize, agent: &mut AgentState, s: &m
         h.clamp,
         [&agent.critics[0], &agent.critics[1]],
         &inputs,
-        &mut s.actor_grads,
+        &mut p.grads,
     );
-    s.actor_out = (out.loss, out.mean_logp);
-    if !out.loss.is_finite() {
-        s.failure = Some(("loss", String::new()));
+    p.loss = out.loss;
+    p.mean_logp = out.mean_logp;
+}
+
+/// Whole-batch actor loss, mean log π and gradient (into `s.actor_grads`) as the row-weighted
+/// means of the two parts.
+fn combine_actor_parts(s: &mut Scratch, rows: usize) {
+    let [p0, p1] = &s.parts;
+    let (w0, w1) = (p0.rows as f32 / rows as f32, p1.rows as f32 / rows as f32);
+    for ((g, &a), &b) in s.actor_grads.iter_mut().zip(&p0.grads).zip(&p1.grads) {
+        *g = w0 * a + w1 * b;
+    }
+    let mix = |a: f32, b: f32| {
+        // An empty part contributes nothing (and may hold a stale value).
+        (if p0.rows > 0 { w0 * a } else { 0.0 }) + if p1.rows > 0 { w1 * b } else { 0.0 }
+    };
+    s.actor_out = (mix(p0.loss, p1.loss), mix(p0.mean_logp, p1.mean_logp));
+}
+
+/// Clipped, decayed Adam step of the actor from `s.actor_grads`; flags a non-finite loss or
+/// gradient in `s.failure`.
+fn apply_actor_step(h: &Hyper, agent: &mut AgentState, s: &mut Scratch) {
+    if !s.actor_out.0.is_finite() {
+        s.failure = Some("loss");
         return;
     }
     let norm = agent
         .actor_opt
         .step(&h.actor_opt, &mut agent.actor.params, &mut s.actor_grads);
     if !norm.is_finite() {
-        s.failure = Some(("gradient", String::new()));
+        s.failure = Some("gradient");
     }
 }
 
@@ -644,7 +771,11 @@ mod tests {
             let targets: Vec<&Net> = m.agents.iter().map(|a| &a.actor_target).collect();
             let h = m.hyper;
             let agent = m.agents[i].clone();
-            critic_target(&cx, &h, i, &targets, &agent, &mut m.scratch[i]);
+            let s = &mut m.scratch[i];
+            for part in s.parts.iter_mut() {
+                critic_target_part(&cx, &h, i, &targets, &agent, &s.critic_batch, &s.target_eps, part);
+                s.y[part.start..part.start + part.rows].copy_from_slice(&part.y);
+            }
             let s = &m.scratch[i];
             let b = &s.critic_batch;
             for r in 0..rows {
@@ -700,34 +831,16 @@ mod tests {
         for i in 0..N_AGENTS {
             let before = m.agents[i].actor.clone();
             let want = plain_actor_loss(&m, i, &before);
-            // Run the kernel with a zero learning rate so the actor stays put.
-            let mut h0 = h;
-            h0.actor_opt.lr = 0.0;
-            let mut agent = m.agents[i].clone();
-            actor_update(&cx, &h0, i, &mut agent, &mut m.scratch[i]);
-            let got = m.scratch[i].actor_out.0 as f64;
+            let agent = m.agents[i].clone();
+            let s = &mut m.scratch[i];
+            for part in s.parts.iter_mut() {
+                actor_loss_part(&cx, &h, i, &agent, &s.actor_batch, &s.actor_eps, part);
+            }
+            combine_actor_parts(s, h.batch);
+            let got = s.actor_out.0 as f64;
             assert!((got - want).abs() < 1e-4, "agent {i}: loss {got} vs {want}");
-            // Gradient against central differences of the plain loss (before clipping, which
-            // acts in place on the scratch; recompute the raw gradient).
-            let mut grads = vec![0.0f32; before.len()];
-            let s = &m.scratch[i];
-            let b = &s.actor_batch;
-            let left_cols = 9 + 2 * i;
-            let right_cols = 4 - 2 * i;
-            let mut obs_i = vec![0.0; b.rows * 3];
-            agent_obs(&b.obs, 3, i, b.rows, &mut obs_i);
-            let inputs = ActorLossInputs {
-                obs: &obs_i,
-                eps: &s.actor_eps,
-                left: &s.left[..b.rows * left_cols],
-                left_cols,
-                right: &s.right[..b.rows * right_cols],
-                right_cols,
-                rows: b.rows,
-                alpha: m.agents[i].log_alpha.exp(),
-            };
-            let critics = [&m.agents[i].critics[0], &m.agents[i].critics[1]];
-            actor_loss_grad(&cx, &before, h.clamp, critics, &inputs, &mut grads);
+            let grads = s.actor_grads.clone();
+            // The whole-batch gradient against central differences of the plain loss.
             for &k in &[0usize, 4, 17, before.len() - 3, before.len() - 1] {
                 let step = 1e-3f32;
                 let mut plus = before.clone();

@@ -3,7 +3,7 @@
 //! One object per training episode: `episode`, `env_steps`, `grad_steps`, and tags
 //! `charts/episodic_return`, `charts/success`, `charts/alpha_i`, `charts/entropy_i`,
 //! `losses/qf1_loss_i`, `losses/qf2_loss_i`, `losses/actor_loss_i`, `losses/alpha_loss_i`,
-//! `losses/qf1_value_i` (episode means over its gradient steps; `null` before learning starts),
+//! `losses/q_target_i` (mean critic target y) (episode means over its gradient steps; `null` before learning starts),
 //! `charts/steps_per_sec` (env steps per second over the episode) and `charts/wall_time`
 //! (seconds since the run started, summed over resumed sessions), plus any model-hook tags.
 
@@ -34,7 +34,7 @@ pub fn episode_line(report: &EpisodeReport, steps_per_sec: f64, wall_time: f64) 
         m.insert(format!("losses/qf2_loss_{i}"), mean(st.qf2_loss));
         m.insert(format!("losses/actor_loss_{i}"), mean(st.actor_loss));
         m.insert(format!("losses/alpha_loss_{i}"), mean(st.alpha_loss));
-        m.insert(format!("losses/qf1_value_{i}"), mean(st.q1_mean));
+        m.insert(format!("losses/q_target_{i}"), mean(st.q1_mean));
     }
     for (tag, v) in &report.model_metrics {
         m.insert(tag.clone(), (*v).into());
