@@ -32,22 +32,22 @@ use crate::world::{
 #[derive(Debug, thiserror::Error)]
 pub enum FirmwareError {
     /// The blob file could not be read.
-    #[error("robot {robot}: cannot read blob {path}: {source}")]
+    #[error("robot {robot}: cannot read blob {path}: {cause}")]
     Io {
         /// Robot (agent) index.
         robot: usize,
         /// The blob file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// `policy-core` rejected the bytes (truncated, corrupted, bad header, wrong layer sizes…).
-    #[error("robot {robot}: invalid blob: {source}")]
+    #[error("robot {robot}: invalid blob: {cause}")]
     Blob {
         /// Robot (agent) index.
         robot: usize,
         /// What `policy-core` found.
-        source: BlobError,
+        cause: BlobError,
     },
     /// The blob belongs to the other task.
     #[error("robot {robot}: blob is for scenario {found}, but the swarm runs {expected}")]
@@ -68,12 +68,12 @@ pub enum FirmwareError {
         found: u8,
     },
     /// The boot self-test did not reproduce the trainer's golden actions.
-    #[error("robot {robot}: boot self-test failed, refusing to start: {source}")]
+    #[error("robot {robot}: boot self-test failed, refusing to start: {cause}")]
     SelfTest {
         /// Robot (agent) index.
         robot: usize,
         /// Which pair failed and by how much.
-        source: SelfTestError,
+        cause: SelfTestError,
     },
     /// The blob carries no golden pairs, so the boot self-test cannot check anything.
     #[error("robot {robot}: blob has no golden pairs; the boot self-test cannot run")]
@@ -88,12 +88,12 @@ pub enum FirmwareError {
         path: PathBuf,
     },
     /// The blob directory itself cannot be listed.
-    #[error("cannot list blob directory {path}: {source}")]
+    #[error("cannot list blob directory {path}: {cause}")]
     Directory {
         /// The directory.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -249,9 +249,9 @@ impl Robot {
     /// [`policy_core::blob::SELF_TEST_TOLERANCE`] or if there are none. Deterministic actions;
     /// see [`Robot::with_noise`].
     pub fn boot(bytes: &[u8], agent: usize, scenario: Scenario) -> Result<Self, FirmwareError> {
-        let meta = blob::inspect(bytes).map_err(|source| FirmwareError::Blob {
+        let meta = blob::inspect(bytes).map_err(|cause| FirmwareError::Blob {
             robot: agent,
-            source,
+            cause,
         })?;
         let found = world_scenario(meta.scenario);
         if found != scenario {
@@ -271,14 +271,14 @@ impl Robot {
             actor,
             meta,
             self_test,
-        } = OnboardActor::decode(bytes, scenario).map_err(|source| FirmwareError::Blob {
+        } = OnboardActor::decode(bytes, scenario).map_err(|cause| FirmwareError::Blob {
             robot: agent,
-            source,
+            cause,
         })?;
         debug_assert_eq!(blob_scenario(scenario), meta.scenario);
-        let self_test = self_test.map_err(|source| FirmwareError::SelfTest {
+        let self_test = self_test.map_err(|cause| FirmwareError::SelfTest {
             robot: agent,
-            source,
+            cause,
         })?;
         if self_test.pairs == 0 {
             return Err(FirmwareError::NoGoldenPairs { robot: agent });
@@ -348,9 +348,9 @@ pub fn blob_path(dir: &Path, agent: usize) -> PathBuf {
 /// Reads `robot_0.blob`, `robot_1.blob`, `robot_2.blob` from `dir`; a `robot_<k>.blob` for a
 /// robot the team does not have is an error too, so a wrongly assembled directory is noticed.
 pub fn read_blob_dir(dir: &Path) -> Result<[Vec<u8>; N_AGENTS], FirmwareError> {
-    let entries = std::fs::read_dir(dir).map_err(|source| FirmwareError::Directory {
+    let entries = std::fs::read_dir(dir).map_err(|cause| FirmwareError::Directory {
         path: dir.to_owned(),
-        source,
+        cause,
     })?;
     for entry in entries.flatten() {
         let name = entry.file_name();
@@ -366,10 +366,10 @@ pub fn read_blob_dir(dir: &Path) -> Result<[Vec<u8>; N_AGENTS], FirmwareError> {
     let mut blobs: [Vec<u8>; N_AGENTS] = Default::default();
     for (agent, slot) in blobs.iter_mut().enumerate() {
         let path = blob_path(dir, agent);
-        *slot = std::fs::read(&path).map_err(|source| FirmwareError::Io {
+        *slot = std::fs::read(&path).map_err(|cause| FirmwareError::Io {
             robot: agent,
             path,
-            source,
+            cause,
         })?;
     }
     Ok(blobs)
@@ -723,10 +723,10 @@ mod tests {
         let bytes = blob::encode(&policy.meta(1), &policy.flat, &golden).unwrap();
         let err = Robot::boot(&bytes, 1, Scenario::SimpleSpread).unwrap_err();
         match &err {
-            FirmwareError::SelfTest { robot, source } => {
+            FirmwareError::SelfTest { robot, cause } => {
                 assert_eq!(*robot, 1);
-                assert_eq!(source.pair, 1);
-                assert!((source.max_abs_error - 1e-3).abs() < 1e-5, "{source}");
+                assert_eq!(cause.pair, 1);
+                assert!((cause.max_abs_error - 1e-3).abs() < 1e-5, "{cause}");
             }
             other => panic!("wrong error {other}"),
         }
@@ -754,7 +754,7 @@ mod tests {
             truncated,
             FirmwareError::Blob {
                 robot: 2,
-                source: BlobError::Truncated { .. }
+                cause: BlobError::Truncated { .. }
             }
         ));
         let empty = boot(&[]);
@@ -766,7 +766,7 @@ mod tests {
             boot(&corrupted),
             FirmwareError::Blob {
                 robot: 2,
-                source: BlobError::CrcMismatch { .. }
+                cause: BlobError::CrcMismatch { .. }
             }
         ));
 
@@ -801,7 +801,7 @@ mod tests {
                 err,
                 FirmwareError::Blob {
                     robot: 2,
-                    source: BlobError::SizeMismatch { field: "h1", .. }
+                    cause: BlobError::SizeMismatch { field: "h1", .. }
                 }
             ),
             "{err}"

@@ -8,12 +8,15 @@
 //!   acting on its own observation only, and the swarm that runs them (`firmware-sim run`);
 //! - [`validate`] with the [`trajectory`] file type: onboard actions and closed-loop episodes
 //!   against the trainer's (`firmware-sim validate`);
+//! - [`footprint`]: blob size, RAM per robot instance and time per action (`firmware-sim
+//!   footprint`);
 //! - [`render`]: SVG pictures of episodes like the paper's Fig. 4 (`firmware-sim run --render`);
 //! - [`testkit`]: seeded random policies with an independent f64 forward pass, for tests.
 
 pub mod atomic_file;
 pub mod bench;
 pub mod firmware;
+pub mod footprint;
 pub mod render;
 pub mod replay;
 pub mod testkit;

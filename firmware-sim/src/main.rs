@@ -51,6 +51,88 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Run the swarm: one firmware instance per robot, each booted from its own blob (checked,
+    /// self-tested) and acting on its own observation only; prints (and with --out writes) the
+    /// evaluation summary as JSON.
+    Run(RunArgs),
+    /// Validate the onboard actors against the trainer's actions and closed-loop episodes in a
+    /// trajectory file from `host-trainer export`. Exit status 1 if a check fails.
+    Validate(ValidateArgs),
+    /// Report blob size, RAM of one robot instance and time per action (median of several runs
+    /// against an env step measured in the same run).
+    Footprint(FootprintArgs),
+}
+
+/// Arguments of `firmware-sim run`.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Directory with robot_0.blob, robot_1.blob, robot_2.blob.
+    #[arg(long)]
+    blobs: PathBuf,
+    /// Task: simple_spread or simple_tag_coop (every blob must match).
+    #[arg(long)]
+    scenario: Scenario,
+    /// Evaluation episodes (indices 0..N).
+    #[arg(long, default_value_t = 250)]
+    episodes: u64,
+    /// Seed of the episodes' env streams (world::episode_rng(seed, episode)).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Sample actions with a per-robot seeded generator instead of tanh(mean).
+    #[arg(long)]
+    stochastic: bool,
+    /// Write one SVG picture per episode into this directory.
+    #[arg(long)]
+    render: Option<PathBuf>,
+    /// With --render: how many episodes (the first ones) to draw.
+    #[arg(long, default_value_t = 10)]
+    render_episodes: u64,
+    /// Also write the summary JSON to this file (atomically).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// Arguments of `firmware-sim validate`.
+#[derive(clap::Args)]
+struct ValidateArgs {
+    /// Directory with robot_0.blob, robot_1.blob, robot_2.blob.
+    #[arg(long)]
+    blobs: PathBuf,
+    /// The trajectory file (trajectories.json from host-trainer export).
+    #[arg(long)]
+    trajectories: PathBuf,
+    /// Tolerance on each action component (absolute).
+    #[arg(long, default_value_t = firmware_sim::validate::DEFAULT_ACTION_TOLERANCE)]
+    tolerance: f64,
+    /// Tolerance on the closed-loop position divergence (world units).
+    #[arg(long, default_value_t = firmware_sim::validate::DEFAULT_POSITION_TOLERANCE)]
+    position_tolerance: f64,
+    /// Also write the report JSON to this file (atomically).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// Arguments of `firmware-sim footprint`.
+#[derive(clap::Args)]
+struct FootprintArgs {
+    /// Directory with robot_0.blob, robot_1.blob, robot_2.blob (robot 0 is measured).
+    #[arg(long)]
+    blobs: PathBuf,
+    /// Task: simple_spread or simple_tag_coop.
+    #[arg(long)]
+    scenario: Scenario,
+    /// Actions per timed run.
+    #[arg(long, default_value_t = 20_000)]
+    actions: usize,
+    /// Timed runs (medians are reported).
+    #[arg(long, default_value_t = 7)]
+    runs: usize,
+    /// Semihosting output of the bare-metal image, for its stack and instruction figures.
+    #[arg(long)]
+    mcu_log: Option<PathBuf>,
+    /// Also write the report JSON to this file (atomically).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 /// An error to report with exit status 2 (the user's input is at fault).
@@ -80,6 +162,9 @@ fn main() -> ExitCode {
             seed,
             json,
         } => run_bench(steps, runs, scenario, seed, json.as_deref()),
+        Command::Run(args) => run_swarm(&args),
+        Command::Validate(args) => run_validate(&args),
+        Command::Footprint(args) => run_footprint(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -144,4 +229,139 @@ fn run_bench(
             .map_err(input_error)?;
     }
     Ok(())
+}
+
+/// Pretty JSON with a final newline, printed and, with `out`, written atomically.
+fn emit_json(doc: &impl serde::Serialize, out: Option<&Path>) -> anyhow::Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(doc)?;
+    bytes.push(b'\n');
+    print!("{}", String::from_utf8_lossy(&bytes));
+    if let Some(path) = out {
+        firmware_sim::atomic_file::write_atomic(path, &bytes)
+            .with_context(|| format!("cannot write {}", path.display()))
+            .map_err(input_error)?;
+    }
+    Ok(())
+}
+
+fn run_swarm(args: &RunArgs) -> anyhow::Result<()> {
+    use firmware_sim::firmware::{summarize, Swarm};
+    use firmware_sim::world::{Env, EnvConfig};
+    if args.episodes == 0 {
+        return Err(input_error(anyhow::anyhow!(
+            "--episodes must be at least 1"
+        )));
+    }
+    let noise_seed = args.stochastic.then_some(args.seed);
+    let mut swarm = Swarm::load_dir(&args.blobs, args.scenario, noise_seed)
+        .with_context(|| format!("cannot start the swarm from {}", args.blobs.display()))
+        .map_err(input_error)?;
+    for robot in swarm.robots() {
+        eprintln!(
+            "robot {}: booted, self-test passed on {} golden pairs (max abs error {:e})",
+            robot.agent(),
+            robot.self_test().pairs,
+            robot.self_test().max_abs_error
+        );
+    }
+    if let Some(dir) = &args.render {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create render directory {}", dir.display()))
+            .map_err(input_error)?;
+    }
+    let mut env = Env::new(EnvConfig::new(args.scenario));
+    let mut outcomes = Vec::with_capacity(args.episodes as usize);
+    for episode in 0..args.episodes {
+        match &args.render {
+            Some(dir) if episode < args.render_episodes => {
+                let trace = swarm.trace_episode(&mut env, args.seed, episode);
+                let path = firmware_sim::render::write_episode_svg(dir, &trace, args.seed, episode)
+                    .with_context(|| format!("cannot write a picture into {}", dir.display()))
+                    .map_err(input_error)?;
+                eprintln!("wrote {}", path.display());
+                outcomes.push(trace.outcome);
+            }
+            _ => outcomes.push(swarm.run_episode(&mut env, args.seed, episode, |_, _| {})),
+        }
+    }
+    let summary = summarize(args.scenario, args.seed, args.stochastic, &outcomes);
+    emit_json(&summary, args.out.as_deref())
+}
+
+fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
+    use firmware_sim::firmware::Swarm;
+    use firmware_sim::validate::{validate, TrajectoryFile};
+    for (name, v) in [
+        ("--tolerance", args.tolerance),
+        ("--position-tolerance", args.position_tolerance),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(input_error(anyhow::anyhow!(
+                "{name} must be a finite non-negative number, got {v}"
+            )));
+        }
+    }
+    let file = TrajectoryFile::read(&args.trajectories).map_err(input_error)?;
+    let swarm = Swarm::load_dir(&args.blobs, file.scenario, None)
+        .with_context(|| format!("cannot start the swarm from {}", args.blobs.display()))
+        .map_err(input_error)?;
+    let report =
+        validate(&swarm, &file, args.tolerance, args.position_tolerance).map_err(input_error)?;
+    emit_json(&report, args.out.as_deref())?;
+    for r in &report.robots {
+        eprintln!(
+            "robot {}: deterministic max abs {:.3e} rmse {:.3e} cos {:.9}; sampled max abs {:.3e} rmse {:.3e} cos {:.9}; {}",
+            r.agent,
+            r.deterministic.max_abs,
+            r.deterministic.rmse,
+            r.deterministic.cosine,
+            r.sampled.max_abs,
+            r.sampled.rmse,
+            r.sampled.cosine,
+            if r.pass { "pass" } else { "FAIL" }
+        );
+    }
+    eprintln!(
+        "closed loop: {} episodes, largest position divergence {:.3e} (tolerance {:e})",
+        report.episodes.len(),
+        report.max_position_divergence,
+        report.position_tolerance
+    );
+    if report.pass {
+        eprintln!(
+            "validation passed (action tolerance {:e})",
+            report.action_tolerance
+        );
+        Ok(())
+    } else {
+        Err(anyhow::anyhow!(
+            "validation failed: onboard actions or paths differ from the trainer's beyond the tolerances"
+        ))
+    }
+}
+
+fn run_footprint(args: &FootprintArgs) -> anyhow::Result<()> {
+    use firmware_sim::firmware::{read_blob_dir, Robot};
+    use firmware_sim::footprint::{memory, time_actions, FootprintReport, McuFigures};
+    if args.actions == 0 || args.runs == 0 {
+        return Err(input_error(anyhow::anyhow!(
+            "--actions and --runs must be at least 1"
+        )));
+    }
+    let blobs = read_blob_dir(&args.blobs).map_err(input_error)?;
+    let robot = Robot::boot(&blobs[0], 0, args.scenario).map_err(input_error)?;
+    let mcu = match &args.mcu_log {
+        Some(path) => Some(McuFigures::parse(
+            &std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read MCU log {}", path.display()))
+                .map_err(input_error)?,
+        )),
+        None => None,
+    };
+    let report = FootprintReport {
+        memory: memory(&robot, blobs[0].len()),
+        timing: time_actions(&robot, &blobs[0], args.actions, args.runs),
+        mcu,
+    };
+    emit_json(&report, args.out.as_deref())
 }

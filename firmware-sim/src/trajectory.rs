@@ -79,20 +79,20 @@ pub struct ClosedLoopEpisode {
 #[derive(Debug, thiserror::Error)]
 pub enum TrajectoryError {
     /// The file could not be opened, read or written.
-    #[error("trajectory file {path}: {source}")]
+    #[error("trajectory file {path}: {cause}")]
     Io {
         /// The file.
         path: String,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not valid JSON of the expected shape.
-    #[error("trajectory file {path}: not a valid trajectory file: {source}")]
+    #[error("trajectory file {path}: not a valid trajectory file: {cause}")]
     Parse {
         /// The file.
         path: String,
         /// The parse error.
-        source: serde_json::Error,
+        cause: serde_json::Error,
     },
     /// The file parsed but its content is inconsistent.
     #[error("trajectory file {path}: {problem}")]
@@ -181,14 +181,14 @@ impl TrajectoryFile {
     /// Reads and checks a trajectory file.
     pub fn read(path: &Path) -> Result<Self, TrajectoryError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| TrajectoryError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| TrajectoryError::Io {
             path: name.clone(),
-            source,
+            cause,
         })?;
         let file: TrajectoryFile =
-            serde_json::from_str(&text).map_err(|source| TrajectoryError::Parse {
+            serde_json::from_str(&text).map_err(|cause| TrajectoryError::Parse {
                 path: name.clone(),
-                source,
+                cause,
             })?;
         file.check().map_err(|problem| TrajectoryError::Invalid {
             path: name,
@@ -205,12 +205,12 @@ impl TrajectoryFile {
             path: name.clone(),
             problem,
         })?;
-        let text = serde_json::to_string(self).map_err(|source| TrajectoryError::Parse {
+        let text = serde_json::to_string(self).map_err(|cause| TrajectoryError::Parse {
             path: name.clone(),
-            source,
+            cause,
         })?;
         crate::atomic_file::write_atomic(path, text.as_bytes())
-            .map_err(|source| TrajectoryError::Io { path: name, source })
+            .map_err(|cause| TrajectoryError::Io { path: name, cause })
     }
 }
 
