@@ -14,7 +14,7 @@
 //! Decoding never panics and never reads out of bounds: every length is computed with checked
 //! arithmetic from the header and compared with the slice before anything is sliced.
 
-use crate::actor::{param_count, Actor, Heads, Policy};
+use crate::actor::{Actor, Heads, Policy};
 use crate::crc::crc32;
 use crate::error::{BlobError, SelfTestError};
 use serde::{Deserialize, Serialize};
@@ -116,14 +116,21 @@ pub struct LayerSizes {
 }
 
 impl LayerSizes {
-    /// Number of f32 parameters these sizes imply.
-    pub const fn param_count(self) -> usize {
-        param_count(
-            self.obs as usize,
-            self.h1 as usize,
-            self.h2 as usize,
-            self.act as usize,
-        )
+    /// Number of f32 parameters these sizes imply, computed in u64 so it cannot overflow; on a
+    /// target where it does not fit in `usize` the result saturates to `usize::MAX` (no blob can
+    /// be that large, so encoding then fails with a typed error).
+    pub fn param_count(self) -> usize {
+        usize::try_from(self.param_count_u64()).unwrap_or(usize::MAX)
+    }
+
+    fn param_count_u64(self) -> u64 {
+        let (obs, h1, h2, act) = (
+            self.obs as u64,
+            self.h1 as u64,
+            self.h2 as u64,
+            self.act as u64,
+        );
+        h1 * obs + h1 + h2 * h1 + h2 + 2 * (act * h2 + act)
     }
 }
 
@@ -277,13 +284,7 @@ impl RawHeader {
             return Err(BlobError::BadHeadConstants);
         }
         let declared = u32::from_le_bytes(self.weight_count);
-        // In u64 the product of u16 sizes cannot overflow on any target.
-        let s = |v: u16| v as u64;
-        let implied = s(sizes.h1) * s(sizes.obs)
-            + s(sizes.h1)
-            + s(sizes.h2) * s(sizes.h1)
-            + s(sizes.h2)
-            + 2 * (s(sizes.act) * s(sizes.h2) + s(sizes.act));
+        let implied = sizes.param_count_u64();
         if implied != declared as u64 {
             return Err(BlobError::WeightCountMismatch {
                 declared,
