@@ -53,7 +53,11 @@ pub struct AdamState {
 /// (`coef = max_norm / (norm + 1e-6)`, applied only when below 1). Returns the norm before
 /// clipping.
 pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
-    let norm = grads.iter().map(|&g| g as f64 * g as f64).sum::<f64>().sqrt() as f32;
+    let norm = grads
+        .iter()
+        .map(|&g| g as f64 * g as f64)
+        .sum::<f64>()
+        .sqrt() as f32;
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
         for g in grads.iter_mut() {
@@ -79,7 +83,11 @@ impl AdamState {
         debug_assert!(params.len() == grads.len() && params.len() == self.m.len());
         let norm = match cfg.clip_norm {
             Some(max) => clip_grad_norm(grads, max),
-            None => grads.iter().map(|&g| g as f64 * g as f64).sum::<f64>().sqrt() as f32,
+            None => grads
+                .iter()
+                .map(|&g| g as f64 * g as f64)
+                .sum::<f64>()
+                .sqrt() as f32,
         };
         self.step += 1;
         // Scalars in f64 as PyTorch computes them in Python floats.

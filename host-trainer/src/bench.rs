@@ -117,7 +117,9 @@ pub fn bench(
     let ms_target = per(&|r| r.1.target.as_secs_f64());
     let learn_ms = ms_critic + ms_actor + ms_alpha;
     let g = cfg.grad_steps as f64;
-    repeats_ms.iter_mut().for_each(|x| *x = (*x * 1000.0).round() / 1000.0);
+    repeats_ms
+        .iter_mut()
+        .for_each(|x| *x = (*x * 1000.0).round() / 1000.0);
     Ok(BenchResult {
         threads,
         grad_steps: cfg.grad_steps,

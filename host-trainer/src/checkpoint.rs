@@ -79,8 +79,14 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 /// renamed over the target, so a reader never sees a partial file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), std::io::Error> {
     use std::io::Write;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
@@ -106,13 +112,19 @@ fn encode<T: Serialize>(kind: Kind, value: &T) -> Vec<u8> {
     out
 }
 
-fn decode<T: DeserializeOwned>(path: &Path, kind: Kind, bytes: &[u8]) -> Result<T, CheckpointError> {
+fn decode<T: DeserializeOwned>(
+    path: &Path,
+    kind: Kind,
+    bytes: &[u8],
+) -> Result<T, CheckpointError> {
     let corrupt = |problem: String| CheckpointError::Corrupt {
         path: path.to_path_buf(),
         problem,
     };
     if bytes.len() < HEADER_LEN || &bytes[..8] != MAGIC {
-        return Err(corrupt("not a host-trainer checkpoint (bad magic or too short)".into()));
+        return Err(corrupt(
+            "not a host-trainer checkpoint (bad magic or too short)".into(),
+        ));
     }
     if bytes[8] != kind as u8 {
         return Err(corrupt(format!(
@@ -122,7 +134,9 @@ fn decode<T: DeserializeOwned>(path: &Path, kind: Kind, bytes: &[u8]) -> Result<
     }
     let version = u32::from_le_bytes(bytes[9..13].try_into().unwrap());
     if version != VERSION {
-        return Err(corrupt(format!("format version {version}, this build reads {VERSION}")));
+        return Err(corrupt(format!(
+            "format version {version}, this build reads {VERSION}"
+        )));
     }
     let len = u64::from_le_bytes(bytes[13..21].try_into().unwrap()) as usize;
     let hash = u64::from_le_bytes(bytes[21..29].try_into().unwrap());
@@ -191,7 +205,9 @@ pub fn load_policy(path: &Path) -> Result<PolicyCheckpoint, CheckpointError> {
     for a in &ckpt.actors {
         let expected: usize = a.shapes.iter().map(|&(i, o)| i * o + o).sum();
         if a.shapes.len() != 4 || a.params.len() != expected {
-            return Err(corrupt("actor parameter count does not match its layer shapes"));
+            return Err(corrupt(
+                "actor parameter count does not match its layer shapes",
+            ));
         }
         if !a.is_finite() {
             return Err(corrupt("actor weights are not finite"));
@@ -213,7 +229,10 @@ pub fn list_policy_checkpoints(dir: &Path) -> Vec<u64> {
         .flatten()
         .filter_map(|e| {
             let name = e.file_name().to_string_lossy().into_owned();
-            name.strip_prefix("ep_")?.strip_suffix(".ckpt")?.parse().ok()
+            name.strip_prefix("ep_")?
+                .strip_suffix(".ckpt")?
+                .parse()
+                .ok()
         })
         .collect();
     eps.sort_unstable();
@@ -259,24 +278,36 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap();
         // Truncation.
         std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
-        assert!(load_policy(&path).unwrap_err().to_string().contains("truncated"));
+        assert!(load_policy(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("truncated"));
         // A flipped payload byte.
         let mut bad = bytes.clone();
         let last = bad.len() - 1;
         bad[last] ^= 0x40;
         std::fs::write(&path, &bad).unwrap();
-        assert!(load_policy(&path).unwrap_err().to_string().contains("checksum"));
+        assert!(load_policy(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("checksum"));
         // Wrong kind: a policy file is not a resume state.
         std::fs::write(&path, &bytes).unwrap();
         assert!(load_state(&path).unwrap_err().to_string().contains("kind"));
         // Not a checkpoint at all.
         std::fs::write(&path, b"hello").unwrap();
-        assert!(load_policy(&path).unwrap_err().to_string().contains("magic"));
+        assert!(load_policy(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("magic"));
         // A non-finite actor is refused.
         let mut nan = tiny_policy();
         nan.actors[1].params[3] = f32::NAN;
         save_policy(&path, &nan).unwrap();
-        assert!(load_policy(&path).unwrap_err().to_string().contains("not finite"));
+        assert!(load_policy(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("not finite"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -353,7 +353,10 @@ mod tests {
     fn defaults_are_the_spec_values_and_valid() {
         let c = TrainConfig::default();
         c.validate().unwrap();
-        assert_eq!((c.gamma, c.tau, c.batch_size, c.real_rows), (0.95, 0.01, 256, 25));
+        assert_eq!(
+            (c.gamma, c.tau, c.batch_size, c.real_rows),
+            (0.95, 0.01, 256, 25)
+        );
         assert_eq!(c.real_rows, (256.0f64 * 0.1).floor() as usize);
         assert_eq!((c.buffer_capacity, c.warmup_calls), (100_000, 2500));
         assert_eq!((c.log_alpha_init, c.target_entropy), (0.0, -2.0));

@@ -10,7 +10,9 @@ use crate::checkpoint::PolicyCheckpoint;
 use crate::masac::{ACT_DIM, N_AGENTS};
 use crate::nets::{actor_deterministic, Compute, LogStdClamp, Net};
 use crate::trainer::env_config;
-use firmware_sim::world::{episode_rng, Env, EpisodeOutcome, EpisodeTracker, NavFailure, ObsBuf, EPISODE_LEN, MAX_OBS_DIM};
+use firmware_sim::world::{
+    episode_rng, Env, EpisodeOutcome, EpisodeTracker, NavFailure, ObsBuf, EPISODE_LEN, MAX_OBS_DIM,
+};
 use serde::Serialize;
 
 /// Navigation failure breakdown, fractions of the failed episodes (all 0 when none failed).
@@ -89,7 +91,8 @@ pub fn evaluate(cx: &Compute, ckpt: &PolicyCheckpoint, episodes: u64, seed: u64)
     let (mut successes, mut ret_sum) = (0u64, 0.0f64);
     let (mut col, mut cov, mut both) = (0u64, 0u64, 0u64);
     for e in 0..episodes {
-        let out = deterministic_episode(cx, &ckpt.actors, clamp, &mut env, seed, e, |_, _, _, _| {});
+        let out =
+            deterministic_episode(cx, &ckpt.actors, clamp, &mut env, seed, e, |_, _, _, _| {});
         successes += out.success() as u64;
         ret_sum += out.ret;
         match out.nav_failure() {
@@ -102,7 +105,13 @@ pub fn evaluate(cx: &Compute, ckpt: &PolicyCheckpoint, episodes: u64, seed: u64)
     let n = episodes.max(1) as f64;
     let nav = (cfg.scenario == crate::config::ScenarioName::SimpleSpread).then(|| {
         let failed = col + cov + both;
-        let frac = |c: u64| if failed == 0 { 0.0 } else { c as f64 / failed as f64 };
+        let frac = |c: u64| {
+            if failed == 0 {
+                0.0
+            } else {
+                c as f64 / failed as f64
+            }
+        };
         NavBreakdown {
             failed,
             collision_only: frac(col),

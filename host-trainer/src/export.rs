@@ -97,10 +97,14 @@ pub fn export(
 ) -> Result<ExportSummary, ExportError> {
     for (i, a) in ckpt.actors.iter().enumerate() {
         if !a.is_finite() {
-            return Err(ExportError::Refused(format!("actor {i} has non-finite weights")));
+            return Err(ExportError::Refused(format!(
+                "actor {i} has non-finite weights"
+            )));
         }
         if a.shapes.len() != 4 || a.shapes[2].1 != 2 || a.shapes[3].1 != 2 {
-            return Err(ExportError::Refused(format!("actor {i} is not an obs→h→h→(2,2) network")));
+            return Err(ExportError::Refused(format!(
+                "actor {i} is not an obs→h→h→(2,2) network"
+            )));
         }
     }
     let cfg = &ckpt.config;
@@ -123,23 +127,40 @@ pub fn export(
     for e in 0..episodes {
         let mut positions = Vec::new();
         let mut actions = Vec::new();
-        let out = deterministic_episode(cx, &ckpt.actors, clamp, &mut env, seed, e, |_, obs, act, env| {
-            positions.push(env.agent_positions().to_vec());
-            actions.push(*act);
-            for (i, robot) in robots.iter_mut().enumerate() {
-                let mut eps = [0.0f32; 2];
-                fill_normal(&mut noise, &mut eps);
-                let mut sampled = [0.0f32; 2];
-                let mut logp = [0.0f32];
-                actor_sample(cx, &ckpt.actors[i], clamp, &obs[i], 1, &eps, &mut sampled, &mut logp);
-                robot.records.push(ActionRecord {
-                    obs: obs[i].clone(),
-                    det_action: act[i],
-                    eps,
-                    sampled_action: sampled,
-                });
-            }
-        });
+        let out = deterministic_episode(
+            cx,
+            &ckpt.actors,
+            clamp,
+            &mut env,
+            seed,
+            e,
+            |_, obs, act, env| {
+                positions.push(env.agent_positions().to_vec());
+                actions.push(*act);
+                for (i, robot) in robots.iter_mut().enumerate() {
+                    let mut eps = [0.0f32; 2];
+                    fill_normal(&mut noise, &mut eps);
+                    let mut sampled = [0.0f32; 2];
+                    let mut logp = [0.0f32];
+                    actor_sample(
+                        cx,
+                        &ckpt.actors[i],
+                        clamp,
+                        &obs[i],
+                        1,
+                        &eps,
+                        &mut sampled,
+                        &mut logp,
+                    );
+                    robot.records.push(ActionRecord {
+                        obs: obs[i].clone(),
+                        det_action: act[i],
+                        eps,
+                        sampled_action: sampled,
+                    });
+                }
+            },
+        );
         let _ = out;
         positions.push(env.agent_positions().to_vec());
         closed.push(ClosedLoopEpisode {
@@ -191,11 +212,19 @@ pub fn export(
         let recs = &file.robots[i].records;
         let golden_obs: Vec<Vec<f32>> = if recs.is_empty() {
             (0..MAX_GOLDEN)
-                .map(|k| (0..obs_dim).map(|d| ((k * 7 + d * 3) % 11) as f32 * 0.1 - 0.5).collect())
+                .map(|k| {
+                    (0..obs_dim)
+                        .map(|d| ((k * 7 + d * 3) % 11) as f32 * 0.1 - 0.5)
+                        .collect()
+                })
                 .collect()
         } else {
             (0..MAX_GOLDEN.min(recs.len()))
-                .map(|k| recs[k * recs.len() / MAX_GOLDEN.min(recs.len())].obs.clone())
+                .map(|k| {
+                    recs[k * recs.len() / MAX_GOLDEN.min(recs.len())]
+                        .obs
+                        .clone()
+                })
                 .collect()
         };
         let golden_act: Vec<[f32; 2]> = golden_obs

@@ -13,7 +13,11 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Parser)]
-#[command(name = "host-trainer", version, about = "MASAC/MAMBPO trainer for the MAMBPO particle-world tasks")]
+#[command(
+    name = "host-trainer",
+    version,
+    about = "MASAC/MAMBPO trainer for the MAMBPO particle-world tasks"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -233,7 +237,12 @@ fn resolve(base: TrainConfig, o: &Overrides) -> Result<TrainConfig> {
     Ok(cfg)
 }
 
-fn train(out: PathBuf, config: Option<PathBuf>, resume: bool, o: &Overrides) -> Result<(), Failure> {
+fn train(
+    out: PathBuf,
+    config: Option<PathBuf>,
+    resume: bool,
+    o: &Overrides,
+) -> Result<(), Failure> {
     let base = if resume {
         run::load_run_config(&out)?
     } else {
@@ -286,12 +295,18 @@ fn find_checkpoint(run: &std::path::Path, which: &str) -> Result<(u64, PathBuf),
     let available = host_trainer::checkpoint::list_policy_checkpoints(&dir);
     let episode = if which == "last" {
         *available.last().ok_or_else(|| {
-            input(anyhow!("{}: no checkpoints (is {} a run directory?)", dir.display(), run.display()))
+            input(anyhow!(
+                "{}: no checkpoints (is {} a run directory?)",
+                dir.display(),
+                run.display()
+            ))
         })?
     } else {
-        which
-            .parse::<u64>()
-            .map_err(|_| input(anyhow!("--checkpoint {which:?}: expected an episode count or `last`")))?
+        which.parse::<u64>().map_err(|_| {
+            input(anyhow!(
+                "--checkpoint {which:?}: expected an episode count or `last`"
+            ))
+        })?
     };
     if !available.contains(&episode) {
         return Err(input(anyhow!(
@@ -300,10 +315,16 @@ fn find_checkpoint(run: &std::path::Path, which: &str) -> Result<(u64, PathBuf),
             available
         )));
     }
-    Ok((episode, dir.join(host_trainer::checkpoint::policy_file_name(episode))))
+    Ok((
+        episode,
+        dir.join(host_trainer::checkpoint::policy_file_name(episode)),
+    ))
 }
 
-fn load_checkpoint(run: &std::path::Path, which: &str) -> Result<host_trainer::checkpoint::PolicyCheckpoint, Failure> {
+fn load_checkpoint(
+    run: &std::path::Path,
+    which: &str,
+) -> Result<host_trainer::checkpoint::PolicyCheckpoint, Failure> {
     let (_, path) = find_checkpoint(run, which)?;
     host_trainer::checkpoint::load_policy(&path).map_err(|e| input(e.into()))
 }
@@ -319,12 +340,17 @@ fn eval(
         return Err(input(anyhow!("--episodes must be at least 1")));
     }
     let ckpt = load_checkpoint(run, which)?;
-    let report = host_trainer::eval::evaluate(&host_trainer::nets::Compute::flex(), &ckpt, episodes, seed);
+    let report =
+        host_trainer::eval::evaluate(&host_trainer::nets::Compute::flex(), &ckpt, episodes, seed);
     let out = out.unwrap_or_else(|| {
         run.join("eval")
             .join(format!("ep_{:06}_seed_{seed}.json", ckpt.episode))
     });
-    let label = if report.nav_failures.is_some() { "success" } else { "catch rate" };
+    let label = if report.nav_failures.is_some() {
+        "success"
+    } else {
+        "catch rate"
+    };
     println!(
         "{} checkpoint {} episodes: {label} {:.1}% over {} deterministic episodes (seed {seed}), mean return {:.2}",
         report.scenario,
@@ -347,14 +373,23 @@ fn eval(
             .with_context(|| format!("creating {}", dir.display()))
             .map_err(input)?;
     }
-    host_trainer::checkpoint::write_atomic(&out, serde_json::to_string_pretty(&report).unwrap().as_bytes())
-        .with_context(|| format!("writing {}", out.display()))
-        .map_err(input)?;
+    host_trainer::checkpoint::write_atomic(
+        &out,
+        serde_json::to_string_pretty(&report).unwrap().as_bytes(),
+    )
+    .with_context(|| format!("writing {}", out.display()))
+    .map_err(input)?;
     println!("wrote {}", out.display());
     Ok(report)
 }
 
-fn export(run: &std::path::Path, which: &str, out: &std::path::Path, episodes: u64, seed: u64) -> Result<(), Failure> {
+fn export(
+    run: &std::path::Path,
+    which: &str,
+    out: &std::path::Path,
+    episodes: u64,
+    seed: u64,
+) -> Result<(), Failure> {
     let ckpt = load_checkpoint(run, which)?;
     let provenance = format!(
         "host-trainer export {} --checkpoint {} (commit {})",
@@ -362,11 +397,21 @@ fn export(run: &std::path::Path, which: &str, out: &std::path::Path, episodes: u
         ckpt.episode,
         shell("git", &["rev-parse", "HEAD"])
     );
-    let summary = host_trainer::export::export(&host_trainer::nets::Compute::flex(), &ckpt, out, episodes, seed, &provenance)
-        .map_err(|e| match e {
-            host_trainer::export::ExportError::Write { .. } => input(e.into()),
-            other => Failure { status: 1, error: other.into() },
-        })?;
+    let summary = host_trainer::export::export(
+        &host_trainer::nets::Compute::flex(),
+        &ckpt,
+        out,
+        episodes,
+        seed,
+        &provenance,
+    )
+    .map_err(|e| match e {
+        host_trainer::export::ExportError::Write { .. } => input(e.into()),
+        other => Failure {
+            status: 1,
+            error: other.into(),
+        },
+    })?;
     for b in &summary.blobs {
         println!("wrote {}", b.display());
     }
@@ -378,7 +423,12 @@ fn export(run: &std::path::Path, which: &str, out: &std::path::Path, episodes: u
     Ok(())
 }
 
-fn quickstart(scenario: &str, out: &std::path::Path, episodes: u64, seed: u64) -> Result<(), Failure> {
+fn quickstart(
+    scenario: &str,
+    out: &std::path::Path,
+    episodes: u64,
+    seed: u64,
+) -> Result<(), Failure> {
     let overrides = Overrides {
         scenario: Some(scenario.to_string()),
         seed: Some(seed),
@@ -410,24 +460,45 @@ fn machine_description() -> String {
                 .map(|s| s.trim().to_string())
         })
         .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(0);
     format!("{cpu}, {cores} logical cores available")
 }
 
 /// `bench --algo mambpo`: every shortcut combination, the reference (both off) first.
-fn bench_mambpo(cfg: &TrainConfig, (env_steps, train_steps): (usize, u32), repeats: usize, json: Option<PathBuf>) -> Result<(), Failure> {
+fn bench_mambpo(
+    cfg: &TrainConfig,
+    (env_steps, train_steps): (usize, u32),
+    repeats: usize,
+    json: Option<PathBuf>,
+) -> Result<(), Failure> {
     if env_steps == 0 || train_steps == 0 || repeats == 0 {
-        return Err(input(anyhow!("--mambpo-env-steps, --mambpo-train-steps and --repeats must be positive")));
+        return Err(input(anyhow!(
+            "--mambpo-env-steps, --mambpo-train-steps and --repeats must be positive"
+        )));
     }
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     println!(
         "bench mambpo: {} G={} M={} E={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
         cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
         cfg.model_ensemble, env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
     );
     let combos = [(false, false), (true, false), (false, true), (true, true)];
-    let results = host_trainer::mambpo_bench::bench_mambpo(cfg, &combos, env_steps, repeats, train_steps, cores)
-        .map_err(|e| Failure { status: 1, error: anyhow!("bench: {e}") })?;
+    let results = host_trainer::mambpo_bench::bench_mambpo(
+        cfg,
+        &combos,
+        env_steps,
+        repeats,
+        train_steps,
+        cores,
+    )
+    .map_err(|e| Failure {
+        status: 1,
+        error: anyhow!("bench: {e}"),
+    })?;
     for r in &results {
         println!(
             "chosen-member-only {} drawn-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x); speed-up vs reference {:.2}x",
@@ -448,11 +519,16 @@ fn bench_mambpo(cfg: &TrainConfig, (env_steps, train_steps): (usize, u32), repea
             "results": results,
         });
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display())).map_err(input)?;
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating {}", dir.display()))
+                .map_err(input)?;
         }
-        host_trainer::checkpoint::write_atomic(&path, serde_json::to_string_pretty(&doc).unwrap().as_bytes())
-            .with_context(|| format!("writing {}", path.display()))
-            .map_err(input)?;
+        host_trainer::checkpoint::write_atomic(
+            &path,
+            serde_json::to_string_pretty(&doc).unwrap().as_bytes(),
+        )
+        .with_context(|| format!("writing {}", path.display()))
+        .map_err(input)?;
         println!("wrote {}", path.display());
     }
     Ok(())
@@ -476,7 +552,9 @@ fn bench(
         return bench_mambpo(&cfg, mambpo, repeats, json);
     }
     if threads_list.is_empty() || threads_list.contains(&0) || repeats == 0 || episodes == 0 {
-        return Err(input(anyhow!("--threads-list, --repeats and --measure-episodes must be positive")));
+        return Err(input(anyhow!(
+            "--threads-list, --repeats and --measure-episodes must be positive"
+        )));
     }
     println!(
         "bench: {} G={} batch={} ({} episodes x {} repeats per thread count)",
@@ -488,10 +566,11 @@ fn bench(
     );
     let mut results = Vec::new();
     for &threads in threads_list {
-        let r = host_trainer::bench::bench(&cfg, threads, episodes, repeats).map_err(|e| Failure {
-            status: 1,
-            error: anyhow!("bench: {e}"),
-        })?;
+        let r =
+            host_trainer::bench::bench(&cfg, threads, episodes, repeats).map_err(|e| Failure {
+                status: 1,
+                error: anyhow!("bench: {e}"),
+            })?;
         println!(
             "threads {}: {:.2} ms/env step (repeats {:?}) = sampling {:.2} + critic {:.2} + actor {:.2} + alpha {:.2} + target {:.2} + env/other {:.2}; {:.3} GFLOP/grad step, {:.1} GFLOP/s achieved; floor {:.2} ms ({:.2}x)",
             r.threads, r.ms_per_env_step, r.repeats_ms, r.ms_sampling, r.ms_critic, r.ms_actor, r.ms_alpha,
@@ -525,9 +604,12 @@ fn bench(
                 .with_context(|| format!("creating {}", dir.display()))
                 .map_err(input)?;
         }
-        host_trainer::checkpoint::write_atomic(&path, serde_json::to_string_pretty(&doc).unwrap().as_bytes())
-            .with_context(|| format!("writing {}", path.display()))
-            .map_err(input)?;
+        host_trainer::checkpoint::write_atomic(
+            &path,
+            serde_json::to_string_pretty(&doc).unwrap().as_bytes(),
+        )
+        .with_context(|| format!("writing {}", path.display()))
+        .map_err(input)?;
         println!("wrote {}", path.display());
     }
     Ok(())
@@ -571,11 +653,14 @@ fn main() -> ExitCode {
             config,
             &overrides,
         ),
-        Command::Sweep(args) => host_trainer::experiments::cli::sweep(&args).map_err(experiment_failure),
+        Command::Sweep(args) => {
+            host_trainer::experiments::cli::sweep(&args).map_err(experiment_failure)
+        }
         Command::Report(args) => {
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             let commit = Some(shell("git", &["rev-parse", "HEAD"])).filter(|c| c != "unknown");
-            host_trainer::experiments::cli::report(&args, command, commit).map_err(experiment_failure)
+            host_trainer::experiments::cli::report(&args, command, commit)
+                .map_err(experiment_failure)
         }
         Command::Eval {
             run,

@@ -224,13 +224,17 @@ impl Masac {
         let critic_in = dims.obs + dims.act;
         let agents = (0..N_AGENTS)
             .map(|_| {
-                let actor = Net::pytorch_init(&Net::actor_shapes(obs_dim, cfg.actor_hidden), init_rng);
+                let actor =
+                    Net::pytorch_init(&Net::actor_shapes(obs_dim, cfg.actor_hidden), init_rng);
                 let critics = [0, 1].map(|_| {
                     Net::pytorch_init(&Net::critic_shapes(critic_in, cfg.critic_hidden), init_rng)
                 });
                 AgentState {
                     actor_opt: AdamState::new(actor.len()),
-                    critic_opts: [AdamState::new(critics[0].len()), AdamState::new(critics[1].len())],
+                    critic_opts: [
+                        AdamState::new(critics[0].len()),
+                        AdamState::new(critics[1].len()),
+                    ],
                     actor_target: actor.clone(),
                     critic_targets: critics.clone(),
                     actor,
@@ -437,7 +441,11 @@ impl Masac {
                     ));
                 }
                 if !agent.critics[c].is_finite() {
-                    return Err(diverged(step, format!("critic {} of agent {i}", c + 1), "weights"));
+                    return Err(diverged(
+                        step,
+                        format!("critic {} of agent {i}", c + 1),
+                        "weights",
+                    ));
                 }
             }
         }
@@ -588,10 +596,11 @@ fn critic_target_part(
     }
     let alpha = agent.log_alpha.exp();
     let own_logp = &p.next_logp_all[i * rows..(i + 1) * rows];
-    for r in 0..rows {
+    let rew = &batch.rew[start..start + rows];
+    let done = &batch.done[start..start + rows];
+    for (r, y) in p.y.iter_mut().enumerate() {
         let min_q = p.q[0][r].min(p.q[1][r]);
-        let (rew, done) = (batch.rew[start + r], batch.done[start + r]);
-        p.y[r] = rew + h.gamma * (1.0 - done) * (min_q - alpha * own_logp[r]);
+        *y = rew[r] + h.gamma * (1.0 - done[r]) * (min_q - alpha * own_logp[r]);
     }
 }
 
@@ -701,7 +710,11 @@ mod tests {
             let out: Vec<f64> = (0..o)
                 .map(|k| b[k] as f64 + (0..i).map(|j| h[j] * w[j * o + k] as f64).sum::<f64>())
                 .collect();
-            h = if n < 2 { out.into_iter().map(|v| v.max(0.0)).collect() } else { out };
+            h = if n < 2 {
+                out.into_iter().map(|v| v.max(0.0)).collect()
+            } else {
+                out
+            };
         }
         h
     }
@@ -749,7 +762,12 @@ mod tests {
             {
                 *v = crate::rng::standard_normal(&mut data);
             }
-            for v in s.critic_batch.act.iter_mut().chain(s.actor_batch.act.iter_mut()) {
+            for v in s
+                .critic_batch
+                .act
+                .iter_mut()
+                .chain(s.actor_batch.act.iter_mut())
+            {
                 *v = crate::rng::standard_normal(&mut data).tanh();
             }
             for (r, v) in s.critic_batch.rew.iter_mut().enumerate() {
@@ -773,14 +791,25 @@ mod tests {
             let agent = m.agents[i].clone();
             let s = &mut m.scratch[i];
             for part in s.parts.iter_mut() {
-                critic_target_part(&cx, &h, i, &targets, &agent, &s.critic_batch, &s.target_eps, part);
+                critic_target_part(
+                    &cx,
+                    &h,
+                    i,
+                    &targets,
+                    &agent,
+                    &s.critic_batch,
+                    &s.target_eps,
+                    part,
+                );
                 s.y[part.start..part.start + part.rows].copy_from_slice(&part.y);
             }
             let s = &m.scratch[i];
             let b = &s.critic_batch;
             for r in 0..rows {
-                let next_obs: Vec<f64> =
-                    b.next_obs[r * 9..(r + 1) * 9].iter().map(|&v| v as f64).collect();
+                let next_obs: Vec<f64> = b.next_obs[r * 9..(r + 1) * 9]
+                    .iter()
+                    .map(|&v| v as f64)
+                    .collect();
                 let mut joint_act = Vec::new();
                 let mut own_logp = 0.0;
                 for (j, a) in m.agents.iter().enumerate() {
@@ -797,7 +826,11 @@ mod tests {
                 let q2 = forward(&agent.critic_targets[1], &[0, 1, 2], &x)[0];
                 let alpha = (-0.4f64).exp();
                 let y = b.rew[r] as f64 + 0.95 * (q1.min(q2) - alpha * own_logp);
-                assert!((s.y[r] as f64 - y).abs() < 1e-4, "agent {i} row {r}: {} vs {y}", s.y[r]);
+                assert!(
+                    (s.y[r] as f64 - y).abs() < 1e-4,
+                    "agent {i} row {r}: {} vs {y}",
+                    s.y[r]
+                );
             }
         }
     }
@@ -810,10 +843,16 @@ mod tests {
         let alpha = (m.agents[i].log_alpha as f64).exp();
         let mut total = 0.0;
         for r in 0..rows {
-            let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9].iter().map(|&v| v as f64).collect();
+            let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9]
+                .iter()
+                .map(|&v| v as f64)
+                .collect();
             let eps = [s.actor_eps[2 * r] as f64, s.actor_eps[2 * r + 1] as f64];
             let (a_i, logp) = plain_policy(actor, &obs[i * 3..i * 3 + 3], eps);
-            let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6].iter().map(|&v| v as f64).collect();
+            let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6]
+                .iter()
+                .map(|&v| v as f64)
+                .collect();
             act[2 * i..2 * i + 2].copy_from_slice(&a_i);
             let x: Vec<f64> = obs.iter().copied().chain(act).collect();
             let q1 = forward(&m.agents[i].critics[0], &[0, 1, 2], &x)[0];

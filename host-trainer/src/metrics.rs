@@ -70,7 +70,10 @@ impl MetricsWriter {
             }
             crate::checkpoint::write_atomic(path, text.as_bytes())?;
         }
-        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)?;
         Ok(Self { file })
     }
 

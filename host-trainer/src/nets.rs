@@ -54,7 +54,12 @@ impl Net {
 
     /// Actor layer shapes for an observation of `obs_dim` and hidden width `hidden`.
     pub fn actor_shapes(obs_dim: usize, hidden: usize) -> Vec<(usize, usize)> {
-        vec![(obs_dim, hidden), (hidden, hidden), (hidden, 2), (hidden, 2)]
+        vec![
+            (obs_dim, hidden),
+            (hidden, hidden),
+            (hidden, 2),
+            (hidden, 2),
+        ]
     }
 
     /// Critic layer shapes for an input of `in_dim` and hidden width `hidden`.
@@ -262,15 +267,14 @@ pub fn actor_sample(
     let mut mu = vec![0.0; rows * 2];
     let mut ls = vec![0.0; rows * 2];
     actor_heads(cx, actor, clamp, obs, rows, &mut mu, &mut ls);
-    for r in 0..rows {
-        let mut lp = 0.0;
+    for (r, lp) in logp.iter_mut().enumerate().take(rows) {
+        *lp = 0.0;
         for d in 0..2 {
             let k = 2 * r + d;
             let (a, l) = squash_log_prob(mu[k], ls[k], eps[k]);
             act[k] = a;
-            lp += l;
+            *lp += l;
         }
-        logp[r] = lp;
     }
 }
 
@@ -432,8 +436,14 @@ mod tests {
         to_host(a, &mut a_host);
         let mut lp_host = [0.0f32; 1];
         to_host(lp, &mut lp_host);
-        assert!((lp_host[0] as f64 - -1.606_543_921_2).abs() < 1e-5, "{lp_host:?}");
-        assert!((a_host[1] as f64 - -0.197_375_320_2).abs() < 1e-6, "{a_host:?}");
+        assert!(
+            (lp_host[0] as f64 - -1.606_543_921_2).abs() < 1e-5,
+            "{lp_host:?}"
+        );
+        assert!(
+            (a_host[1] as f64 - -0.197_375_320_2).abs() < 1e-6,
+            "{a_host:?}"
+        );
     }
 
     #[test]
@@ -475,7 +485,10 @@ mod tests {
             let (w, b) = net.layer(l);
             let mut out = vec![0.0f64; o];
             for (k, out_k) in out.iter_mut().enumerate() {
-                *out_k = b[k] as f64 + (0..i).map(|j| h[j] as f64 * w[j * o + k] as f64).sum::<f64>();
+                *out_k = b[k] as f64
+                    + (0..i)
+                        .map(|j| h[j] as f64 * w[j * o + k] as f64)
+                        .sum::<f64>();
             }
             h = out
                 .into_iter()
@@ -520,7 +533,11 @@ mod tests {
                     / 2.0
             };
             let fd = (f(&plus) - f(&minus)) / (2.0 * h);
-            assert!((grads[k] - fd).abs() < 2e-3, "param {k}: {} vs {fd}", grads[k]);
+            assert!(
+                (grads[k] - fd).abs() < 2e-3,
+                "param {k}: {} vs {fd}",
+                grads[k]
+            );
         }
     }
 }

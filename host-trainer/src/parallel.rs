@@ -34,7 +34,10 @@ mod tests {
         for threads in 1..5 {
             let mut items: Vec<(usize, u32)> = (0..7).map(|i| (i, 0)).collect();
             for_each_parallel(&mut items, threads, |(i, n)| *n += *i as u32 + 1);
-            assert_eq!(items.iter().map(|x| x.1).collect::<Vec<_>>(), vec![1, 2, 3, 4, 5, 6, 7]);
+            assert_eq!(
+                items.iter().map(|x| x.1).collect::<Vec<_>>(),
+                vec![1, 2, 3, 4, 5, 6, 7]
+            );
         }
     }
 }

@@ -25,7 +25,9 @@ pub fn learning_curve_svg(title: &str, returns: &[f64]) -> String {
     let (w, h, ml, mr, mt, mb) = (800.0, 450.0, 70.0, 20.0, 40.0, 50.0);
     let ma = trailing_mean(returns, WINDOW);
     let finite = returns.iter().copied().filter(|v| v.is_finite());
-    let (mut lo, mut hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (mut lo, mut hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
     if !lo.is_finite() {
         (lo, hi) = (0.0, 1.0);
     }
@@ -91,7 +93,13 @@ pub fn learning_curve_svg(title: &str, returns: &[f64]) -> String {
         let mut d = String::new();
         for (i, &v) in series.iter().enumerate() {
             if v.is_finite() {
-                let _ = write!(d, "{}{:.2} {:.2}", if d.is_empty() { "M" } else { " L" }, x(i), y(v));
+                let _ = write!(
+                    d,
+                    "{}{:.2} {:.2}",
+                    if d.is_empty() { "M" } else { " L" },
+                    x(i),
+                    y(v)
+                );
             }
         }
         let _ = write!(s, r#"<path d="{d}" fill="none" {style}/>"#);
@@ -101,7 +109,9 @@ pub fn learning_curve_svg(title: &str, returns: &[f64]) -> String {
 }
 
 fn escape(t: &str) -> String {
-    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 #[cfg(test)]

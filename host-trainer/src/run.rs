@@ -60,8 +60,11 @@ pub struct RunOptions<'a> {
     /// Episodes between plain progress lines.
     pub log_every: u64,
     /// Builds the model hook for `algo = mambpo` from the config and per-agent obs dim.
-    pub model_hook: Option<&'a dyn Fn(&TrainConfig, usize) -> Result<Box<dyn ModelHook>, String>>,
+    pub model_hook: Option<&'a ModelHookFactory>,
 }
+
+/// Builds a model hook from the configuration and the per-agent observation dimension.
+pub type ModelHookFactory = dyn Fn(&TrainConfig, usize) -> Result<Box<dyn ModelHook>, String>;
 
 /// Path of the resume state in a run directory.
 pub fn resume_path(run: &Path) -> PathBuf {
@@ -76,7 +79,8 @@ pub fn checkpoint_dir(run: &Path) -> PathBuf {
 /// Reads a run's saved configuration.
 pub fn load_run_config(run: &Path) -> Result<TrainConfig, RunError> {
     let path = run.join("config.toml");
-    TrainConfig::from_file(&path).map_err(|e| RunError::Input(format!("{e} (is {} a run directory?)", run.display())))
+    TrainConfig::from_file(&path)
+        .map_err(|e| RunError::Input(format!("{e} (is {} a run directory?)", run.display())))
 }
 
 fn write_policy_checkpoint(run: &Path, t: &Trainer) -> Result<(), RunError> {
@@ -93,7 +97,8 @@ fn write_policy_checkpoint(run: &Path, t: &Trainer) -> Result<(), RunError> {
 
 fn write_checkpoints(run: &Path, t: &Trainer, wall: f64) -> Result<(), RunError> {
     write_policy_checkpoint(run, t)?;
-    checkpoint::save_state(&resume_path(run), &t.state(wall)).map_err(|e| RunError::Runtime(e.to_string()))
+    checkpoint::save_state(&resume_path(run), &t.state(wall))
+        .map_err(|e| RunError::Runtime(e.to_string()))
 }
 
 /// Writes `RUN/curve.svg` from `RUN/metrics.jsonl`.
@@ -114,12 +119,14 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
     let run = opts.out.as_path();
     let cx = Compute::flex();
     let mut trainer = if opts.resume {
-        let state = checkpoint::load_state(&resume_path(run)).map_err(|e| RunError::Input(e.to_string()))?;
+        let state = checkpoint::load_state(&resume_path(run))
+            .map_err(|e| RunError::Input(e.to_string()))?;
         let mut t = Trainer::from_state(cfg.clone(), cx, state.clone())
             .map_err(|e| RunError::Input(format!("{}: {e}", resume_path(run).display())))?;
         if let Some(make) = opts.model_hook {
             t.set_model_hook(make(&t.cfg, t.obs_dim()).map_err(RunError::Input)?);
-            t.load_model_state(&state.model_state).map_err(|e| RunError::Input(e.to_string()))?;
+            t.load_model_state(&state.model_state)
+                .map_err(|e| RunError::Input(e.to_string()))?;
         }
         t
     } else {
@@ -135,10 +142,20 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
         }
         t
     };
-    std::fs::create_dir_all(checkpoint_dir(run))
-        .map_err(|e| RunError::Input(format!("cannot create {}: {e}", checkpoint_dir(run).display())))?;
-    checkpoint::write_atomic(&run.join("config.toml"), trainer.cfg.to_toml().as_bytes())
-        .map_err(|e| RunError::Input(format!("cannot write {}: {e}", run.join("config.toml").display())))?;
+    std::fs::create_dir_all(checkpoint_dir(run)).map_err(|e| {
+        RunError::Input(format!(
+            "cannot create {}: {e}",
+            checkpoint_dir(run).display()
+        ))
+    })?;
+    checkpoint::write_atomic(&run.join("config.toml"), trainer.cfg.to_toml().as_bytes()).map_err(
+        |e| {
+            RunError::Input(format!(
+                "cannot write {}: {e}",
+                run.join("config.toml").display()
+            ))
+        },
+    )?;
     let mut metrics = MetricsWriter::open(&run.join("metrics.jsonl"), trainer.episode)
         .map_err(|e| RunError::Input(format!("{}: {e}", run.join("metrics.jsonl").display())))?;
 
@@ -215,4 +232,3 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
     write_plot(run)?;
     Ok(end)
 }
-

@@ -232,14 +232,22 @@ impl Trainer {
             replay: self.replay.clone(),
             learner: self.learner.clone(),
             model_rng: self.model_rng.clone(),
-            model_state: self.model.as_ref().map(|m| m.save_state()).unwrap_or_default(),
+            model_state: self
+                .model
+                .as_ref()
+                .map(|m| m.save_state())
+                .unwrap_or_default(),
             wall_time_s,
         }
     }
 
     /// Continues a run from `state` with configuration `cfg` (which may differ from the saved
     /// one only in `episodes` and `threads`).
-    pub fn from_state(cfg: TrainConfig, cx: Compute, state: TrainState) -> Result<Self, TrainError> {
+    pub fn from_state(
+        cfg: TrainConfig,
+        cx: Compute,
+        state: TrainState,
+    ) -> Result<Self, TrainError> {
         let comparable = TrainConfig {
             episodes: state.config.episodes,
             threads: state.config.threads,
@@ -269,13 +277,17 @@ impl Trainer {
                     && a.alpha_opt.m.len() == 1
             });
         if !shapes_ok {
-            return Err(TrainError::Mismatch("network shapes differ from the config".into()));
+            return Err(TrainError::Mismatch(
+                "network shapes differ from the config".into(),
+            ));
         }
         if state.buffer.dims() != t.buffer.dims()
             || state.buffer.capacity() != t.buffer.capacity()
             || !state.buffer.fits()
         {
-            return Err(TrainError::Mismatch("replay buffer layout differs from the config".into()));
+            return Err(TrainError::Mismatch(
+                "replay buffer layout differs from the config".into(),
+            ));
         }
         if state.k != state.episode * EPISODE_LEN as u64 {
             return Err(TrainError::Mismatch(format!(
@@ -293,7 +305,8 @@ impl Trainer {
         t.k = state.k;
         t.wall_time_before_s = state.wall_time_s;
         if let Some(m) = t.model.as_mut() {
-            m.load_state(&state.model_state).map_err(TrainError::Model)?;
+            m.load_state(&state.model_state)
+                .map_err(TrainError::Model)?;
         }
         Ok(t)
     }
@@ -345,11 +358,15 @@ impl Trainer {
     /// The learner call with `(o_t, prev_reward, a_t)`; `have_old` is false at t = 0.
     fn learner_call(&mut self, prev_reward: f32, have_old: bool) -> Result<(), TrainError> {
         if have_old {
-            self.buffer
-                .push(&self.old_obs, &self.old_act, prev_reward, &self.joint_obs, 0.0);
+            self.buffer.push(
+                &self.old_obs,
+                &self.old_act,
+                prev_reward,
+                &self.joint_obs,
+                0.0,
+            );
         }
-        let policy_due =
-            self.k > self.cfg.warmup_calls && self.buffer.len() >= self.cfg.batch_size;
+        let policy_due = self.k > self.cfg.warmup_calls && self.buffer.len() >= self.cfg.batch_size;
         if let Some(model) = self.model.as_mut() {
             model
                 .before_policy_updates(HookContext {
@@ -406,8 +423,13 @@ impl Trainer {
         }
         if self.cfg.store_final_transition {
             self.gather_obs();
-            self.buffer
-                .push(&self.old_obs, &self.old_act, prev_reward, &self.joint_obs, 0.0);
+            self.buffer.push(
+                &self.old_obs,
+                &self.old_act,
+                prev_reward,
+                &self.joint_obs,
+                0.0,
+            );
         }
         let outcome = tracker.outcome();
         self.episode += 1;

@@ -20,8 +20,16 @@ fn stderr(o: &Output) -> String {
 }
 
 const TINY: [&str; 10] = [
-    "--set", "actor_hidden=8", "--set", "critic_hidden=8", "--set", "batch_size=16", "--set",
-    "warmup_calls=30", "--set", "real_rows=4",
+    "--set",
+    "actor_hidden=8",
+    "--set",
+    "critic_hidden=8",
+    "--set",
+    "batch_size=16",
+    "--set",
+    "warmup_calls=30",
+    "--set",
+    "real_rows=4",
 ];
 
 fn train(out: &Path, extra: &[&str]) -> Output {
@@ -37,18 +45,34 @@ fn train(out: &Path, extra: &[&str]) -> Output {
 #[test]
 fn bad_flags_and_configs_exit_2() {
     let dir = scratch("flags");
-    let o = train(&dir.join("a"), &["--scenario", "simple_push", "--episodes", "1"]);
+    let o = train(
+        &dir.join("a"),
+        &["--scenario", "simple_push", "--episodes", "1"],
+    );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("unknown scenario"), "{}", stderr(&o));
-    let o = train(&dir.join("b"), &["--set", "real_rows=99", "--episodes", "1"]);
+    let o = train(
+        &dir.join("b"),
+        &["--set", "real_rows=99", "--episodes", "1"],
+    );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("real_rows"), "{}", stderr(&o));
     let o = train(&dir.join("c"), &["--set", "gama=0.9"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("unknown config field"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("unknown config field"),
+        "{}",
+        stderr(&o)
+    );
     let cfg = dir.join("bad.toml");
     std::fs::write(&cfg, "gamma = \"high\"\n").unwrap();
-    let o = bin().args(["train", "--out"]).arg(dir.join("d")).arg("--config").arg(&cfg).output().unwrap();
+    let o = bin()
+        .args(["train", "--out"])
+        .arg(dir.join("d"))
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("bad.toml"), "{}", stderr(&o));
     // Nothing was created for the rejected runs.
@@ -56,7 +80,11 @@ fn bad_flags_and_configs_exit_2() {
         assert!(!dir.join(r).join("metrics.jsonl").exists());
     }
     // Resuming something that is not a run.
-    let o = bin().args(["train", "--resume", "--out"]).arg(dir.join("nope")).output().unwrap();
+    let o = bin()
+        .args(["train", "--resume", "--out"])
+        .arg(dir.join("nope"))
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     // Unwritable output: a regular file where the run directory should be.
     let file = dir.join("file");
@@ -70,29 +98,80 @@ fn bad_flags_and_configs_exit_2() {
 fn train_eval_export_resume_end_to_end() {
     let dir = scratch("e2e");
     let run = dir.join("run");
-    let o = train(&run, &["--scenario", "simple_tag_coop", "--episodes", "3", "--set", "checkpoint_every=2"]);
+    let o = train(
+        &run,
+        &[
+            "--scenario",
+            "simple_tag_coop",
+            "--episodes",
+            "3",
+            "--set",
+            "checkpoint_every=2",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
-    for f in ["config.toml", "metrics.jsonl", "resume.state", "curve.svg", "checkpoints/ep_000002.ckpt", "checkpoints/ep_000003.ckpt"] {
+    for f in [
+        "config.toml",
+        "metrics.jsonl",
+        "resume.state",
+        "curve.svg",
+        "checkpoints/ep_000002.ckpt",
+        "checkpoints/ep_000003.ckpt",
+    ] {
         assert!(run.join(f).exists(), "{f} missing");
     }
-    assert_eq!(std::fs::read_to_string(run.join("metrics.jsonl")).unwrap().lines().count(), 3);
+    assert_eq!(
+        std::fs::read_to_string(run.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        3
+    );
     // Starting again into the same directory is refused; --resume extends it.
     assert_eq!(train(&run, &["--episodes", "3"]).status.code(), Some(2));
-    let o = bin().args(["train", "--resume", "--episodes", "4", "--out"]).arg(&run).output().unwrap();
+    let o = bin()
+        .args(["train", "--resume", "--episodes", "4", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(std::fs::read_to_string(run.join("metrics.jsonl")).unwrap().lines().count(), 4);
+    assert_eq!(
+        std::fs::read_to_string(run.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        4
+    );
 
-    let o = bin().arg("eval").arg(&run).args(["--checkpoint", "4", "--episodes", "5"]).output().unwrap();
+    let o = bin()
+        .arg("eval")
+        .arg(&run)
+        .args(["--checkpoint", "4", "--episodes", "5"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("eval/ep_000004_seed_1000000.json")).unwrap()).unwrap();
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run.join("eval/ep_000004_seed_1000000.json")).unwrap(),
+    )
+    .unwrap();
     assert_eq!(report["episodes"], 5);
-    let o = bin().arg("eval").arg(&run).args(["--checkpoint", "7"]).output().unwrap();
+    let o = bin()
+        .arg("eval")
+        .arg(&run)
+        .args(["--checkpoint", "7"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("available"), "{}", stderr(&o));
 
     let out = dir.join("export");
-    let o = bin().arg("export").arg(&run).arg("--out").arg(&out).output().unwrap();
+    let o = bin()
+        .arg("export")
+        .arg(&run)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     for i in 0..3 {
         let bytes = std::fs::read(out.join(format!("robot_{i}.blob"))).unwrap();
@@ -100,7 +179,8 @@ fn train_eval_export_resume_end_to_end() {
         assert_eq!(meta.agent_index as usize, i);
         assert_eq!(meta.episodes_trained, 4);
     }
-    let traj = firmware_sim::trajectory::TrajectoryFile::read(&out.join("trajectories.json")).unwrap();
+    let traj =
+        firmware_sim::trajectory::TrajectoryFile::read(&out.join("trajectories.json")).unwrap();
     assert_eq!(traj.episodes.len(), 3);
 
     // A damaged checkpoint is reported, not panicked on.
@@ -108,7 +188,12 @@ fn train_eval_export_resume_end_to_end() {
     let mut bytes = std::fs::read(&ck).unwrap();
     bytes.truncate(bytes.len() / 2);
     std::fs::write(&ck, bytes).unwrap();
-    let o = bin().arg("eval").arg(&run).args(["--checkpoint", "4"]).output().unwrap();
+    let o = bin()
+        .arg("eval")
+        .arg(&run)
+        .args(["--checkpoint", "4"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();

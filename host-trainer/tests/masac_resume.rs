@@ -30,7 +30,9 @@ fn without_wall_time(mut s: TrainState) -> TrainState {
 
 fn run(cfg: &TrainConfig, episodes: u64) -> (Trainer, Vec<f64>) {
     let mut t = Trainer::new(cfg.clone(), Compute::flex());
-    let returns = (0..episodes).map(|_| t.run_episode().unwrap().ret).collect();
+    let returns = (0..episodes)
+        .map(|_| t.run_episode().unwrap().ret)
+        .collect();
     (t, returns)
 }
 
@@ -39,7 +41,10 @@ fn resumed_run_equals_uninterrupted_run() {
     for scenario in [ScenarioName::SimpleSpread, ScenarioName::SimpleTagCoop] {
         let cfg = tiny(scenario, 2);
         let (straight, straight_returns) = run(&cfg, 6);
-        assert!(straight.masac.grad_steps > 0, "the test must cover learning");
+        assert!(
+            straight.masac.grad_steps > 0,
+            "the test must cover learning"
+        );
 
         let (first, mut returns) = run(&cfg, 3);
         let bytes = encode_state(&first.state(1.0));
@@ -49,7 +54,10 @@ fn resumed_run_equals_uninterrupted_run() {
         for _ in 0..3 {
             returns.push(resumed.run_episode().unwrap().ret);
         }
-        assert_eq!(returns, straight_returns, "{scenario:?}: episode returns differ");
+        assert_eq!(
+            returns, straight_returns,
+            "{scenario:?}: episode returns differ"
+        );
         assert_eq!(
             without_wall_time(resumed.state(0.0)),
             without_wall_time(straight.state(0.0)),
@@ -79,7 +87,9 @@ fn resume_rejects_a_changed_config() {
         gamma: 0.9,
         ..cfg.clone()
     };
-    let err = Trainer::from_state(changed, Compute::flex(), state.clone()).err().unwrap();
+    let err = Trainer::from_state(changed, Compute::flex(), state.clone())
+        .err()
+        .unwrap();
     assert!(err.to_string().contains("differs"), "{err}");
     // More episodes and another thread count are fine.
     let longer = TrainConfig {
