@@ -332,6 +332,20 @@ fn encoder_rejects_bad_input() {
         blob::encode_into(&meta, &flat, &[], &mut buf),
         Err(BlobError::BufferTooSmall { .. })
     ));
+    // Sizes whose parameter count does not fit the format's u32 lengths: typed errors.
+    let huge = LayerSizes {
+        obs: 18,
+        h1: u16::MAX,
+        h2: u16::MAX,
+        act: u16::MAX,
+    };
+    assert_eq!(blob::encoded_len(huge, 0), Err(BlobError::LengthOverflow));
+    let mut huge_meta = meta;
+    huge_meta.sizes = huge;
+    assert!(matches!(
+        encode(&huge_meta, &flat, &[]),
+        Err(BlobError::WeightsLength { .. })
+    ));
     assert_eq!(
         blob::encoded_len(
             LayerSizes {
