@@ -34,6 +34,7 @@ use crate::masac::{Masac, ACT_DIM, N_AGENTS};
 use crate::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
 use crate::model_report::{one_step_samples, ModelQualityReport};
 use crate::nets::{actor_sample, Compute};
+use crate::parallel::for_each_parallel;
 use crate::rng::{index, unit_f64, Rng};
 use crate::trainer::{HookContext, ModelHook};
 use firmware_sim::world::{EnvConfig, EPISODE_LEN};
@@ -73,6 +74,9 @@ pub struct MambpoSettings {
     pub env: EnvConfig,
     /// Run seed (derives the R² episodes' streams).
     pub seed: u64,
+    /// Threads for model training, model prediction and the rollout actors (results do not
+    /// depend on it).
+    pub threads: usize,
 }
 
 impl MambpoSettings {
@@ -100,6 +104,7 @@ impl MambpoSettings {
             r2_episodes: cfg.model_r2_episodes,
             env: crate::trainer::env_config(cfg),
             seed: cfg.seed,
+            threads: cfg.threads,
         }
     }
 }
@@ -242,7 +247,7 @@ pub struct Mambpo {
 
 /// The generator of logical row `row` of the rollout keyed `key`.
 fn row_rng(key: u64, row: usize) -> Rng {
-    Rng::seed_from_u64(splitmix(key ^ splitmix(row as u64 ^ 0x5EED_0F_B0DE1)))
+    Rng::seed_from_u64(splitmix(key ^ splitmix(row as u64 ^ 0x05EE_D0FB_0DE1)))
 }
 
 fn splitmix(mut z: u64) -> u64 {
@@ -266,6 +271,9 @@ fn fill_normal_pairs(rng: &mut Rng, out: &mut [f32]) {
         }
     }
 }
+
+/// One agent's share of the rollout actions: (agent, its obs rows, its noise, its actions).
+type ActorTask = (usize, Vec<f32>, Vec<f32>, Vec<f32>);
 
 /// The random draws of one rollout row, in the order they are drawn from its generator.
 struct RowDraws {
@@ -301,13 +309,14 @@ impl Mambpo {
             obs: obs_dim * N_AGENTS,
             act: ACT_DIM * N_AGENTS,
         };
-        let model = WorldModel::new(
+        let mut model = WorldModel::new(
             dims.obs,
             dims.act,
             settings.model.clone(),
             init_rng,
             cx.plain_device(),
         )?;
+        model.set_threads(settings.threads)?;
         let train_batch = Batch::new(dims, settings.train_batch);
         let capacity = settings.rollouts_per_grad_step.max(1);
         Ok(Self {
@@ -443,28 +452,36 @@ impl Mambpo {
         }
         let mut act = vec![0.0f32; n * a_dim];
         let od = self.obs_dim;
-        let mut agent_obs = vec![0.0f32; n * od];
-        let mut eps = vec![0.0f32; n * ACT_DIM];
-        let mut agent_act = vec![0.0f32; n * ACT_DIM];
-        let mut logp = vec![0.0f32; n];
-        for j in 0..N_AGENTS {
-            for (r, d) in draws.iter().enumerate() {
-                agent_obs[r * od..(r + 1) * od].copy_from_slice(&obs[r * o_dim + j * od..][..od]);
-                eps[r * ACT_DIM..(r + 1) * ACT_DIM]
-                    .copy_from_slice(&d.noise[j * ACT_DIM..][..ACT_DIM]);
-            }
-            if n > 0 {
+        // One task per agent: (agent, its obs rows, its noise, its actions).
+        let mut tasks: Vec<ActorTask> = (0..N_AGENTS)
+            .map(|j| {
+                let mut agent_obs = vec![0.0f32; n * od];
+                let mut eps = vec![0.0f32; n * ACT_DIM];
+                for (r, d) in draws.iter().enumerate() {
+                    agent_obs[r * od..(r + 1) * od]
+                        .copy_from_slice(&obs[r * o_dim + j * od..][..od]);
+                    eps[r * ACT_DIM..(r + 1) * ACT_DIM]
+                        .copy_from_slice(&d.noise[j * ACT_DIM..][..ACT_DIM]);
+                }
+                (j, agent_obs, eps, vec![0.0f32; n * ACT_DIM])
+            })
+            .collect();
+        if n > 0 {
+            for_each_parallel(&mut tasks, s.threads, |(j, agent_obs, eps, agent_act)| {
+                let mut logp = vec![0.0f32; n];
                 actor_sample(
                     cx,
-                    &masac.agents[j].actor,
+                    &masac.agents[*j].actor,
                     masac.clamp(),
-                    &agent_obs,
+                    agent_obs,
                     n,
-                    &eps,
-                    &mut agent_act,
+                    eps,
+                    agent_act,
                     &mut logp,
                 );
-            }
+            });
+        }
+        for (j, _, _, agent_act) in &tasks {
             for r in 0..n {
                 act[r * a_dim + j * ACT_DIM..][..ACT_DIM]
                     .copy_from_slice(&agent_act[r * ACT_DIM..][..ACT_DIM]);
@@ -483,17 +500,21 @@ impl Mambpo {
         let mut log_var = vec![0.0f32; n * d];
         let row_flops = self.model.forward_flops_per_row() as f64;
         if s.chosen_member_only {
-            let mut group_x = Vec::with_capacity(n * w);
-            for m in 0..members {
-                let rows: Vec<usize> = (0..n).filter(|&r| draws[r].member == m).collect();
-                if rows.is_empty() {
-                    continue;
-                }
-                group_x.clear();
-                for &r in &rows {
-                    group_x.extend_from_slice(&x[r * w..(r + 1) * w]);
-                }
-                let p = self.model.predict_member(m, &group_x, rows.len())?;
+            // Rows grouped by their member; each member runs once, on its own rows only.
+            let groups: Vec<Vec<usize>> = (0..members)
+                .map(|m| (0..n).filter(|&r| draws[r].member == m).collect())
+                .collect();
+            let inputs: Vec<Vec<f32>> = groups
+                .iter()
+                .map(|rows| {
+                    rows.iter()
+                        .flat_map(|&r| x[r * w..(r + 1) * w].iter().copied())
+                        .collect()
+                })
+                .collect();
+            let counts: Vec<usize> = groups.iter().map(Vec::len).collect();
+            let predictions = self.model.predict_members(&inputs, &counts)?;
+            for (rows, p) in groups.iter().zip(&predictions) {
                 for (g, &r) in rows.iter().enumerate() {
                     mean[r * d..(r + 1) * d].copy_from_slice(&p.mean[g * d..(g + 1) * d]);
                     log_var[r * d..(r + 1) * d].copy_from_slice(&p.log_var[g * d..(g + 1) * d]);
@@ -621,8 +642,12 @@ impl ModelHook for Mambpo {
                 "world-model state was saved with different dimensions or model settings".into(),
             );
         }
-        self.model =
+        let mut model =
             WorldModel::from_state(saved.model, &self.model_device()).map_err(|e| e.to_string())?;
+        model
+            .set_threads(self.settings.threads)
+            .map_err(|e| e.to_string())?;
+        self.model = model;
         Ok(())
     }
 
@@ -803,6 +828,8 @@ mod tests {
         let cfg = TrainConfig {
             model_chosen_member_only: chosen,
             model_drawn_rows_only: drawn,
+            // The shortcut paths also run on two threads: threads must not change rows either.
+            threads: if chosen || drawn { 2 } else { 1 },
             ..cfg.clone()
         };
         let (mut hook, masac, cx) = setup(&cfg);

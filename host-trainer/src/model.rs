@@ -245,6 +245,28 @@ impl AmsgradAdam {
     }
 }
 
+/// A contiguous group of members with its own parameter tensors and optimiser state. Members are
+/// independent, so shards can train and predict on separate threads with results identical to a
+/// single shard (each member's arithmetic is the same; only the order in which the reported loss
+/// is summed differs).
+#[derive(Debug, Clone)]
+struct Shard {
+    /// Index of the shard's first member in the ensemble.
+    first: usize,
+    /// Members in this shard.
+    members: usize,
+    /// `[w_0, b_0, w_1, b_1, …, w_head, b_head]`, weights `[E_s, in, out]`, biases
+    /// `[E_s, 1, out]`, on the autodiff device, each a leaf that requires grad.
+    params: Vec<Tensor<3>>,
+    optimizer: AmsgradAdam,
+}
+
+impl Shard {
+    fn plain_params(&self) -> Vec<Tensor<3>> {
+        self.params.iter().map(|p| p.clone().inner()).collect()
+    }
+}
+
 /// The ensemble: parameters, optimiser state and dimensions.
 #[derive(Debug, Clone)]
 pub struct WorldModel {
@@ -252,10 +274,32 @@ pub struct WorldModel {
     act_dim: usize,
     config: ModelConfig,
     device: Device,
-    /// `[w_0, b_0, w_1, b_1, …, w_head, b_head]`, weights `[E, in, out]`, biases `[E, 1, out]`,
-    /// on the autodiff device, each a leaf that requires grad.
-    params: Vec<Tensor<3>>,
-    optimizer: AmsgradAdam,
+    shards: Vec<Shard>,
+}
+
+/// Runs `f` on every item, one scoped thread per item beyond the first (which runs on the
+/// caller), and returns the results in item order.
+fn on_threads<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
+    if items.len() <= 1 {
+        return items.iter_mut().map(&f).collect();
+    }
+    std::thread::scope(|scope| {
+        let (first, rest) = items.split_first_mut().expect("at least two items");
+        let handles: Vec<_> = rest
+            .iter_mut()
+            .map(|item| {
+                let f = &f;
+                scope.spawn(move || f(item))
+            })
+            .collect();
+        let mut out = vec![f(first)];
+        out.extend(
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a world-model worker thread panicked")),
+        );
+        out
+    })
 }
 
 impl WorldModel {
@@ -264,6 +308,7 @@ impl WorldModel {
     /// U(−1/√fan_in, 1/√fan_in), member after member, layer after layer, from `rng`.
     ///
     /// `device` is the plain (non-autodiff) device; autodiff is enabled internally for training.
+    /// The model runs on one thread; see [`WorldModel::set_threads`].
     pub fn new(
         obs_dim: usize,
         act_dim: usize,
@@ -292,21 +337,36 @@ impl WorldModel {
                 b.iter_mut().for_each(|x| *x = uniform(rng, bound));
             }
         }
-        let params = shapes
-            .iter()
-            .flat_map(|&(i, o)| [[e, i, o], [e, 1, o]])
-            .zip(host)
-            .map(|(shape, values)| leaf(values, shape, device))
-            .collect::<Vec<_>>();
-        let optimizer = AmsgradAdam::new(&config, &params);
-        Ok(Self {
-            obs_dim,
-            act_dim,
-            config,
-            device: device.clone(),
-            params,
-            optimizer,
-        })
+        let zeros: Vec<Vec<f32>> = host.iter().map(|v| vec![0.0; v.len()]).collect();
+        Self::from_state(
+            ModelState {
+                obs_dim,
+                act_dim,
+                config,
+                parameters: host,
+                optimizer_steps: 0,
+                first_moment: zeros.clone(),
+                second_moment: zeros.clone(),
+                max_second_moment: zeros,
+            },
+            device,
+        )
+    }
+
+    /// Splits the members over `threads` shards (at most one per member) that train and predict
+    /// in parallel. Results do not depend on the thread count.
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), ModelError> {
+        let threads = threads.clamp(1, self.members());
+        if threads != self.shards.len() {
+            let state = self.state()?;
+            *self = Self::from_state_sharded(state, &self.device, threads)?;
+        }
+        Ok(())
+    }
+
+    /// Threads (shards) the model uses.
+    pub fn threads(&self) -> usize {
+        self.shards.len()
     }
 
     /// The plain device the model runs on.
@@ -346,7 +406,7 @@ impl WorldModel {
 
     /// Completed optimiser steps.
     pub fn optimizer_steps(&self) -> u64 {
-        self.optimizer.step
+        self.shards[0].optimizer.step
     }
 
     /// FLOPs of one member's forward pass on one row.
@@ -354,9 +414,9 @@ impl WorldModel {
         forward_flops_per_row(self.input_dim(), self.obs_dim, &self.config)
     }
 
-    /// Head outputs `(mean, log_var)` of every member, `[E, rows, D_o+1]` each, for inputs that
-    /// are either shared by all members (`[1, rows, in]`, broadcast) or per member
-    /// (`[E, rows, in]`). Works with and without autodiff, depending on `params`.
+    /// Head outputs `(mean, log_var)` of every member of `params`, `[E_s, rows, D_o+1]` each, for
+    /// inputs that are either shared by all members (`[1, rows, in]`, broadcast) or per member
+    /// (`[E_s, rows, in]`). Works with and without autodiff, depending on `params`.
     fn forward_heads(
         params: &[Tensor<3>],
         inputs: Tensor<3>,
@@ -406,29 +466,29 @@ impl WorldModel {
         Ok(())
     }
 
-    /// The §6 loss (summed over members) for one batch, as an autodiff scalar, on the given
-    /// parameters. `inputs` is `[rows, D_o+D_a]`, `targets` `[rows, D_o+1]` = `[o' | r]`.
+    /// One row-major `[1, rows, cols]` input tensor.
+    fn input(data: &[f32], rows: usize, cols: usize, device: &Device) -> Tensor<3> {
+        Tensor::<2>::from_data(TensorData::new(data.to_vec(), [rows, cols]), device)
+            .unsqueeze_dim::<3>(0)
+    }
+
+    /// The §6 loss of the members in `params`, summed over them, for one batch, as a scalar
+    /// tensor (autodiff when `params` are). `inputs` is `[rows, D_o+D_a]`, `targets`
+    /// `[rows, D_o+1]` = `[o' | r]`.
     fn loss_tensor(
-        &self,
+        obs_dim: usize,
         params: &[Tensor<3>],
         inputs: &[f32],
         targets: &[f32],
         rows: usize,
     ) -> Tensor<1> {
         let device = params[0].device();
-        let x = Tensor::<2>::from_data(
-            TensorData::new(inputs.to_vec(), [rows, self.input_dim()]),
-            &device,
-        )
-        .unsqueeze_dim::<3>(0);
-        let obs = x.clone().slice([0..1, 0..rows, 0..self.obs_dim]);
-        let y = Tensor::<2>::from_data(
-            TensorData::new(targets.to_vec(), [rows, self.target_dim()]),
-            &device,
-        )
-        .unsqueeze_dim::<3>(0);
-        let (mean, log_var) = Self::forward_heads(params, x, obs, self.obs_dim);
-        let per_member_count = (rows * self.target_dim()) as f64;
+        let input_dim = inputs.len() / rows;
+        let x = Self::input(inputs, rows, input_dim, &device);
+        let obs = x.clone().slice([0..1, 0..rows, 0..obs_dim]);
+        let y = Self::input(targets, rows, obs_dim + 1, &device);
+        let (mean, log_var) = Self::forward_heads(params, x, obs, obs_dim);
+        let per_member_count = (rows * (obs_dim + 1)) as f64;
         let weighted = mean.sub(y).square().mul(log_var.clone().neg().exp());
         weighted.add(log_var).sum().div_scalar(per_member_count)
     }
@@ -437,9 +497,13 @@ impl WorldModel {
     pub fn loss(&self, inputs: &[f32], targets: &[f32], rows: usize) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let params: Vec<Tensor<3>> = self.params.iter().map(|p| p.clone().inner()).collect();
-        let loss = self.loss_tensor(&params, inputs, targets, rows);
-        scalar(loss)
+        let mut total = 0.0;
+        for shard in &self.shards {
+            let loss =
+                Self::loss_tensor(self.obs_dim, &shard.plain_params(), inputs, targets, rows);
+            total += scalar(loss)?;
+        }
+        Ok(total)
     }
 
     /// One optimiser step on one batch shared by all members: forward, §6 loss, backward, Adam.
@@ -453,28 +517,44 @@ impl WorldModel {
     ) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let loss = self.loss_tensor(&self.params, inputs, targets, rows);
-        let grads = loss.backward();
-        let value = scalar(loss)?;
-        if !value.is_finite() {
-            return Err(ModelError::NonFinite(value));
+        let obs_dim = self.obs_dim;
+        // Phase 1, per shard: loss and gradients.
+        let results = on_threads(&mut self.shards, |shard| {
+            let loss = Self::loss_tensor(obs_dim, &shard.params, inputs, targets, rows);
+            let grads = loss.backward();
+            let grads: Vec<Tensor<3>> = shard
+                .params
+                .iter()
+                .map(|p| {
+                    p.grad(&grads)
+                        .unwrap_or_else(|| p.clone().inner().zeros_like())
+                })
+                .collect();
+            (scalar(loss), grads)
+        });
+        let mut total = 0.0f32;
+        let mut all_grads = Vec::with_capacity(results.len());
+        for (loss, grads) in results {
+            total += loss?;
+            all_grads.push(grads);
         }
-        let grads: Vec<Tensor<3>> = self
-            .params
-            .iter()
-            .map(|p| {
-                p.grad(&grads)
-                    .unwrap_or_else(|| p.clone().inner().zeros_like())
-            })
-            .collect();
-        let values: Vec<Tensor<3>> = self.params.iter().map(|p| p.clone().inner()).collect();
-        self.params = self
-            .optimizer
-            .update(values, grads)
-            .into_iter()
-            .map(|p| p.autodiff().require_grad())
-            .collect();
-        Ok(value)
+        if !total.is_finite() {
+            return Err(ModelError::NonFinite(total));
+        }
+        // Phase 2, per shard: the Adam update.
+        let mut work: Vec<(&mut Shard, Vec<Tensor<3>>)> =
+            self.shards.iter_mut().zip(all_grads).collect();
+        on_threads(&mut work, |(shard, grads)| {
+            let values = shard.plain_params();
+            let grads = std::mem::take(grads);
+            shard.params = shard
+                .optimizer
+                .update(values, grads)
+                .into_iter()
+                .map(|p| p.autodiff().require_grad())
+                .collect();
+        });
+        Ok(total)
     }
 
     /// Gradients of the §6 loss with respect to every parameter, as host vectors in the layout of
@@ -487,40 +567,52 @@ impl WorldModel {
     ) -> Result<Vec<Vec<f32>>, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let params: Vec<Tensor<3>> = self
-            .params
-            .iter()
-            .map(|p| p.clone().inner().autodiff().require_grad())
-            .collect();
-        let loss = self.loss_tensor(&params, inputs, targets, rows);
-        let grads = loss.backward();
-        params
-            .iter()
-            .map(|p| {
-                host(
-                    p.grad(&grads)
-                        .unwrap_or_else(|| p.clone().inner().zeros_like()),
-                )
-            })
-            .collect()
+        let mut per_shard = Vec::with_capacity(self.shards.len());
+        for shard in &self.shards {
+            let params: Vec<Tensor<3>> = shard
+                .plain_params()
+                .into_iter()
+                .map(|p| p.autodiff().require_grad())
+                .collect();
+            let loss = Self::loss_tensor(self.obs_dim, &params, inputs, targets, rows);
+            let grads = loss.backward();
+            per_shard.push(
+                params
+                    .iter()
+                    .map(|p| {
+                        host(
+                            p.grad(&grads)
+                                .unwrap_or_else(|| p.clone().inner().zeros_like()),
+                        )
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+            );
+        }
+        Ok(concat_members(per_shard))
     }
 
     /// Every member's prediction on the same rows: `[E, rows, D_o+1]` flattened member-major.
     pub fn predict_all(&self, inputs: &[f32], rows: usize) -> Result<Prediction, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
-        let params: Vec<Tensor<3>> = self.params.iter().map(|p| p.clone().inner()).collect();
-        let x = Tensor::<2>::from_data(
-            TensorData::new(inputs.to_vec(), [rows, self.input_dim()]),
-            &self.device,
-        )
-        .unsqueeze_dim::<3>(0);
-        let obs = x.clone().slice([0..1, 0..rows, 0..self.obs_dim]);
-        let (mean, log_var) = Self::forward_heads(&params, x, obs, self.obs_dim);
-        Ok(Prediction {
+        let (obs_dim, input_dim) = (self.obs_dim, self.input_dim());
+        let mut shards: Vec<&Shard> = self.shards.iter().collect();
+        let parts = on_threads(&mut shards, |shard| {
+            let x = Self::input(inputs, rows, input_dim, &self.device);
+            let obs = x.clone().slice([0..1, 0..rows, 0..obs_dim]);
+            let (mean, log_var) = Self::forward_heads(&shard.plain_params(), x, obs, obs_dim);
+            Ok::<_, ModelError>((host(mean)?, host(log_var)?))
+        });
+        let mut out = Prediction {
             rows: rows * self.members(),
-            mean: host(mean)?,
-            log_var: host(log_var)?,
-        })
+            mean: Vec::with_capacity(rows * self.members() * self.target_dim()),
+            log_var: Vec::with_capacity(rows * self.members() * self.target_dim()),
+        };
+        for part in parts {
+            let (mean, log_var) = part?;
+            out.mean.extend(mean);
+            out.log_var.extend(log_var);
+        }
+        Ok(out)
     }
 
     /// One member's prediction on `rows` rows of `[o | a]`.
@@ -537,6 +629,29 @@ impl WorldModel {
             });
         }
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
+        let shard = self
+            .shards
+            .iter()
+            .find(|s| (s.first..s.first + s.members).contains(&member))
+            .expect("shards cover every member");
+        Self::predict_in_shard(
+            shard,
+            member - shard.first,
+            inputs,
+            rows,
+            self.obs_dim,
+            &self.device,
+        )
+    }
+
+    fn predict_in_shard(
+        shard: &Shard,
+        local: usize,
+        inputs: &[f32],
+        rows: usize,
+        obs_dim: usize,
+        device: &Device,
+    ) -> Result<Prediction, ModelError> {
         if rows == 0 {
             return Ok(Prediction {
                 rows: 0,
@@ -544,21 +659,17 @@ impl WorldModel {
                 log_var: Vec::new(),
             });
         }
-        let params: Vec<Tensor<3>> = self
+        let params: Vec<Tensor<3>> = shard
             .params
             .iter()
             .map(|p| {
                 let [_, i, o] = p.dims();
-                p.clone().inner().slice([member..member + 1, 0..i, 0..o])
+                p.clone().inner().slice([local..local + 1, 0..i, 0..o])
             })
             .collect();
-        let x = Tensor::<2>::from_data(
-            TensorData::new(inputs.to_vec(), [rows, self.input_dim()]),
-            &self.device,
-        )
-        .unsqueeze_dim::<3>(0);
-        let obs = x.clone().slice([0..1, 0..rows, 0..self.obs_dim]);
-        let (mean, log_var) = Self::forward_heads(&params, x, obs, self.obs_dim);
+        let x = Self::input(inputs, rows, inputs.len() / rows, device);
+        let obs = x.clone().slice([0..1, 0..rows, 0..obs_dim]);
+        let (mean, log_var) = Self::forward_heads(&params, x, obs, obs_dim);
         Ok(Prediction {
             rows,
             mean: host(mean)?,
@@ -566,113 +677,191 @@ impl WorldModel {
         })
     }
 
+    /// Each member's prediction on its own rows: `inputs[m]` holds `rows[m]` rows of `[o | a]`
+    /// for member m (possibly none). Shards run in parallel; the result is the same as calling
+    /// [`WorldModel::predict_member`] for every member.
+    pub fn predict_members(
+        &self,
+        inputs: &[Vec<f32>],
+        rows: &[usize],
+    ) -> Result<Vec<Prediction>, ModelError> {
+        if inputs.len() != self.members() || rows.len() != self.members() {
+            return Err(ModelError::Dimension {
+                what: "per-member input groups",
+                expected: self.members(),
+                actual: inputs.len().min(rows.len()),
+            });
+        }
+        for (x, &r) in inputs.iter().zip(rows) {
+            self.check_rows("inputs", x, r, self.input_dim())?;
+        }
+        let mut shards: Vec<&Shard> = self.shards.iter().collect();
+        let parts = on_threads(&mut shards, |shard| {
+            (shard.first..shard.first + shard.members)
+                .map(|m| {
+                    Self::predict_in_shard(
+                        shard,
+                        m - shard.first,
+                        &inputs[m],
+                        rows[m],
+                        self.obs_dim,
+                        &self.device,
+                    )
+                })
+                .collect::<Result<Vec<_>, _>>()
+        });
+        let mut out = Vec::with_capacity(self.members());
+        for part in parts {
+            out.extend(part?);
+        }
+        Ok(out)
+    }
+
     /// Every parameter as a host vector, `[w_0, b_0, …, w_head, b_head]`, each member-major in
     /// the tensor layout described in the module docs.
     pub fn parameters(&self) -> Result<Vec<Vec<f32>>, ModelError> {
-        self.params
+        let per_shard = self
+            .shards
             .iter()
-            .map(|p| host(p.clone().inner()))
-            .collect()
+            .map(|s| s.plain_params().into_iter().map(host).collect())
+            .collect::<Result<Vec<Vec<Vec<f32>>>, _>>()?;
+        Ok(concat_members(per_shard))
     }
 
     /// Replaces every parameter (same layout as [`WorldModel::parameters`]); the optimiser state
     /// is kept. Lengths are checked.
     pub fn set_parameters(&mut self, values: Vec<Vec<f32>>) -> Result<(), ModelError> {
-        if values.len() != self.params.len() {
-            return Err(ModelError::State(format!(
-                "{} parameter tensors, expected {}",
-                values.len(),
-                self.params.len()
-            )));
-        }
-        let mut params = Vec::with_capacity(values.len());
-        for (p, v) in self.params.iter().zip(values) {
-            let shape = p.dims();
-            if v.len() != shape.iter().product::<usize>() {
-                return Err(ModelError::State(format!(
-                    "parameter of shape {shape:?} given {} values",
-                    v.len()
-                )));
-            }
-            params.push(leaf(v, shape, &self.device));
-        }
-        self.params = params;
+        let mut state = self.state()?;
+        state.parameters = values;
+        *self = Self::from_state_sharded(state, &self.device, self.shards.len())?;
         Ok(())
     }
 
     /// Everything needed to resume training bit for bit: parameters and optimiser state.
     pub fn state(&self) -> Result<ModelState, ModelError> {
-        let moments = |t: &[Tensor<3>]| {
-            t.iter()
-                .map(|x| host(x.clone()))
-                .collect::<Result<Vec<_>, _>>()
-        };
+        let gather =
+            |pick: fn(&AmsgradAdam) -> &Vec<Tensor<3>>| -> Result<Vec<Vec<f32>>, ModelError> {
+                let per_shard = self
+                    .shards
+                    .iter()
+                    .map(|s| pick(&s.optimizer).iter().map(|t| host(t.clone())).collect())
+                    .collect::<Result<Vec<Vec<Vec<f32>>>, _>>()?;
+                Ok(concat_members(per_shard))
+            };
         Ok(ModelState {
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             config: self.config.clone(),
             parameters: self.parameters()?,
-            optimizer_steps: self.optimizer.step,
-            first_moment: moments(&self.optimizer.first_moment)?,
-            second_moment: moments(&self.optimizer.second_moment)?,
-            max_second_moment: moments(&self.optimizer.max_second_moment)?,
+            optimizer_steps: self.optimizer_steps(),
+            first_moment: gather(|o| &o.first_moment)?,
+            second_moment: gather(|o| &o.second_moment)?,
+            max_second_moment: gather(|o| &o.max_second_moment)?,
         })
     }
 
-    /// Rebuilds a model from [`WorldModel::state`], checking every shape.
+    /// Rebuilds a one-thread model from [`WorldModel::state`], checking every shape.
     pub fn from_state(state: ModelState, device: &Device) -> Result<Self, ModelError> {
+        Self::from_state_sharded(state, device, 1)
+    }
+
+    fn from_state_sharded(
+        state: ModelState,
+        device: &Device,
+        threads: usize,
+    ) -> Result<Self, ModelError> {
         state.config.validate()?;
+        if state.obs_dim == 0 || state.act_dim == 0 {
+            return Err(ModelError::State("zero obs_dim or act_dim".into()));
+        }
         let shapes = layer_shapes(state.obs_dim + state.act_dim, state.obs_dim, &state.config);
         let e = state.config.members;
         let shapes: Vec<[usize; 3]> = shapes
             .iter()
             .flat_map(|&(i, o)| [[e, i, o], [e, 1, o]])
             .collect();
-        let build =
-            |what: &str, values: Vec<Vec<f32>>, grad: bool| -> Result<Vec<Tensor<3>>, ModelError> {
-                if values.len() != shapes.len() {
+        let check = |what: &str, values: &Vec<Vec<f32>>| -> Result<(), ModelError> {
+            if values.len() != shapes.len() {
+                return Err(ModelError::State(format!(
+                    "{what}: {} tensors, expected {}",
+                    values.len(),
+                    shapes.len()
+                )));
+            }
+            for (v, shape) in values.iter().zip(&shapes) {
+                if v.len() != shape.iter().product::<usize>() {
                     return Err(ModelError::State(format!(
-                        "{what}: {} tensors, expected {}",
-                        values.len(),
-                        shapes.len()
+                        "{what}: tensor of shape {shape:?} given {} values",
+                        v.len()
                     )));
                 }
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(ModelError::State(format!("{what}: non-finite value")));
+                }
+            }
+            Ok(())
+        };
+        check("parameters", &state.parameters)?;
+        check("first moment", &state.first_moment)?;
+        check("second moment", &state.second_moment)?;
+        check("max second moment", &state.max_second_moment)?;
+        let threads = threads.clamp(1, e);
+        let mut shards = Vec::with_capacity(threads);
+        let mut first = 0;
+        for s in 0..threads {
+            // Members split as evenly as possible, earlier shards taking the remainder.
+            let members = e / threads + usize::from(s < e % threads);
+            let take = |values: &Vec<Vec<f32>>, grad: bool| -> Vec<Tensor<3>> {
                 values
-                    .into_iter()
+                    .iter()
                     .zip(&shapes)
-                    .map(|(v, &shape)| {
-                        if v.len() != shape.iter().product::<usize>() {
-                            return Err(ModelError::State(format!(
-                                "{what}: tensor of shape {shape:?} given {} values",
-                                v.len()
-                            )));
-                        }
-                        if v.iter().any(|x| !x.is_finite()) {
-                            return Err(ModelError::State(format!("{what}: non-finite value")));
-                        }
-                        Ok(if grad {
-                            leaf(v, shape, device)
+                    .map(|(v, &[_, i, o])| {
+                        let per = i * o;
+                        let slice = v[first * per..(first + members) * per].to_vec();
+                        let t =
+                            Tensor::<3>::from_data(TensorData::new(slice, [members, i, o]), device);
+                        if grad {
+                            t.autodiff().require_grad()
                         } else {
-                            Tensor::from_data(TensorData::new(v, shape), device)
-                        })
+                            t
+                        }
                     })
                     .collect()
             };
-        let params = build("parameters", state.parameters, true)?;
-        let mut optimizer = AmsgradAdam::new(&state.config, &params);
-        optimizer.step = state.optimizer_steps;
-        optimizer.first_moment = build("first moment", state.first_moment, false)?;
-        optimizer.second_moment = build("second moment", state.second_moment, false)?;
-        optimizer.max_second_moment = build("max second moment", state.max_second_moment, false)?;
+            let params = take(&state.parameters, true);
+            let mut optimizer = AmsgradAdam::new(&state.config, &params);
+            optimizer.step = state.optimizer_steps;
+            optimizer.first_moment = take(&state.first_moment, false);
+            optimizer.second_moment = take(&state.second_moment, false);
+            optimizer.max_second_moment = take(&state.max_second_moment, false);
+            shards.push(Shard {
+                first,
+                members,
+                params,
+                optimizer,
+            });
+            first += members;
+        }
         Ok(Self {
             obs_dim: state.obs_dim,
             act_dim: state.act_dim,
             config: state.config,
             device: device.clone(),
-            params,
-            optimizer,
+            shards,
         })
     }
+}
+
+/// Joins per-shard host tensors (each member-major) into whole-ensemble tensors.
+fn concat_members(per_shard: Vec<Vec<Vec<f32>>>) -> Vec<Vec<f32>> {
+    let mut iter = per_shard.into_iter();
+    let mut out = iter.next().unwrap_or_default();
+    for shard in iter {
+        for (acc, part) in out.iter_mut().zip(shard) {
+            acc.extend(part);
+        }
+    }
+    out
 }
 
 /// Serializable snapshot of a [`WorldModel`] (parameters and optimiser state), for checkpoints.
@@ -706,13 +895,6 @@ fn layer_shapes(input_dim: usize, obs_dim: usize, config: &ModelConfig) -> Vec<(
     }
     shapes.push((config.hidden, 2 * (obs_dim + 1)));
     shapes
-}
-
-/// A trainable leaf on the autodiff version of `device`.
-fn leaf(values: Vec<f32>, shape: [usize; 3], device: &Device) -> Tensor<3> {
-    Tensor::<3>::from_data(TensorData::new(values, shape), device)
-        .autodiff()
-        .require_grad()
 }
 
 /// U(−bound, bound) from the top 24 bits of one draw (exact in f32).
@@ -1073,6 +1255,46 @@ mod tests {
         model.train_step(&x, &y, rows).unwrap();
         restored.train_step(&x, &y, rows).unwrap();
         assert_eq!(model.parameters().unwrap(), restored.parameters().unwrap());
+    }
+
+    /// Sharding over threads changes nothing: same losses, parameters and predictions.
+    #[test]
+    fn threads_do_not_change_results() {
+        let (obs_dim, act_dim, rows) = (3, 2, 16);
+        let mut one = WorldModel::new(
+            obs_dim,
+            act_dim,
+            tiny_config(5),
+            &mut rng(20),
+            &Device::flex(),
+        )
+        .unwrap();
+        let mut three = one.clone();
+        three.set_threads(3).unwrap();
+        assert_eq!(three.threads(), 3);
+        let mut r = rng(21);
+        let x = data(&mut r, rows * 5);
+        let y = data(&mut r, rows * 4);
+        for _ in 0..5 {
+            let a = one.train_step(&x, &y, rows).unwrap();
+            let b = three.train_step(&x, &y, rows).unwrap();
+            assert!((a - b).abs() < 1e-5 * a.abs().max(1.0));
+        }
+        assert_eq!(one.parameters().unwrap(), three.parameters().unwrap());
+        assert_eq!(one.state().unwrap(), three.state().unwrap());
+        assert_eq!(
+            one.predict_all(&x, rows).unwrap(),
+            three.predict_all(&x, rows).unwrap()
+        );
+        let groups: Vec<Vec<f32>> = (0..5).map(|m| x[..(m % 3) * 5].to_vec()).collect();
+        let counts: Vec<usize> = (0..5).map(|m| m % 3).collect();
+        let grouped = three.predict_members(&groups, &counts).unwrap();
+        for m in 0..5 {
+            assert_eq!(
+                grouped[m],
+                one.predict_member(m, &groups[m], counts[m]).unwrap()
+            );
+        }
     }
 
     #[test]

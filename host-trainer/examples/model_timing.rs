@@ -1,0 +1,58 @@
+//! Times the world model's phases (train step, forward on rollout-sized inputs) in isolation.
+//! `cargo run --release -p host-trainer --example model_timing`
+use burn::tensor::Device;
+use host_trainer::model::{ModelConfig, WorldModel};
+use rand_core::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use std::time::Instant;
+
+fn main() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
+    let mut model =
+        WorldModel::new(48, 6, ModelConfig::default(), &mut rng, &Device::flex()).unwrap();
+    let rows = 512;
+    let x: Vec<f32> = (0..rows * 54)
+        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5)
+        .collect();
+    let y: Vec<f32> = (0..rows * 49)
+        .map(|i| ((i * 104729) % 1000) as f32 / 1000.0 - 0.5)
+        .collect();
+    let f = model.forward_flops_per_row() as f64;
+    for _ in 0..2 {
+        model.train_step(&x, &y, rows).unwrap();
+    }
+    let n = 10;
+    let t = Instant::now();
+    for _ in 0..n {
+        model.train_step(&x, &y, rows).unwrap();
+    }
+    let s = t.elapsed().as_secs_f64() / n as f64;
+    println!(
+        "train step: {:.1} ms, {:.1} GFLOP/s (3x forward)",
+        s * 1e3,
+        3.0 * f * 512.0 * 10.0 / s / 1e9
+    );
+    let t = Instant::now();
+    for _ in 0..n {
+        model.loss(&x, &y, rows).unwrap();
+    }
+    let s = t.elapsed().as_secs_f64() / n as f64;
+    println!(
+        "loss (forward all members): {:.1} ms, {:.1} GFLOP/s",
+        s * 1e3,
+        f * 512.0 * 10.0 / s / 1e9
+    );
+    let big: Vec<f32> = (0..1000 * 54)
+        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5)
+        .collect();
+    let t = Instant::now();
+    for m in 0..10 {
+        model.predict_member(m, &big, 1000).unwrap();
+    }
+    let s = t.elapsed().as_secs_f64();
+    println!(
+        "predict_member x10 (1000 rows each): {:.1} ms, {:.1} GFLOP/s",
+        s * 1e3,
+        f * 10000.0 / s / 1e9
+    );
+}

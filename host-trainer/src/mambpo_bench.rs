@@ -1,0 +1,192 @@
+//! `host-trainer bench --algo mambpo`: milliseconds per env step of MAMBPO after warm-up, split
+//! into gradient steps, rollouts and amortised model training, with achieved GFLOP/s and the
+//! FLOP floor, for each combination of the two exact rollout shortcuts.
+//!
+//! One measured env step is what a learner call does once learning runs: regenerate B_model
+//! (`generate_rollouts`) and take G gradient steps drawing 231 rows of every batch from it and 25
+//! from B_env. Model training (500 Adam steps on 512 rows every 250 calls) is measured on
+//! `model_train_steps_measured` steps and amortised as `ms/step × 500 / 250`.
+//!
+//! FLOPs (matrix products only, `2·in·out` per row and layer; backward ≈ 2 × forward):
+//! - gradient steps: [`crate::bench::flops_per_grad_step`] × G;
+//! - rollouts: the model forwards actually evaluated (E per row without shortcut 1, 1 with it)
+//!   plus the 3 actor forwards per generated row;
+//! - model training: `3 · 512 · E · F_model` per Adam step, × 500 / 250 per env step.
+//!
+//! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::bench::CORE_PEAK_GFLOPS`]).
+//! B_env content does not change the cost, so the trainer is filled by warm-up episodes only.
+
+use crate::bench::{flops_per_grad_step, CORE_PEAK_GFLOPS};
+use crate::buffer::TransitionSource;
+use crate::config::TrainConfig;
+use crate::mambpo::{Mambpo, MambpoSettings};
+use crate::nets::Compute;
+use crate::rng::{stream_rng, Stream};
+use crate::trainer::Trainer;
+use rand_core::RngCore;
+use serde::Serialize;
+use std::time::Instant;
+
+/// One measured shortcut combination.
+#[derive(Serialize, Debug, Clone)]
+pub struct MambpoBenchResult {
+    /// Shortcut 1 on.
+    pub chosen_member_only: bool,
+    /// Shortcut 2 on.
+    pub drawn_rows_only: bool,
+    /// Median ms per env step, all three parts.
+    pub ms_per_env_step: f64,
+    /// Median ms per env step in the G gradient steps.
+    pub ms_gradient_steps: f64,
+    /// Median ms per env step generating rollouts.
+    pub ms_rollouts: f64,
+    /// Model training, amortised per env step.
+    pub ms_model_training: f64,
+    /// B_model rows generated per env step (median).
+    pub rows_generated: f64,
+    /// GFLOP per env step: gradient steps, rollouts, amortised model training.
+    pub gflop_gradient_steps: f64,
+    /// Rollout GFLOP per env step.
+    pub gflop_rollouts: f64,
+    /// Amortised model-training GFLOP per env step.
+    pub gflop_model_training: f64,
+    /// Achieved GFLOP/s over the whole env step.
+    pub achieved_gflops: f64,
+    /// ms per env step at the FLOP floor (`cores × 44.6` GFLOP/s).
+    pub floor_ms_per_env_step: f64,
+    /// `ms_per_env_step / floor_ms_per_env_step`.
+    pub ratio_to_floor: f64,
+    /// Every repeat's ms per env step.
+    pub repeats_ms: Vec<f64>,
+}
+
+/// Per-env-step figures of one repeat.
+struct Repeat {
+    grad_ms: f64,
+    rollout_ms: f64,
+    train_ms: f64,
+    rows: f64,
+    rollout_flops: f64,
+    train_flops: f64,
+}
+
+fn median(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Measures `env_steps` env steps, `repeats` times, for each `(chosen_member_only,
+/// drawn_rows_only)` combination, on a trainer built from `base` (whose `algo` is ignored), and
+/// model training on `train_steps` Adam steps per repeat. `cores` sets the floor.
+pub fn bench_mambpo(
+    base: &TrainConfig,
+    combos: &[(bool, bool)],
+    env_steps: usize,
+    repeats: usize,
+    train_steps: u32,
+    cores: usize,
+) -> Result<Vec<MambpoBenchResult>, String> {
+    let cfg = TrainConfig {
+        warmup_calls: u64::MAX,
+        ..base.clone()
+    };
+    // Fill B_env past one batch (and past the model's training threshold).
+    let mut t = Trainer::new(cfg.clone(), Compute::flex());
+    while t.buffer.len() <= cfg.batch_size.max(cfg.model_batch_size) {
+        t.run_episode().map_err(|e| e.to_string())?;
+    }
+    let g = cfg.grad_steps;
+    let grad_flops = flops_per_grad_step(&t) * g as f64;
+    let mut out = Vec::new();
+    for &(chosen, drawn) in combos {
+        let settings = MambpoSettings {
+            chosen_member_only: chosen,
+            drawn_rows_only: drawn,
+            train_steps,
+            ..MambpoSettings::from_config(&cfg)
+        };
+        let mut runs = Vec::new();
+        for rep in 0..repeats {
+            let mut init = stream_rng(cfg.seed, Stream::Init);
+            let mut hook = Mambpo::new(settings.clone(), t.obs_dim(), &mut init, &t.cx)
+                .map_err(|e| e.to_string())?;
+            let mut model_rng = stream_rng(cfg.seed + rep as u64, Stream::Model);
+            let mut replay = stream_rng(cfg.seed + rep as u64, Stream::Replay);
+            let mut learner = stream_rng(cfg.seed + rep as u64, Stream::Learner);
+            let t0 = Instant::now();
+            hook.train_model(&t.buffer, &mut model_rng)
+                .map_err(|e| e.to_string())?;
+            let train_ms_per_step = t0.elapsed().as_secs_f64() * 1e3 / train_steps.max(1) as f64;
+            let train_profile = hook.take_profile();
+            let (mut ms_roll, mut ms_grad) = (0.0, 0.0);
+            for _ in 0..env_steps {
+                let key = model_rng.next_u64();
+                let t1 = Instant::now();
+                hook.generate_rollouts(&t.cx, &t.masac, &t.buffer, key, &replay, g)
+                    .map_err(|e| e.to_string())?;
+                let t2 = Instant::now();
+                for _ in 0..g {
+                    t.masac
+                        .gradient_step(
+                            &t.cx,
+                            hook.model_buffer(),
+                            &t.buffer,
+                            &mut replay,
+                            &mut learner,
+                        )
+                        .map_err(|e| e.to_string())?;
+                }
+                ms_roll += (t2 - t1).as_secs_f64() * 1e3;
+                ms_grad += t2.elapsed().as_secs_f64() * 1e3;
+            }
+            let profile = hook.take_profile();
+            // Amortisation: `model_train_steps` (500) Adam steps every `model_train_every` (250) calls.
+            let per_call = cfg.model_train_steps as f64 / cfg.model_train_every as f64;
+            runs.push(Repeat {
+                grad_ms: ms_grad / env_steps as f64,
+                rollout_ms: ms_roll / env_steps as f64,
+                train_ms: train_ms_per_step * per_call,
+                rows: profile.rows_generated as f64 / env_steps as f64,
+                rollout_flops: profile.rollout_flops / env_steps as f64,
+                train_flops: train_profile.model_train_flops / train_steps.max(1) as f64 * per_call,
+            });
+        }
+        let col = |f: fn(&Repeat) -> f64| median(&runs.iter().map(f).collect::<Vec<_>>());
+        let (ms_grad, ms_roll, ms_train) = (
+            col(|r| r.grad_ms),
+            col(|r| r.rollout_ms),
+            col(|r| r.train_ms),
+        );
+        let repeats_ms: Vec<f64> = runs
+            .iter()
+            .map(|r| r.grad_ms + r.rollout_ms + r.train_ms)
+            .collect();
+        let total_ms = median(&repeats_ms);
+        let (roll_flops, train_flops) = (col(|r| r.rollout_flops), col(|r| r.train_flops));
+        let total_flops = grad_flops + roll_flops + train_flops;
+        let floor_ms = total_flops / (cores as f64 * CORE_PEAK_GFLOPS * 1e9) * 1e3;
+        out.push(MambpoBenchResult {
+            chosen_member_only: chosen,
+            drawn_rows_only: drawn,
+            ms_per_env_step: total_ms,
+            ms_gradient_steps: ms_grad,
+            ms_rollouts: ms_roll,
+            ms_model_training: ms_train,
+            rows_generated: col(|r| r.rows),
+            gflop_gradient_steps: grad_flops / 1e9,
+            gflop_rollouts: roll_flops / 1e9,
+            gflop_model_training: train_flops / 1e9,
+            achieved_gflops: total_flops / 1e9 / (total_ms / 1e3),
+            floor_ms_per_env_step: floor_ms,
+            ratio_to_floor: total_ms / floor_ms,
+            repeats_ms,
+        });
+    }
+    Ok(out)
+}
