@@ -114,15 +114,16 @@ fn polyline(svg: &mut String, f: &Frame, path: &[Vec2], class: &str, colour: &st
     );
 }
 
-/// Title line text for an episode picture.
-pub fn caption(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
+/// The two caption lines of an episode picture: what it shows, and how it went.
+pub fn caption(trace: &EpisodeTrace, seed: u64, episode: u64) -> [String; 2] {
     let o = &trace.outcome;
+    let yes_no = |b: bool| if b { "yes" } else { "no" };
     let result = match trace.scenario {
         Scenario::SimpleSpread => format!(
             "{} (covered: {}, collision: {})",
             if o.success() { "success" } else { "failure" },
-            o.covered,
-            o.collision
+            yes_no(o.covered),
+            yes_no(o.collision)
         ),
         Scenario::SimpleTagCoop => {
             if o.caught {
@@ -132,10 +133,10 @@ pub fn caption(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
             }
         }
     };
-    format!(
-        "{} seed {seed} episode {episode}: return {:.2}, {result}",
-        trace.scenario, o.ret
-    )
+    [
+        format!("{} · seed {seed} · episode {episode}", trace.scenario),
+        format!("return {:.2} · {result}", o.ret),
+    ]
 }
 
 /// The SVG document of one episode.
@@ -164,11 +165,32 @@ pub fn episode_svg(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
         svg,
         r#"<rect width="{CANVAS}" height="{CANVAS}" fill="white"/>"#
     );
-    let _ = writeln!(
-        svg,
-        r#"<text x="{MARGIN}" y="22" font-family="sans-serif" font-size="14">{}</text>"#,
-        escape(&caption(trace, seed, episode))
-    );
+    for (line, text) in caption(trace, seed, episode).iter().enumerate() {
+        let _ = writeln!(
+            svg,
+            r#"<text x="10" y="{}" font-family="sans-serif" font-size="13">{}</text>"#,
+            18 + 16 * line,
+            escape(text)
+        );
+    }
+    // Legend: one swatch per robot (and the prey), bottom left.
+    let mut legend: Vec<(String, &str)> = (0..N_AGENTS)
+        .map(|k| (format!("robot {k}"), ROBOT_COLOURS[k]))
+        .collect();
+    if !spread {
+        legend.push(("prey".to_owned(), "#2ca02c"));
+    }
+    for (k, (name, colour)) in legend.iter().enumerate() {
+        let x = 10.0 + 80.0 * k as f64;
+        let _ = writeln!(
+            svg,
+            r#"<line x1="{x}" y1="{y}" x2="{}" y2="{y}" stroke="{colour}" stroke-width="3"/><text x="{}" y="{}" font-family="sans-serif" font-size="12">{name}</text>"#,
+            x + 18.0,
+            x + 22.0,
+            CANVAS - 10.0 + 4.0,
+            y = CANVAS - 10.0
+        );
+    }
 
     // Static entities first, so paths are drawn over them.
     for (l, &p) in trace.landmarks.iter().enumerate() {
