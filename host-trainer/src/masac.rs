@@ -896,4 +896,37 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn non_finite_weights_stop_the_step_naming_the_network() {
+        let cfg = tiny_config();
+        let mut rng = stream_rng(3, Stream::Init);
+        let dims = RowDims { obs: 9, act: 6 };
+        let mut buf = ReplayBuffer::new(dims, 16);
+        for t in 0..8 {
+            let o = [t as f32 * 0.1; 9];
+            buf.push(&o, &[0.1; 6], -1.0, &o, 0.0);
+        }
+        let cx = Compute::flex();
+        let mut replay = stream_rng(3, Stream::Replay);
+        let mut noise = stream_rng(3, Stream::Learner);
+
+        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        m.gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)
+            .unwrap();
+        m.agents[1].critics[1].params[0] = f32::NAN;
+        let err = m
+            .gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)
+            .unwrap_err();
+        assert_eq!(err.network, "critic 2 of agent 1");
+        assert_eq!(err.grad_step, 1);
+
+        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        m.agents[2].actor.params[1] = f32::INFINITY;
+        let err = m
+            .gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)
+            .unwrap_err();
+        assert_eq!(err.network, "actor of agent 2");
+        assert!(err.to_string().contains("not finite"), "{err}");
+    }
 }

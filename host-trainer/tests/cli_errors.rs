@@ -198,3 +198,75 @@ fn train_eval_export_resume_end_to_end() {
     assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Metrics lines without the timing fields, which legitimately differ between runs.
+fn metrics_without_times(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let o = v.as_object_mut().unwrap();
+            o.remove("charts/wall_time");
+            o.remove("charts/steps_per_sec");
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
+    let dir = scratch("sigint");
+    let run = dir.join("run");
+    let child = bin()
+        .args(["train", "--episodes", "100000", "--out"])
+        .arg(&run)
+        .args(TINY)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let metrics = run.join("metrics.jsonl");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while std::fs::read_to_string(&metrics).map_or(0, |t| t.lines().count()) < 3 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "training made no progress"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let done = std::fs::read_to_string(&metrics).unwrap().lines().count() as u64;
+    let ckpt = run.join(format!("checkpoints/ep_{done:06}.ckpt"));
+    assert!(
+        ckpt.exists(),
+        "no checkpoint at the interrupted episode {done}"
+    );
+
+    let total = (done + 2).to_string();
+    let o = bin()
+        .args(["train", "--resume", "--episodes", &total, "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let straight = dir.join("straight");
+    let o = train(&straight, &["--episodes", &total]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        metrics_without_times(&run),
+        metrics_without_times(&straight)
+    );
+    assert_eq!(
+        std::fs::read(run.join(format!("checkpoints/ep_{total:0>6}.ckpt"))).unwrap(),
+        std::fs::read(straight.join(format!("checkpoints/ep_{total:0>6}.ckpt"))).unwrap(),
+        "final weights differ"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
