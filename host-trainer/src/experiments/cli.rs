@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
+use super::cost;
 use super::manifest::{command_line, Manifest, ManifestError};
 use super::report::{self, Provenance, ReportError};
 use super::rundir::{self, RunDirError};
@@ -32,6 +33,10 @@ pub struct SweepArgs {
     /// The trainer binary to start (default: this executable).
     #[arg(long)]
     pub trainer: Option<PathBuf>,
+    /// Print what the manifest costs from these `host-trainer bench --json` files (with
+    /// `--jobs` runs at a time) and run nothing.
+    #[arg(long, num_args = 1.., value_name = "BENCH_JSON")]
+    pub estimate: Vec<PathBuf>,
 }
 
 /// Arguments of `host-trainer report`.
@@ -97,6 +102,10 @@ impl From<ReportError> for CliError {
 pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
     let manifest = Manifest::load(&args.manifest)?;
     let runs = manifest.runs()?;
+    if !args.estimate.is_empty() {
+        let jobs = args.jobs.unwrap_or_else(default_jobs);
+        return print_listing(&estimate_text(&manifest.name, &runs, &args.estimate, jobs)?);
+    }
     let mut planned = sweep::plan(&runs)?;
     if let Some(i) = args.index {
         planned = sweep::select_index(planned, i)?;
@@ -131,10 +140,7 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
         }
         return print_listing(&text);
     }
-    let jobs = match args.jobs {
-        Some(j) => j,
-        None => std::thread::available_parallelism().map_or(1, usize::from),
-    };
+    let jobs = args.jobs.unwrap_or_else(default_jobs);
     let skipped = planned.iter().filter(|p| p.is_done()).count();
     eprintln!(
         "sweep {}: {} runs, {skipped} already complete, {jobs} at a time",
@@ -158,6 +164,63 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
             failed.join(", ")
         )))
     }
+}
+
+fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, usize::from)
+}
+
+/// The cost table of a manifest.
+fn estimate_text(
+    name: &str,
+    runs: &[super::manifest::RunSpec],
+    bench_files: &[PathBuf],
+    jobs: usize,
+) -> Result<String, CliError> {
+    let figures = bench_files
+        .iter()
+        .map(|p| cost::read_bench(p))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| CliError::Input(e.to_string()))?;
+    let est = cost::estimate(runs, &figures);
+    let mut s = format!("cost of {name}: {} runs\n", runs.len());
+    for r in &est.runs {
+        match (&r.figure, r.hours) {
+            (Some(f), Some(h)) => {
+                s += &format!(
+                    "  {:<24} {:>9} env steps x {:>8.1} ms = {:>7.1} h  ({}{})\n",
+                    r.run,
+                    r.env_steps,
+                    f.ms_per_env_step,
+                    h,
+                    f.source.display(),
+                    if r.other_scenario {
+                        ", measured on the other scenario"
+                    } else {
+                        ""
+                    }
+                )
+            }
+            _ => {
+                s += &format!(
+                    "  {:<24} {:>9} env steps: no matching benchmark\n",
+                    r.run, r.env_steps
+                )
+            }
+        }
+    }
+    s += &format!(
+        "total {:.1} core-hours; with {jobs} at a time about {:.1} h ({:.1} days) wall clock{}\n",
+        est.total_hours,
+        est.wall_hours(jobs),
+        est.wall_hours(jobs) / 24.0,
+        if est.unpriced > 0 {
+            format!(", not counting {} unpriced runs", est.unpriced)
+        } else {
+            String::new()
+        }
+    );
+    Ok(s)
 }
 
 /// Writes a listing to stdout; a reader that stops early (`| head`) is not an error.

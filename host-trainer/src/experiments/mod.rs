@@ -9,10 +9,12 @@
 //! * [`report`]: Fig. 3, the sample-efficiency ratio, Table 1, Fig. 5, Table 3 and `SUMMARY.md`;
 //! * [`svg`]: the hand-written line charts;
 //! * [`paper`]: the published numbers everything is compared against;
+//! * [`cost`]: what a manifest costs, from `host-trainer bench` measurements;
 //! * [`cli`]: the `sweep` and `report` subcommands (arguments and drivers).
 
 pub mod aggregate;
 pub mod cli;
+pub mod cost;
 pub mod manifest;
 pub mod paper;
 pub mod report;

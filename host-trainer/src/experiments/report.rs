@@ -350,12 +350,10 @@ fn table1_entry(
     for r in runs {
         match r.evals.get(&episodes) {
             Some(c) => counts.push(*c),
-            None if r.returns.len() as u64 + 1 < episodes && r.episodes_planned < episodes => {
-                missing.push(format!(
-                    "{} (planned for {} episodes)",
-                    r.name, r.episodes_planned
-                ))
-            }
+            None if r.episodes_planned < episodes => missing.push(format!(
+                "{} (planned for {} episodes)",
+                r.name, r.episodes_planned
+            )),
             None if !r.checkpoints.contains(&episodes) => {
                 missing.push(format!("{} (no checkpoint at {episodes})", r.name))
             }

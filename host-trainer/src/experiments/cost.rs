@@ -1,0 +1,196 @@
+//! What a manifest costs: per-run env steps × measured milliseconds per env step, from the JSON
+//! files `host-trainer bench --json` writes, divided over the parallel jobs.
+//!
+//! A run of `E` episodes takes `25·E` env steps. The figure used for a run is the benchmark of
+//! the same algorithm, G and scenario; failing that, the same algorithm and G on the other
+//! scenario (said so in the row). Warm-up steps (the first 2500, no learning) are counted at the
+//! learning rate too, which overstates a 5002-episode run by at most 2 %.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use thiserror::Error;
+
+use crate::config::{Algo, ScenarioName};
+
+use super::manifest::{Algorithm, RunSpec};
+
+/// Env steps per episode (SPEC §4).
+pub const STEPS_PER_EPISODE: u64 = 25;
+
+/// One measured speed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchFigure {
+    /// Algorithm measured.
+    pub algo: Algo,
+    /// G measured.
+    pub grad_steps: u32,
+    /// Scenario measured.
+    pub scenario: ScenarioName,
+    /// Median wall milliseconds per env step after warm-up.
+    pub ms_per_env_step: f64,
+    /// Worker threads of the measurement.
+    pub threads: usize,
+    /// The file it came from.
+    pub source: PathBuf,
+}
+
+/// Why a benchmark file cannot be used.
+#[derive(Debug, Error)]
+pub enum CostError {
+    /// Unreadable file.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Not a `host-trainer bench --json` file.
+    #[error("{path}: {message}")]
+    Malformed {
+        /// The file.
+        path: PathBuf,
+        /// What is missing.
+        message: String,
+    },
+}
+
+/// Reads a `host-trainer bench --json` file.
+///
+/// MASAC files hold one result per thread count: the 1-thread one is used (the manifests run one
+/// thread per run). MAMBPO files hold one result per combination of the model shortcuts: the
+/// combination the benchmarked configuration enables is used, i.e. what training would run.
+pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CostError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let bad = |message: &str| CostError::Malformed {
+        path: path.to_owned(),
+        message: message.to_owned(),
+    };
+    let v: Value = serde_json::from_str(&text).map_err(|e| bad(&format!("not JSON: {e}")))?;
+    let config = v.get("config").ok_or_else(|| bad("no \"config\""))?;
+    let text_field = |key: &str| config.get(key).and_then(Value::as_str);
+    let algo = match text_field("algo") {
+        Some("masac") => Algo::Masac,
+        Some("mambpo") => Algo::Mambpo,
+        _ => return Err(bad("config.algo is not masac or mambpo")),
+    };
+    let scenario = text_field("scenario")
+        .and_then(|s| ScenarioName::parse(s).ok())
+        .ok_or_else(|| bad("config.scenario is not a known scenario"))?;
+    let grad_steps = config
+        .get("grad_steps")
+        .and_then(Value::as_u64)
+        .and_then(|g| u32::try_from(g).ok())
+        .ok_or_else(|| bad("config.grad_steps is not an integer"))?;
+    let results = v
+        .get("results")
+        .and_then(Value::as_array)
+        .filter(|r| !r.is_empty())
+        .ok_or_else(|| bad("no \"results\""))?;
+    let flag = |obj: &Value, key: &str| obj.get(key).and_then(Value::as_bool);
+    let chosen = match algo {
+        Algo::Mambpo => results.iter().find(|r| {
+            flag(r, "chosen_member_only") == flag(config, "model_chosen_member_only")
+                && flag(r, "drawn_rows_only") == flag(config, "model_drawn_rows_only")
+        }),
+        Algo::Masac => results
+            .iter()
+            .find(|r| r.get("threads").and_then(Value::as_u64) == Some(1))
+            .or_else(|| results.first()),
+    }
+    .ok_or_else(|| bad("no result for the benchmarked configuration"))?;
+    let ms = chosen
+        .get("ms_per_env_step")
+        .and_then(Value::as_f64)
+        .filter(|m| m.is_finite() && *m > 0.0)
+        .ok_or_else(|| bad("ms_per_env_step is not a positive number"))?;
+    let threads = chosen
+        .get("threads")
+        .and_then(Value::as_u64)
+        .or_else(|| config.get("threads").and_then(Value::as_u64))
+        .unwrap_or(1) as usize;
+    Ok(BenchFigure {
+        algo,
+        grad_steps,
+        scenario,
+        ms_per_env_step: ms,
+        threads,
+        source: path.to_owned(),
+    })
+}
+
+/// The cost of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunCost {
+    /// Run name.
+    pub run: String,
+    /// Env steps it trains.
+    pub env_steps: u64,
+    /// The figure used, if any matched.
+    pub figure: Option<BenchFigure>,
+    /// True when the figure was measured on the other scenario.
+    pub other_scenario: bool,
+    /// Core-hours (`env_steps × ms / 3.6e6`), if a figure matched.
+    pub hours: Option<f64>,
+}
+
+/// The cost of a manifest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    /// Per run, in manifest order.
+    pub runs: Vec<RunCost>,
+    /// Sum of the runs' hours (those with a figure).
+    pub total_hours: f64,
+    /// Runs without any matching figure.
+    pub unpriced: usize,
+}
+
+impl Estimate {
+    /// Wall-clock hours with `jobs` runs at a time, assuming they do not slow each other down
+    /// and the work divides evenly (a lower bound: the longest run alone may take longer).
+    pub fn wall_hours(&self, jobs: usize) -> f64 {
+        let longest = self.runs.iter().filter_map(|r| r.hours).fold(0.0, f64::max);
+        (self.total_hours / jobs.max(1) as f64).max(longest)
+    }
+}
+
+/// Prices every run of a manifest with the best-matching figure.
+pub fn estimate(runs: &[RunSpec], figures: &[BenchFigure]) -> Estimate {
+    let mut out = Vec::with_capacity(runs.len());
+    for r in runs {
+        let algo = match r.algorithm {
+            Algorithm::Masac => Algo::Masac,
+            Algorithm::Mambpo => Algo::Mambpo,
+        };
+        let scenario = ScenarioName::parse(&r.scenario).ok();
+        let same = |f: &&BenchFigure| f.algo == algo && f.grad_steps == r.grad_steps;
+        let exact = figures
+            .iter()
+            .filter(same)
+            .find(|f| Some(f.scenario) == scenario);
+        let (figure, other_scenario) = match exact {
+            Some(f) => (Some(f.clone()), false),
+            None => (figures.iter().find(same).cloned(), true),
+        };
+        let env_steps = u64::from(r.episodes) * STEPS_PER_EPISODE;
+        let hours = figure
+            .as_ref()
+            .map(|f| env_steps as f64 * f.ms_per_env_step / 3.6e6);
+        out.push(RunCost {
+            run: r.name.clone(),
+            env_steps,
+            other_scenario: other_scenario && figure.is_some(),
+            figure,
+            hours,
+        });
+    }
+    Estimate {
+        total_hours: out.iter().filter_map(|r| r.hours).sum(),
+        unpriced: out.iter().filter(|r| r.hours.is_none()).count(),
+        runs: out,
+    }
+}

@@ -1,0 +1,92 @@
+//! The cost estimate from benchmark files, against hand arithmetic.
+
+use std::path::PathBuf;
+
+use host_trainer::config::{Algo, ScenarioName};
+use host_trainer::experiments::cost::{estimate, read_bench};
+use host_trainer::experiments::manifest::Manifest;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("host-trainer-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn runs_are_priced_with_the_matching_benchmark() {
+    let root = scratch("cost");
+    // MASAC G=1 file with a 1-thread and a 2-thread result: the 1-thread one (80 ms) is used.
+    let masac = root.join("masac.json");
+    std::fs::write(
+        &masac,
+        r#"{"config":{"algo":"masac","scenario":"simple_spread","grad_steps":1,"threads":2},
+            "results":[{"threads":1,"ms_per_env_step":80.0},{"threads":2,"ms_per_env_step":50.0}]}"#,
+    )
+    .unwrap();
+    // MAMBPO file: the result whose shortcuts match the config's (1440 ms) is used.
+    let mambpo = root.join("mambpo.json");
+    std::fs::write(
+        &mambpo,
+        r#"{"config":{"algo":"mambpo","scenario":"simple_tag_coop","grad_steps":10,
+                      "model_chosen_member_only":true,"model_drawn_rows_only":false},
+            "results":[{"chosen_member_only":false,"drawn_rows_only":false,"ms_per_env_step":4000.0},
+                       {"chosen_member_only":true,"drawn_rows_only":false,"ms_per_env_step":1440.0}]}"#,
+    )
+    .unwrap();
+    let f1 = read_bench(&masac).unwrap();
+    assert_eq!(
+        (f1.algo, f1.grad_steps, f1.ms_per_env_step),
+        (Algo::Masac, 1, 80.0)
+    );
+    let f2 = read_bench(&mambpo).unwrap();
+    assert_eq!(
+        (f2.scenario, f2.ms_per_env_step),
+        (ScenarioName::SimpleTagCoop, 1440.0)
+    );
+
+    let manifest = r#"
+name = "c"
+runs_dir = "r"
+[[group]]
+algorithm = "masac"
+grad_steps = 1
+scenarios = ["spread", "tag"]
+seeds = [0]
+episodes = 1800
+[[group]]
+algorithm = "mambpo"
+grad_steps = 10
+scenarios = ["tag"]
+seeds = [0, 1]
+episodes = 100
+[[group]]
+algorithm = "masac"
+grad_steps = 10
+scenarios = ["tag"]
+seeds = [0]
+episodes = 100
+"#;
+    let runs = Manifest::parse(manifest).unwrap().runs().unwrap();
+    let est = estimate(&runs, &[f1, f2]);
+    // MASAC G=1: 1800 episodes = 45,000 steps × 80 ms = 3600 s = 1 h, for spread and (with the
+    // spread figure) tag. MAMBPO: 2500 steps × 1.44 s = 3600 s = 1 h each. MASAC G=10: no figure.
+    let hours: Vec<Option<f64>> = est.runs.iter().map(|r| r.hours).collect();
+    assert_eq!(hours, [Some(1.0), Some(1.0), Some(1.0), Some(1.0), None]);
+    assert_eq!(est.runs[0].env_steps, 45_000);
+    assert!(!est.runs[0].other_scenario);
+    assert!(
+        est.runs[1].other_scenario,
+        "tag priced with the spread benchmark"
+    );
+    assert_eq!(est.unpriced, 1);
+    assert!((est.total_hours - 4.0).abs() < 1e-12);
+    // Two at a time: 4 h / 2 = 2 h; eight at a time cannot beat the longest run (1 h).
+    assert!((est.wall_hours(2) - 2.0).abs() < 1e-12);
+    assert!((est.wall_hours(8) - 1.0).abs() < 1e-12);
+
+    std::fs::write(root.join("bad.json"), r#"{"config":{"algo":"ppo"}}"#).unwrap();
+    let e = read_bench(&root.join("bad.json")).unwrap_err().to_string();
+    assert!(e.contains("bad.json") && e.contains("algo"), "{e}");
+    let _ = std::fs::remove_dir_all(&root);
+}
