@@ -342,8 +342,13 @@ fn encoder_rejects_bad_input() {
     assert_eq!(blob::encoded_len(huge, 0), Err(BlobError::LengthOverflow));
     let mut huge_meta = meta;
     huge_meta.sizes = huge;
-    assert!(matches!(
+    assert_eq!(
         encode(&huge_meta, &flat, &[]),
+        Err(BlobError::LengthOverflow)
+    );
+    let mut buf = vec![0u8; 100];
+    assert!(matches!(
+        blob::encode_into(&huge_meta, &flat, &[], &mut buf),
         Err(BlobError::WeightsLength { .. })
     ));
     assert_eq!(
