@@ -61,6 +61,9 @@ enum Command {
         /// Continue the run in --out from its last checkpoint (its config.toml is the base).
         #[arg(long)]
         resume: bool,
+        /// Compute device: flex (pure-Rust CPU) or cuda (needs the `cuda` build feature).
+        #[arg(long, default_value = "flex")]
+        device: String,
         #[command(flatten)]
         overrides: Overrides,
     },
@@ -241,8 +244,10 @@ fn train(
     out: PathBuf,
     config: Option<PathBuf>,
     resume: bool,
+    device: &str,
     o: &Overrides,
 ) -> Result<(), Failure> {
+    let compute = host_trainer::nets::Compute::from_name(device).map_err(|e| input(anyhow!(e)))?;
     let base = if resume {
         run::load_run_config(&out)?
     } else {
@@ -273,6 +278,7 @@ fn train(
         out: out.clone(),
         resume,
         stop: &STOP,
+        compute,
         progress_bar: std::io::stderr().is_terminal(),
         log_every: 50,
         model_hook,
@@ -435,7 +441,7 @@ fn quickstart(
         episodes: Some(episodes),
         ..Overrides::default()
     };
-    train(out.to_path_buf(), None, false, &overrides)?;
+    train(out.to_path_buf(), None, false, "flex", &overrides)?;
     eval(out, "last", 50, 1_000_000, None)?;
     export(out, "last", &out.join("export"), 3, 1_000_000)
 }
@@ -630,8 +636,9 @@ fn main() -> ExitCode {
             out,
             config,
             resume,
+            device,
             overrides,
-        } => train(out, config, resume, &overrides),
+        } => train(out, config, resume, &device, &overrides),
         Command::Plot { run } => run::write_plot(&run)
             .map(|p| println!("wrote {}", p.display()))
             .map_err(Failure::from),

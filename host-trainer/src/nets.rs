@@ -128,6 +128,20 @@ impl Compute {
         &self.plain
     }
 
+    /// The device named `flex` or `cuda` (the latter only when built with the `cuda` feature).
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        match name {
+            "flex" => Ok(Self::flex()),
+            #[cfg(feature = "cuda")]
+            "cuda" => Ok(Self::cuda()),
+            #[cfg(not(feature = "cuda"))]
+            "cuda" => Err("device cuda: this binary was built without the `cuda` feature \
+                 (cargo build --release -p host-trainer --features cuda)"
+                .into()),
+            other => Err(format!("unknown device {other:?}: expected flex or cuda")),
+        }
+    }
+
     /// burn's CUDA backend, device 0 (needs the `cuda` feature and a CUDA runtime).
     #[cfg(feature = "cuda")]
     pub fn cuda() -> Self {

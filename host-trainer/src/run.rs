@@ -59,6 +59,8 @@ pub struct RunOptions<'a> {
     pub progress_bar: bool,
     /// Episodes between plain progress lines.
     pub log_every: u64,
+    /// Where the networks run.
+    pub compute: Compute,
     /// Builds the model hook for `algo = mambpo` from the config and per-agent obs dim.
     pub model_hook: Option<&'a ModelHookFactory>,
 }
@@ -117,7 +119,7 @@ pub fn write_plot(run: &Path) -> Result<PathBuf, RunError> {
 pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunError> {
     cfg.validate().map_err(|e| RunError::Input(e.to_string()))?;
     let run = opts.out.as_path();
-    let cx = Compute::flex();
+    let cx = opts.compute.clone();
     let mut trainer = if opts.resume {
         let state = checkpoint::load_state(&resume_path(run))
             .map_err(|e| RunError::Input(e.to_string()))?;
