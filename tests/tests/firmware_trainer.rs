@@ -1,0 +1,103 @@
+//! Trainer → blob → firmware: the robots run exactly what the trainer trained.
+//!
+//! A short real MASAC run is exported with `host-trainer`'s exporter; the firmware boots each
+//! robot from its blob and must (1) hold bit-identical weights, (2) pass validation against the
+//! trainer's own actions, open and closed loop, and (3) report the same evaluation as the
+//! trainer's evaluator on the same seeds.
+
+mod firmware_support;
+
+use firmware_sim::firmware::{run_swarm, Swarm};
+use firmware_sim::validate::{validate, TrajectoryFile};
+use firmware_sim::world::Scenario;
+use firmware_support::{export_to, scratch_dir, short_training};
+use host_trainer::config::ScenarioName;
+use host_trainer::nets::{Compute, Net};
+
+/// The trainer's `W[in][out]` layers rewritten in the blob's `W[out][in]` order, written here
+/// independently of the exporter.
+fn pytorch_order(net: &Net) -> Vec<f32> {
+    let mut out = Vec::new();
+    let mut offset = 0;
+    for &(fan_in, fan_out) in &net.shapes {
+        let w = &net.params[offset..offset + fan_in * fan_out];
+        let b = &net.params[offset + fan_in * fan_out..offset + fan_in * fan_out + fan_out];
+        for o in 0..fan_out {
+            for i in 0..fan_in {
+                out.push(w[i * fan_out + o]);
+            }
+        }
+        out.extend_from_slice(b);
+        offset += fan_in * fan_out + fan_out;
+    }
+    assert_eq!(offset, net.params.len());
+    out
+}
+
+#[test]
+fn exported_policies_run_onboard_exactly_as_trained() {
+    for (name, scenario) in [
+        (ScenarioName::SimpleSpread, Scenario::SimpleSpread),
+        (ScenarioName::SimpleTagCoop, Scenario::SimpleTagCoop),
+    ] {
+        let ckpt = short_training(name, 17);
+        let dir = scratch_dir(&format!("firmware_trainer_{}", scenario.name()));
+        let summary = export_to(&ckpt, &dir, 3, 2024);
+
+        // (1) Weights: zero difference, bit for bit.
+        let swarm = Swarm::load_dir(&dir, scenario, None).unwrap();
+        for (robot, actor) in swarm.robots().iter().zip(&ckpt.actors) {
+            let onboard: Vec<u32> = robot
+                .actor()
+                .flat_weights()
+                .iter()
+                .map(|w| w.to_bits())
+                .collect();
+            let trained: Vec<u32> = pytorch_order(actor).iter().map(|w| w.to_bits()).collect();
+            assert_eq!(onboard, trained, "{scenario} robot {}", robot.agent());
+            assert!(robot.self_test().pairs > 0);
+        }
+
+        // (2) Actions and paths against the trainer's own forward passes.
+        let file = TrajectoryFile::read(&summary.trajectories).unwrap();
+        let report = validate(&swarm, &file, 1e-5, 1e-4).unwrap();
+        for r in &report.robots {
+            println!(
+                "{scenario} robot {}: det max {:.3e} rmse {:.3e} cos {:.9} | sampled max {:.3e} rmse {:.3e} cos {:.9}",
+                r.agent,
+                r.deterministic.max_abs,
+                r.deterministic.rmse,
+                r.deterministic.cosine,
+                r.sampled.max_abs,
+                r.sampled.rmse,
+                r.sampled.cosine
+            );
+            assert_eq!(r.deterministic.count, 3 * 25);
+        }
+        println!(
+            "{scenario}: closed-loop max position divergence {:.3e} over {} episodes",
+            report.max_position_divergence,
+            report.episodes.len()
+        );
+        assert!(report.pass, "{report:#?}");
+
+        // (3) The same evaluation numbers as the trainer's evaluator on the same seeds.
+        let mut swarm = swarm;
+        let (onboard, _) = run_swarm(&mut swarm, 99, 20, false);
+        let trainer = host_trainer::eval::evaluate(&Compute::flex(), &ckpt, 20, 99);
+        println!(
+            "{scenario}: onboard return {:.6} success {:.3}; trainer return {:.6} success {:.3}",
+            onboard.mean_return, onboard.success_rate, trainer.mean_return, trainer.success_rate
+        );
+        assert!((onboard.mean_return - trainer.mean_return).abs() < 1e-3);
+        assert_eq!(onboard.success_rate, trainer.success_rate);
+        if let (Some(a), Some(b)) = (&onboard.nav_failures, &trainer.nav_failures) {
+            assert_eq!(a.failed, b.failed);
+            assert_eq!(
+                (a.collision_only, a.not_covered_only, a.both),
+                (b.collision_only, b.not_covered_only, b.both)
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
