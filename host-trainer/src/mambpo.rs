@@ -1032,6 +1032,36 @@ mod tests {
         assert!((var - 1.0).abs() < 0.03, "var {var}");
     }
 
+    /// The checkpoint measurement pools one step of each evaluation episode, is reproducible,
+    /// and the true rewards are the tag task's (0, 10, 20 or 30).
+    #[test]
+    fn quality_measurement_pools_one_step_per_episode() {
+        let cfg = small_config();
+        let (hook, masac, cx) = setup(&cfg);
+        let q = hook.measure_quality(&masac, &cx, 250).unwrap();
+        assert_eq!(q.samples, 4);
+        assert_eq!(q.r2_obs.len(), OBS * N_AGENTS);
+        let again = hook.measure_quality(&masac, &cx, 250).unwrap();
+        assert_eq!(format!("{q:?}"), format!("{again:?}"));
+        let samples = one_step_samples(
+            hook.model(),
+            &masac,
+            &cx,
+            hook.settings().env,
+            6,
+            9,
+            &mut stream_rng(1, Stream::Model),
+        )
+        .unwrap();
+        assert_eq!(samples.obs_true.len(), 6 * OBS * N_AGENTS);
+        assert_eq!(samples.obs_pred.len(), 6 * OBS * N_AGENTS);
+        assert!(samples
+            .reward_true
+            .iter()
+            .all(|r| [0.0, 10.0, 20.0, 30.0].contains(r)));
+        assert_eq!(samples.reward_pred.len(), 6);
+    }
+
     #[test]
     fn hook_state_round_trips_and_rejects_corruption() {
         let cfg = small_config();

@@ -471,3 +471,107 @@ pub fn write_model_report(run: &Path) -> Result<Vec<PathBuf>, ModelReportError> 
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn r_squared_by_hand() {
+        // truth mean 2; SS_tot = 1 + 0 + 1 = 2; SS_res = 0.25 + 0 + 0.25 = 0.5 → 0.75.
+        let r2 = r_squared(&[1.5, 2.0, 2.5], &[1.0, 2.0, 3.0]);
+        assert!((r2 - 0.75).abs() < 1e-12);
+        assert_eq!(r_squared(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0]), 1.0);
+        // Predicting the mean gives 0; a constant truth gives NaN.
+        assert!(r_squared(&[2.0, 2.0, 2.0], &[1.0, 2.0, 3.0]).abs() < 1e-12);
+        assert!(r_squared(&[0.1, 0.0], &[0.0, 0.0]).is_nan());
+    }
+
+    #[test]
+    fn constant_dimensions_are_dropped_from_the_mean() {
+        assert!((mean_informative_r2(&[0.5, f64::NAN, -1e6, 0.7]) - 0.6).abs() < 1e-12);
+        assert!(mean_informative_r2(&[f64::NAN, -500.0]).is_nan());
+        // −99 itself is dropped ("≤ −99"), −98 kept.
+        assert!((mean_informative_r2(&[-99.0, -98.0]) + 98.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn quality_of_hand_built_samples() {
+        // Two obs dims: the first predicted exactly, the second constant in truth.
+        let s = OneStepSamples {
+            obs_dim: 2,
+            obs_true: vec![1.0, 5.0, 2.0, 5.0, 3.0, 5.0],
+            obs_pred: vec![1.0, 4.0, 2.0, 6.0, 3.0, 5.0],
+            reward_true: vec![0.0, 10.0, 20.0],
+            reward_pred: vec![0.0, 10.0, 10.0],
+        };
+        let q = s.quality();
+        assert_eq!(q.samples, 3);
+        assert_eq!(q.r2_obs[0], 1.0);
+        assert!(q.r2_obs[1].is_nan());
+        assert_eq!(q.r2_obs_mean, 1.0);
+        // reward: mean 10, SS_tot = 200, SS_res = 100 → 0.5.
+        assert!((q.r2_reward - 0.5).abs() < 1e-12);
+        assert_eq!(q.reward_true, (10.0, 10.0));
+        let tags: Vec<String> = q.metrics().into_iter().map(|t| t.0).collect();
+        assert!(
+            tags.contains(&TAG_R2_REWARD.to_string())
+                && tags.contains(&"model/r2_obs_1".to_string())
+        );
+    }
+
+    #[test]
+    fn bias_row_by_hand() {
+        // n = 100: 2·SE = 2·std/10.
+        let b = BiasRow::new(100, (5.0, 10.0), (5.5, 20.0));
+        assert!((b.true_2se - 2.0).abs() < 1e-12);
+        assert!((b.pred_2se - 4.0).abs() < 1e-12);
+        assert!((b.relative_bias - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn report_from_a_metrics_file() {
+        let dir = std::env::temp_dir().join(format!("model_report_test_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let lines = [
+            r#"{"episode":0,"charts/episodic_return":1.0,"model/r2_reward":0.1,"model/r2_obs_mean":0.2}"#,
+            r#"{"episode":1,"charts/episodic_return":3.0}"#,
+            r#"{"episode":2,"charts/episodic_return":5.0,"model/r2_reward":0.5,"model/r2_obs_mean":0.8,"model/r2_samples":4,"model/reward_true_mean":2.0,"model/reward_true_std":1.0,"model/reward_pred_mean":3.0,"model/reward_pred_std":2.0}"#,
+        ];
+        std::fs::write(dir.join("metrics.jsonl"), lines.join("\n") + "\n").unwrap();
+        let r = read_model_report(&dir).unwrap();
+        assert_eq!(r.returns, vec![1.0, 3.0, 5.0]);
+        assert_eq!(r.checkpoints.len(), 2);
+        assert_eq!(r.checkpoints[0].bias, None);
+        let b = r.checkpoints[1].bias.clone().unwrap();
+        assert_eq!(
+            (b.n, b.true_2se, b.pred_2se, b.relative_bias),
+            (4, 1.0, 2.0, 0.5)
+        );
+        let md = r.markdown();
+        assert!(
+            md.contains("| 2 | 0.5000 | 0.8000 |") && md.contains("+50.00 %"),
+            "{md}"
+        );
+        let written = write_model_report(&dir).unwrap();
+        assert_eq!(written.len(), 3);
+        assert!(std::fs::read_to_string(&written[0])
+            .unwrap()
+            .starts_with("<svg"));
+        // A corrupt line in the middle is an error naming the line.
+        std::fs::write(
+            dir.join("metrics.jsonl"),
+            "{\"episode\":0}\nnot json\n{\"episode\":1}\n",
+        )
+        .unwrap();
+        let e = read_model_report(&dir).unwrap_err().to_string();
+        assert!(e.contains("line 2"), "{e}");
+        // No measurements: a clear error.
+        std::fs::write(dir.join("metrics.jsonl"), "{\"episode\":0}\n").unwrap();
+        assert!(matches!(
+            read_model_report(&dir),
+            Err(ModelReportError::NoMeasurements(_))
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
