@@ -519,6 +519,8 @@ fn bench_mambpo(
             "commit": shell("git", &["rev-parse", "HEAD"]),
             "dirty_tree": !shell("git", &["status", "--porcelain", "--untracked-files=no"]).is_empty(),
             "machine": machine_description(),
+            "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
+            "note": "other processes share this machine; compare thread counts only within this file",
             "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
             "cores": cores,
             "config": cfg,
@@ -570,6 +572,12 @@ fn bench(
         episodes,
         repeats
     );
+    println!(
+        "load average before: {}",
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .trim()
+    );
     let mut results = Vec::new();
     for &threads in threads_list {
         let r =
@@ -601,6 +609,8 @@ fn bench(
             "commit": shell("git", &["rev-parse", "HEAD"]),
             "dirty_tree": !shell("git", &["status", "--porcelain", "--untracked-files=no"]).is_empty(),
             "machine": machine_description(),
+            "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
+            "note": "other processes share this machine; compare thread counts only within this file",
             "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
             "config": cfg,
             "results": results,
