@@ -171,7 +171,7 @@ fn navigation_runs(root: &Path) {
 fn navigation_report_by_hand() {
     let root = scratch("report-nav");
     navigation_runs(&root);
-    let dirs = rundir::expand_run_dirs(&[root.clone()]).unwrap();
+    let dirs = rundir::expand_run_dirs(std::slice::from_ref(&root)).unwrap();
     assert_eq!(dirs.len(), 4);
     let runs: Vec<_> = dirs.iter().map(|d| rundir::load(d).unwrap()).collect();
     let r = report::build(runs).unwrap();
@@ -298,7 +298,7 @@ fn predator_prey_catch_rate_has_no_breakdown() {
             },
         );
     }
-    let runs: Vec<_> = rundir::expand_run_dirs(&[root.clone()])
+    let runs: Vec<_> = rundir::expand_run_dirs(std::slice::from_ref(&root))
         .unwrap()
         .iter()
         .map(|d| rundir::load(d).unwrap())
@@ -325,7 +325,7 @@ fn predator_prey_catch_rate_has_no_breakdown() {
 fn broken_run_directories_give_clear_errors() {
     let root = scratch("report-bad");
     assert!(
-        rundir::expand_run_dirs(&[root.clone()]).is_err(),
+        rundir::expand_run_dirs(std::slice::from_ref(&root)).is_err(),
         "no run inside"
     );
     let dir = write_run(
@@ -408,7 +408,7 @@ fn table3_pools_the_reward_samples_of_all_runs() {
         metrics += &line;
         std::fs::write(dir.join(rundir::METRICS_FILE), metrics).unwrap();
     }
-    let runs: Vec<_> = rundir::expand_run_dirs(&[root.clone()])
+    let runs: Vec<_> = rundir::expand_run_dirs(std::slice::from_ref(&root))
         .unwrap()
         .iter()
         .map(|d| rundir::load(d).unwrap())

@@ -14,7 +14,7 @@ use super::sweep::{self, describe, SweepError};
 /// Arguments of `host-trainer sweep`.
 #[derive(clap::Args, Debug)]
 pub struct SweepArgs {
-    /// The manifest (TOML): runs_dir and [[group]] entries.
+    /// The manifest (TOML): `runs_dir` and `[[group]]` entries.
     pub manifest: PathBuf,
     /// Runs at a time (default: the number of cores).
     #[arg(long)]

@@ -3,7 +3,7 @@
 //! (model reward bias), plus a Markdown summary that puts each number next to the paper's.
 //!
 //! [`build`] does all the arithmetic on [`RunData`] and keeps every caveat (shorter runs, missing
-//! checkpoints, a single seed) as an explicit note; [`write`] renders the SVG figures, the
+//! checkpoints, a single seed) as an explicit note; [`write()`] renders the SVG figures, the
 //! summary and a JSON dump. Nothing is padded or extrapolated: curves are averaged over the
 //! episodes every run of a group has, and a checkpoint that a run lacks is listed as missing.
 

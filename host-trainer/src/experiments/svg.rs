@@ -48,12 +48,15 @@ const RIGHT: f64 = 75.0;
 const TOP: f64 = 40.0;
 const BOTTOM: f64 = 60.0;
 const NOTE_LINE: f64 = 15.0;
+const LEGEND_LINE: f64 = 16.0;
 
 impl Chart {
     /// Renders the chart as a complete SVG document.
     pub fn to_svg(&self) -> String {
-        let notes_h = NOTE_LINE * self.notes.len() as f64;
-        let height = HEIGHT + notes_h;
+        // Legend and notes go under the plot, one line each, so they never hide a curve.
+        let legend_top = HEIGHT - 8.0;
+        let notes_top = legend_top + LEGEND_LINE * self.series.len() as f64 + 4.0;
+        let height = notes_top + NOTE_LINE * self.notes.len() as f64;
         let plot_w = WIDTH - LEFT - RIGHT;
         let plot_h = HEIGHT - TOP - BOTTOM;
         let (x_min, x_max) = padded_range(self.series.iter().flat_map(xs), false);
@@ -204,16 +207,20 @@ impl Chart {
                 );
             }
         }
-        // Legend, top-left inside the plot.
         for (i, series) in self.series.iter().enumerate() {
-            let y = TOP + 16.0 + 16.0 * i as f64;
+            let y = legend_top + LEGEND_LINE * i as f64;
+            let dash = if series.dashed {
+                r#" stroke-dasharray="6 4""#
+            } else {
+                ""
+            };
             let _ = writeln!(
                 s,
-                r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{}" stroke-width="3"/><text x="{:.1}" y="{:.1}">{}</text>"#,
-                LEFT + 10.0,
-                LEFT + 30.0,
+                r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{}" stroke-width="3"{dash}/><text x="{:.1}" y="{:.1}">{}</text>"#,
+                LEFT,
+                LEFT + 24.0,
                 series.color,
-                LEFT + 36.0,
+                LEFT + 30.0,
                 y + 4.0,
                 escape(&series.label)
             );
@@ -222,7 +229,7 @@ impl Chart {
             let _ = writeln!(
                 s,
                 r#"<text x="{LEFT}" y="{:.1}" font-size="11" fill="gray">{}</text>"#,
-                HEIGHT - 4.0 + NOTE_LINE * i as f64,
+                notes_top + 4.0 + NOTE_LINE * i as f64,
                 escape(note)
             );
         }
