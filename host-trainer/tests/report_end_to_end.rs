@@ -1,0 +1,108 @@
+//! The whole chain with the real binary: `sweep` trains and evaluates two tiny runs, a second
+//! `sweep` finds nothing to do, and the report reads what the trainer wrote (so a change in the
+//! trainer's file layout breaks this test, not a user's sweep).
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use host_trainer::config::Algo;
+use host_trainer::experiments::manifest::Manifest;
+use host_trainer::experiments::{report, rundir, sweep};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("host-trainer-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn sweep_then_report_on_real_runs() {
+    let root = scratch("e2e");
+    let runs_dir = root.join("runs");
+    let manifest_path = root.join("tiny.toml");
+    // Two episodes with 16-row batches: learning starts at call 31, the model trains at call 25
+    // with 24 stored rows (> 16); evaluation and model R² over 2 episodes keep it to seconds.
+    let common = "seeds = [0]\nepisodes = 2\neval_checkpoints = [2]\neval_episodes = 2\n\
+                  [group.overrides]\nthreads = 1\nwarmup_calls = 30\ncheckpoint_every = 2\n\
+                  batch_size = 16\nreal_rows = 2\n";
+    std::fs::write(
+        &manifest_path,
+        format!(
+            "name = \"tiny\"\nruns_dir = \"{}\"\n\
+             [[group]]\nalgorithm = \"masac\"\ngrad_steps = 1\nscenarios = [\"spread\"]\n{common}\n\
+             [[group]]\nalgorithm = \"mambpo\"\ngrad_steps = 1\nscenarios = [\"spread\"]\n{common}\
+             model_ensemble = 2\nmodel_train_every = 25\nmodel_train_steps = 2\n\
+             model_rollouts_per_grad_step = 16\nmodel_batch_size = 16\nmodel_r2_episodes = 2\n",
+            runs_dir.display()
+        ),
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_host-trainer");
+    let status = Command::new(exe)
+        .args(["sweep", manifest_path.to_str().unwrap(), "--jobs", "2"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+
+    let runs = Manifest::load(&manifest_path).unwrap().runs().unwrap();
+    let planned = sweep::plan(&runs).unwrap();
+    assert!(planned.iter().all(|p| p.is_done()), "{planned:?}");
+    let out = Command::new(exe)
+        .args(["sweep", manifest_path.to_str().unwrap(), "--dry-run"])
+        .output()
+        .unwrap();
+    let listing = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(listing.matches("complete, skipped").count(), 2, "{listing}");
+
+    let data: Vec<_> = rundir::expand_run_dirs(std::slice::from_ref(&runs_dir))
+        .unwrap()
+        .iter()
+        .map(|d| rundir::load(d).unwrap())
+        .collect();
+    assert_eq!(data.len(), 2);
+    for d in &data {
+        assert_eq!(d.returns.len(), 2, "{}", d.name);
+        assert!(d.returns.iter().all(|r| r.is_finite() && *r < 0.0));
+        assert_eq!(d.checkpoints, [0, 2]);
+        let eval = d.evals.get(&2).unwrap();
+        assert_eq!(eval.episodes, 2);
+        assert!(
+            eval.failures.is_some(),
+            "navigation has a failure breakdown"
+        );
+    }
+    let mambpo = data.iter().find(|d| d.algo == Algo::Mambpo).unwrap();
+    assert!(
+        mambpo.model_quality.contains_key(&0),
+        "model R² logged at checkpoint 0"
+    );
+    assert!(mambpo.model_quality[&0].bias.is_some());
+
+    let report_dir = root.join("report");
+    let status = Command::new(exe)
+        .args(["report", runs_dir.to_str().unwrap(), "--out"])
+        .arg(&report_dir)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let r = report::build(data).unwrap();
+    assert_eq!(r.efficiency.len(), 1);
+    assert_eq!(r.efficiency[0].result.reference_episodes, 2);
+    let summary = std::fs::read_to_string(report_dir.join("SUMMARY.md")).unwrap();
+    assert!(
+        summary.contains("| spread | MASAC (1 step) | 2 | "),
+        "{summary}"
+    );
+    assert!(report_dir.join("fig5_spread.svg").is_file());
+
+    // Bad input exits 2 with the problem named.
+    let out = Command::new(exe)
+        .args(["report", root.join("nothing").to_str().unwrap(), "--out"])
+        .arg(&report_dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nothing"));
+    let _ = std::fs::remove_dir_all(&root);
+}
