@@ -17,7 +17,9 @@ fn main() {
     println!("cargo:rerun-if-env-changed=POLICY_OBS");
     println!("cargo:rerun-if-changed=memory.x");
 
-    let blob = env::var_os("POLICY_BLOB").unwrap_or_else(|| {
+    // An empty value counts as unset, so `POLICY_OBS= cargo build` does the obvious thing.
+    let var = |name: &str| env::var_os(name).filter(|v| !v.is_empty());
+    let blob = var("POLICY_BLOB").unwrap_or_else(|| {
         panic!(
             "POLICY_BLOB is not set: point it at one robot's blob, e.g. \
              POLICY_BLOB=/path/to/robot_0.blob cargo build --release"
@@ -29,7 +31,7 @@ fn main() {
         .unwrap_or_else(|e| panic!("POLICY_BLOB={}: cannot read: {e}", blob.display()));
     fs::write(out.join("policy.blob"), &bytes).expect("write OUT_DIR/policy.blob");
 
-    let obs = match env::var_os("POLICY_OBS") {
+    let obs = match var("POLICY_OBS") {
         Some(path) => {
             let path = PathBuf::from(path);
             println!("cargo:rerun-if-changed={}", path.display());

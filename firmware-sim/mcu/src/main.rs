@@ -132,14 +132,7 @@ fn run_actor<const OBS: usize>() -> bool {
         let ticks = systick_ticks(syst, || {
             core::hint::black_box(actor.act(core::hint::black_box(&probe)));
         });
-        // 100,000 single-cycle instructions, to turn ticks into instructions under QEMU's
-        // `-icount` (where every instruction advances the clock equally).
-        let calibration = systick_ticks(syst, || {
-            for _ in 0..100 {
-                // SAFETY: a thousand `nop`s touch no state.
-                unsafe { core::arch::asm!(".rept 1000", "nop", ".endr", options(nomem, nostack)) };
-            }
-        });
+        let calibration = systick_ticks(syst, nop_100k);
         hprintln!(
             "systick control_step_ticks={} nop100k_ticks={}",
             ticks,
@@ -187,6 +180,35 @@ fn measure_stack(f: impl FnOnce()) -> usize {
         addr += 4;
     }
     sp - lowest
+}
+
+// A leaf function of exactly 1,000 `nop`s and a return, in its own section so that it cannot
+// disturb the placement of the compiler's literal pools.
+core::arch::global_asm!(
+    ".section .text.nop_1000, \"ax\", %progbits",
+    ".global nop_1000",
+    ".type nop_1000, %function",
+    ".thumb_func",
+    "nop_1000:",
+    ".rept 1000",
+    "nop",
+    ".endr",
+    "bx lr",
+);
+
+extern "C" {
+    /// 1,000 `nop`s (see the `global_asm!` above).
+    fn nop_1000();
+}
+
+/// 100,000 `nop`s (plus ~0.5 % call and loop overhead), to turn SysTick ticks into
+/// instructions under QEMU's `-icount`, where every instruction advances the clock equally.
+#[inline(never)]
+fn nop_100k() {
+    for _ in 0..core::hint::black_box(100u32) {
+        // SAFETY: `nop_1000` only executes `nop`s and returns; it touches no state.
+        unsafe { nop_1000() };
+    }
 }
 
 /// SysTick ticks (core clock) that `f` takes; the counter runs down from 2²⁴−1.

@@ -1,0 +1,280 @@
+//! The bare-metal Cortex-M4F image (`firmware-sim/mcu`) under QEMU, against the host and the
+//! trainer.
+//!
+//! A short real training run is exported; robot 0's blob and some of its recorded observations
+//! are embedded into the image at build time; QEMU (`mps2-an386`, semihosting) runs it; the
+//! actions it prints as f32 bits are compared with policy-core on the host (the same zero-copy
+//! code path: bit-identical), with the owned actor the simulated swarm uses, and with the
+//! trainer's own actions (tolerance). A second image with a wrong golden pair must refuse to
+//! start with a non-zero exit. Flash and RAM use are read from the ELF's section headers.
+//!
+//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target; without them the test says
+//! SKIPPED and why (`.ci/run` installs both).
+
+mod firmware_support;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use firmware_sim::firmware::{blob_path, Robot};
+use firmware_sim::testkit::ReferencePolicy;
+use firmware_sim::validate::TrajectoryFile;
+use firmware_sim::world::{Scenario, MAX_OBS_DIM};
+use firmware_support::{export_to, scratch_dir, short_training};
+use host_trainer::config::ScenarioName;
+use policy_core::blob::{self, GoldenRef};
+use policy_core::Policy;
+
+const QEMU: &str = "qemu-system-arm";
+const TARGET: &str = "thumbv7em-none-eabihf";
+/// Observations evaluated by the image.
+const ROWS: usize = 12;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Why the test cannot run here, if it cannot.
+fn missing_tools() -> Option<String> {
+    let qemu = Command::new(QEMU)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+    if !matches!(qemu, Ok(s) if s.success()) {
+        return Some(format!(
+            "{QEMU} not found (Debian: apt-get install qemu-system-arm)"
+        ));
+    }
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+    let libdir = Command::new(rustc)
+        .args(["--print", "target-libdir", "--target", TARGET])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| PathBuf::from(String::from_utf8_lossy(&o.stdout).trim()));
+    let has_core = libdir
+        .and_then(|d| std::fs::read_dir(d).ok())
+        .is_some_and(|mut entries| {
+            entries
+                .any(|e| e.is_ok_and(|e| e.file_name().to_string_lossy().starts_with("libcore-")))
+        });
+    if !has_core {
+        return Some(format!(
+            "Rust target {TARGET} not installed (rustup target add {TARGET})"
+        ));
+    }
+    None
+}
+
+/// Builds the image with `blob` and `obs` embedded; returns the ELF path.
+fn build_image(blob: &Path, obs: &Path) -> PathBuf {
+    let mcu = workspace().join("firmware-sim/mcu");
+    let target_dir = workspace().join("target/mcu");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(&mcu)
+        .args(["build", "--release"])
+        .env("POLICY_BLOB", blob)
+        .env("POLICY_OBS", obs)
+        .env("CARGO_TARGET_DIR", &target_dir);
+    // The outer `cargo test` exports its own build settings; the image has its own (.cargo/).
+    for (key, _) in std::env::vars() {
+        if (key.starts_with("CARGO_") && key != "CARGO_HOME") || key.contains("RUSTFLAGS") {
+            cmd.env_remove(key);
+        }
+    }
+    cmd.env("CARGO_TARGET_DIR", &target_dir);
+    let out = cmd.output().expect("run cargo for the MCU image");
+    assert!(
+        out.status.success(),
+        "building the MCU image failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    target_dir.join(TARGET).join("release/policy-mcu")
+}
+
+/// Runs the image under QEMU with `-icount` (instruction-counting virtual clock); returns the
+/// exit code and the semihosting output.
+fn run_image(elf: &Path) -> (i32, String) {
+    let mut child = Command::new(QEMU)
+        .args([
+            "-cpu",
+            "cortex-m4",
+            "-machine",
+            "mps2-an386",
+            "-nographic",
+            "-monitor",
+            "none",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-icount",
+            "shift=0",
+            "-kernel",
+        ])
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start qemu");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the MCU image did not exit within 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = child.wait_with_output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    (status.code().unwrap_or(-1), text)
+}
+
+/// `action <row> <hex> <hex>` lines.
+fn parse_actions(log: &str) -> Vec<[u32; 2]> {
+    log.lines()
+        .filter_map(|l| l.strip_prefix("action "))
+        .map(|rest| {
+            let parts: Vec<&str> = rest.split_whitespace().collect();
+            assert_eq!(parts.len(), 3, "{rest}");
+            [
+                u32::from_str_radix(parts[1], 16).unwrap(),
+                u32::from_str_radix(parts[2], 16).unwrap(),
+            ]
+        })
+        .collect()
+}
+
+/// Flash and RAM bytes of an ELF32 image from its section headers: flash holds every allocated
+/// section with contents (vector table, code, read-only data, the initial `.data`); RAM holds
+/// every allocated section at or above 0x2000_0000 (`.data`, `.bss`, `.uninit`).
+fn flash_and_ram(elf: &[u8]) -> (u64, u64) {
+    let u16_at = |o: usize| u16::from_le_bytes([elf[o], elf[o + 1]]) as usize;
+    let u32_at = |o: usize| u32::from_le_bytes([elf[o], elf[o + 1], elf[o + 2], elf[o + 3]]);
+    assert_eq!(&elf[..4], b"\x7fELF");
+    assert_eq!(elf[4], 1, "ELF32");
+    let (shoff, shentsize, shnum) = (u32_at(0x20) as usize, u16_at(0x2e), u16_at(0x30));
+    const SHF_ALLOC: u32 = 0x2;
+    const SHT_NOBITS: u32 = 8;
+    let (mut flash, mut ram) = (0u64, 0u64);
+    for k in 0..shnum {
+        let h = shoff + k * shentsize;
+        let (kind, flags, addr, size) =
+            (u32_at(h + 4), u32_at(h + 8), u32_at(h + 12), u32_at(h + 20));
+        if flags & SHF_ALLOC == 0 {
+            continue;
+        }
+        if kind != SHT_NOBITS {
+            flash += u64::from(size);
+        }
+        if addr >= 0x2000_0000 {
+            ram += u64::from(size);
+        }
+    }
+    (flash, ram)
+}
+
+fn le_bytes(rows: &[Vec<f32>]) -> Vec<u8> {
+    rows.iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect()
+}
+
+#[test]
+fn mcu_image_under_qemu_matches_host_and_trainer() {
+    if let Some(why) = missing_tools() {
+        println!("SKIPPED: mcu_qemu: {why}");
+        eprintln!("SKIPPED: mcu_qemu: {why}");
+        return;
+    }
+    let dir = scratch_dir("mcu_qemu");
+    let ckpt = short_training(ScenarioName::SimpleSpread, 5);
+    let summary = export_to(&ckpt, &dir, 1, 77);
+    let file = TrajectoryFile::read(&summary.trajectories).unwrap();
+    let records = &file.robots.iter().find(|r| r.agent == 0).unwrap().records;
+    let rows: Vec<Vec<f32>> = records.iter().take(ROWS).map(|r| r.obs.clone()).collect();
+    let obs_path = dir.join("observations.bin");
+    std::fs::write(&obs_path, le_bytes(&rows)).unwrap();
+    let blob_file = blob_path(&dir, 0);
+    let bytes = std::fs::read(&blob_file).unwrap();
+
+    let elf = build_image(&blob_file, &obs_path);
+    let (code, log) = run_image(&elf);
+    println!("{log}");
+    assert_eq!(code, 0, "image failed:\n{log}");
+    assert!(log.contains("selftest pass"), "{log}");
+    let mcu = parse_actions(&log);
+    assert_eq!(mcu.len(), ROWS);
+
+    // The same zero-copy code path on the host: bit-identical.
+    let (view, _) = blob::view::<18, 128, 128, 2>(&bytes).unwrap();
+    // The owned actor the simulated swarm uses: same maths, other summation order.
+    let robot = Robot::boot(&bytes, 0, Scenario::SimpleSpread).unwrap();
+    let (mut max_vs_owned, mut max_vs_trainer) = (0.0f32, 0.0f32);
+    for (k, (row, rec)) in rows.iter().zip(records).enumerate() {
+        let obs: [f32; 18] = row.as_slice().try_into().unwrap();
+        let host = view.act(&obs);
+        assert_eq!(
+            mcu[k],
+            host.map(f32::to_bits),
+            "row {k}: MCU and host policy-core differ"
+        );
+        let mcu_f = mcu[k].map(f32::from_bits);
+        let mut buf = [0.0f64; MAX_OBS_DIM];
+        for (b, &o) in buf.iter_mut().zip(row) {
+            *b = f64::from(o);
+        }
+        let owned = robot.actor().act(&buf);
+        for d in 0..2 {
+            max_vs_owned = max_vs_owned.max((mcu_f[d] - owned[d]).abs());
+            max_vs_trainer = max_vs_trainer.max((mcu_f[d] - rec.det_action[d]).abs());
+        }
+    }
+    let (flash, ram) = flash_and_ram(&std::fs::read(&elf).unwrap());
+    println!(
+        "MCU vs host zero-copy view: bit-identical on {ROWS} rows; max |MCU − owned actor| {max_vs_owned:.3e}; \
+         max |MCU − trainer| {max_vs_trainer:.3e}; flash {flash} B (blob {} B), static RAM {ram} B",
+        bytes.len()
+    );
+    assert!(max_vs_owned < 1e-5 && max_vs_trainer < 1e-5);
+    assert!(flash > bytes.len() as u64 && flash < 1024 * 1024);
+    assert!(ram < 128 * 1024);
+    let stack: u64 = log
+        .split_whitespace()
+        .find_map(|t| t.strip_prefix("control_step_bytes=")?.parse().ok())
+        .expect("stack figure");
+    // The two hidden activations alone are 2·128 f32 = 1 KiB.
+    assert!((1024..4096).contains(&stack), "stack {stack}");
+
+    // A blob whose golden action is off by 1e-3: the image must refuse to start.
+    let policy = ReferencePolicy::random(Scenario::SimpleSpread, 3);
+    let obs = policy.sample_observations(1, 9);
+    let wrong = policy.act_f64(&obs[0]).map(|a| a as f32 + 1e-3);
+    let bad = blob::encode(
+        &policy.meta(0),
+        &policy.flat,
+        &[GoldenRef {
+            obs: &obs[0],
+            action: &wrong,
+        }],
+    )
+    .unwrap();
+    let bad_path = dir.join("bad_golden.blob");
+    std::fs::write(&bad_path, bad).unwrap();
+    let (code, log) = run_image(&build_image(&bad_path, &obs_path));
+    println!("{log}");
+    assert_ne!(code, 0, "a failing self-test must exit non-zero");
+    assert!(log.contains("selftest fail"), "{log}");
+    assert!(
+        parse_actions(&log).is_empty(),
+        "no actions after a failed self-test"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
