@@ -323,7 +323,13 @@ pub fn read_model_report(run: &Path) -> Result<ModelReport, ModelReportError> {
         if let Some(r) = num("charts/episodic_return") {
             returns.insert(episode, r);
         }
-        if let (Some(r2_reward), Some(r2_obs_mean)) = (num(TAG_R2_REWARD), num(TAG_R2_OBS_MEAN)) {
+        // A measurement is marked by its sample count; an R² that is NaN (constant truth, e.g. a
+        // tag checkpoint where no step caught the prey) is written as null and read back as NaN.
+        let measured = num("model/r2_samples").is_some()
+            || (num(TAG_R2_REWARD).is_some() && num(TAG_R2_OBS_MEAN).is_some());
+        if measured {
+            let r2_reward = num(TAG_R2_REWARD).unwrap_or(f64::NAN);
+            let r2_obs_mean = num(TAG_R2_OBS_MEAN).unwrap_or(f64::NAN);
             let bias = match (
                 num("model/r2_samples"),
                 num("model/reward_true_mean"),
@@ -420,8 +426,10 @@ impl ModelReport {
         s.push_str("| episodes | R² reward | R² obs (mean) |\n|---:|---:|---:|\n");
         for c in &self.checkpoints {
             s.push_str(&format!(
-                "| {} | {:.4} | {:.4} |\n",
-                c.episode, c.r2_reward, c.r2_obs_mean
+                "| {} | {} | {} |\n",
+                c.episode,
+                fmt_r2(c.r2_reward),
+                fmt_r2(c.r2_obs_mean)
             ));
         }
         if let Some((c, b)) = self
@@ -436,15 +444,28 @@ impl ModelReport {
             ));
             s.push_str("| mean true R | mean predicted R̂ | relative bias |\n|---:|---:|---:|\n");
             s.push_str(&format!(
-                "| {:.4} ± {:.4} | {:.4} ± {:.4} | {:+.2} % |\n",
+                "| {:.4} ± {:.4} | {:.4} ± {:.4} | {} |\n",
                 b.true_mean,
                 b.true_2se,
                 b.pred_mean,
                 b.pred_2se,
-                100.0 * b.relative_bias
+                if b.relative_bias.is_finite() {
+                    format!("{:+.2} %", 100.0 * b.relative_bias)
+                } else {
+                    "n/a (true mean 0)".to_string()
+                }
             ));
         }
         s
+    }
+}
+
+/// An R² for the table; NaN (constant truth) as "n/a".
+fn fmt_r2(r: f64) -> String {
+    if r.is_nan() {
+        "n/a (constant truth)".into()
+    } else {
+        format!("{r:.4}")
     }
 }
 
@@ -538,10 +559,17 @@ mod tests {
             r#"{"episode":1,"charts/episodic_return":3.0}"#,
             r#"{"episode":2,"charts/episodic_return":5.0,"model/r2_reward":0.5,"model/r2_obs_mean":0.8,"model/r2_samples":4,"model/reward_true_mean":2.0,"model/reward_true_std":1.0,"model/reward_pred_mean":3.0,"model/reward_pred_std":2.0}"#,
         ];
-        std::fs::write(dir.join("metrics.jsonl"), lines.join("\n") + "\n").unwrap();
+        let nan_line =
+            r#"{"episode":3,"model/r2_reward":null,"model/r2_obs_mean":0.4,"model/r2_samples":4}"#;
+        std::fs::write(
+            dir.join("metrics.jsonl"),
+            lines.join("\n") + "\n" + nan_line + "\n",
+        )
+        .unwrap();
         let r = read_model_report(&dir).unwrap();
         assert_eq!(r.returns, vec![1.0, 3.0, 5.0]);
-        assert_eq!(r.checkpoints.len(), 2);
+        assert_eq!(r.checkpoints.len(), 3);
+        assert!(r.checkpoints[2].r2_reward.is_nan() && r.checkpoints[2].r2_obs_mean == 0.4);
         assert_eq!(r.checkpoints[0].bias, None);
         let b = r.checkpoints[1].bias.clone().unwrap();
         assert_eq!(
