@@ -52,6 +52,23 @@ pub struct BenchResult {
     pub floor_ms_per_env_step: f64,
     /// Every repeat's ms per env step.
     pub repeats_ms: Vec<f64>,
+    /// Median process CPU time (user + system, all threads) per env step, ms. On a shared
+    /// machine this is what the work costs when it is not waiting for a core.
+    pub cpu_ms_per_env_step: f64,
+    /// Median CPU time / wall time: the cores the run actually got.
+    pub cores_used: f64,
+}
+
+/// User + system CPU time of this process in seconds (Linux `/proc/self/stat`, USER_HZ = 100),
+/// including threads that have exited; `None` elsewhere.
+pub fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
 
 /// FLOPs of one gradient step of all agents.
@@ -89,6 +106,7 @@ pub fn bench(
     };
     let warm_episodes = cfg.warmup_calls.div_ceil(25) + 1;
     let mut runs: Vec<(f64, PhaseTimes)> = Vec::new();
+    let mut cpu: Vec<f64> = Vec::new();
     let mut flops = 0.0;
     for _ in 0..repeats {
         let mut t = Trainer::new(cfg.clone(), Compute::flex());
@@ -96,11 +114,13 @@ pub fn bench(
             t.run_episode()?;
         }
         t.masac.times = PhaseTimes::default();
+        let cpu0 = process_cpu_seconds().unwrap_or(f64::NAN);
         let start = Instant::now();
         for _ in 0..episodes {
             t.run_episode()?;
         }
         runs.push((start.elapsed().as_secs_f64(), t.masac.times));
+        cpu.push(process_cpu_seconds().unwrap_or(f64::NAN) - cpu0);
         flops = flops_per_grad_step(&t);
     }
     let steps = (episodes * 25) as f64;
@@ -108,6 +128,9 @@ pub fn bench(
         let mut v: Vec<f64> = runs.iter().map(|r| f(r) * 1e3 / steps).collect();
         median(&mut v)
     };
+    let mut cores: Vec<f64> = cpu.iter().zip(&runs).map(|(c, r)| c / r.0).collect();
+    let cores_used = median(&mut cores);
+    let cpu_ms_per_env_step = median(&mut cpu) * 1e3 / steps;
     let mut repeats_ms: Vec<f64> = runs.iter().map(|r| r.0 * 1e3 / steps).collect();
     let ms_total = median(&mut repeats_ms.clone());
     let ms_sampling = per(&|r| r.1.sampling.as_secs_f64());
@@ -134,5 +157,7 @@ pub fn bench(
         achieved_gflops: flops * g / 1e9 / (learn_ms / 1e3),
         floor_ms_per_env_step: flops * g / 1e9 / (threads as f64 * CORE_PEAK_GFLOPS) * 1e3,
         repeats_ms,
+        cpu_ms_per_env_step,
+        cores_used,
     })
 }

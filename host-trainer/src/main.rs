@@ -591,6 +591,10 @@ fn bench(
             r.ms_target, r.ms_other, r.gflop_per_grad_step, r.achieved_gflops, r.floor_ms_per_env_step,
             r.ms_per_env_step / r.floor_ms_per_env_step
         );
+        println!(
+            "  CPU time {:.2} ms/env step over {:.2} cores actually obtained",
+            r.cpu_ms_per_env_step, r.cores_used
+        );
         results.push(r);
     }
     if results.len() > 1 {
