@@ -60,6 +60,8 @@ impl Chart {
         let plot_w = WIDTH - LEFT - RIGHT;
         let plot_h = HEIGHT - TOP - BOTTOM;
         let (x_min, x_max) = padded_range(self.series.iter().flat_map(xs), false);
+        // Episode axes start at 0 even when the first point is episode 1.
+        let x_min = if x_min > 0.0 { 0.0 } else { x_min };
         let (y_min, y_max) = padded_range(
             self.series
                 .iter()
