@@ -7,7 +7,11 @@
 //!   the burn kernels; [`parallel`]: agent-level threads;
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
-//! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`bench`]: the program's outputs.
+//! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume);
+//! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`mod@bench`]: the program's
+//!   outputs.
+//!
+//! The MAMBPO world model and its schedule (`model`, `mambpo`) plug into [`trainer::ModelHook`].
 
 pub mod adam;
 pub mod bench;
