@@ -8,8 +8,8 @@
 //! trainer's own actions (tolerance). A second image with a wrong golden pair must refuse to
 //! start with a non-zero exit. Flash and RAM use are read from the ELF's section headers.
 //!
-//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target; without them the test says
-//! SKIPPED and why (`.ci/run` installs both).
+//! Needs `qemu-system-arm` (or `QEMU_SYSTEM_ARM=path`) and the `thumbv7em-none-eabihf` target;
+//! without them the test says SKIPPED and why (`.ci/run` installs both).
 
 mod firmware_support;
 
@@ -26,7 +26,10 @@ use host_trainer::config::ScenarioName;
 use policy_core::blob::{self, GoldenRef};
 use policy_core::Policy;
 
-const QEMU: &str = "qemu-system-arm";
+/// The emulator, overridable with `QEMU_SYSTEM_ARM=/path/to/qemu-system-arm`.
+fn qemu() -> String {
+    std::env::var("QEMU_SYSTEM_ARM").unwrap_or_else(|_| "qemu-system-arm".into())
+}
 const TARGET: &str = "thumbv7em-none-eabihf";
 /// Observations evaluated by the image.
 const ROWS: usize = 12;
@@ -37,14 +40,15 @@ fn workspace() -> PathBuf {
 
 /// Why the test cannot run here, if it cannot.
 fn missing_tools() -> Option<String> {
-    let qemu = Command::new(QEMU)
+    let found = Command::new(qemu())
         .arg("--version")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status();
-    if !matches!(qemu, Ok(s) if s.success()) {
+    if !matches!(found, Ok(s) if s.success()) {
         return Some(format!(
-            "{QEMU} not found (Debian: apt-get install qemu-system-arm)"
+            "{} not found (Debian: apt-get install qemu-system-arm)",
+            qemu()
         ));
     }
     let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
@@ -98,7 +102,7 @@ fn build_image(blob: &Path, obs: &Path) -> PathBuf {
 /// Runs the image under QEMU with `-icount` (instruction-counting virtual clock); returns the
 /// exit code and the semihosting output.
 fn run_image(elf: &Path) -> (i32, String) {
-    let mut child = Command::new(QEMU)
+    let mut child = Command::new(qemu())
         .args([
             "-cpu",
             "cortex-m4",
@@ -190,8 +194,10 @@ fn le_bytes(rows: &[Vec<f32>]) -> Vec<u8> {
 #[test]
 fn mcu_image_under_qemu_matches_host_and_trainer() {
     if let Some(why) = missing_tools() {
-        println!("SKIPPED: mcu_qemu: {why}");
-        eprintln!("SKIPPED: mcu_qemu: {why}");
+        // Written to the stderr handle directly: the test harness captures `eprintln!` of a
+        // passing test, and a skip must not be silent.
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), "SKIPPED: mcu_qemu: {why}");
         return;
     }
     let dir = scratch_dir("mcu_qemu");
