@@ -1,6 +1,7 @@
 //! Manifest expansion, the skip/resume decision and the process pool.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 
 use host_trainer::experiments::manifest::{command_line, Algorithm, Manifest, ManifestError};
 use host_trainer::experiments::rundir;
@@ -154,22 +155,63 @@ fn pool_runs_every_incomplete_run_once_and_reports_failures() {
     let runs = m.runs().unwrap();
     let planned = sweep::plan(&runs).unwrap();
     // `echo` stands in for the trainer: each run's log then holds exactly its own arguments.
-    let report = sweep::execute(Path::new("echo"), &planned, 2, &|_| {}).unwrap();
+    let report = sweep::execute(
+        Path::new("echo"),
+        &planned,
+        2,
+        &|_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
     assert_eq!(report.outcomes.len(), 5);
-    assert!(report.failures().is_empty());
+    // `echo` exits 0 but trains nothing: each run is reported as interrupted, not as done.
+    assert!(report
+        .outcomes
+        .iter()
+        .all(|(_, o)| matches!(o, RunOutcome::Incomplete)));
+    assert_eq!(report.failures().len(), 5);
     for run in &runs {
         let log = std::fs::read_to_string(run.dir.join("sweep.log")).unwrap();
         assert_eq!(log.trim_end(), run.train_args(false).join(" "));
     }
-    let report = sweep::execute(Path::new("false"), &planned[..2], 3, &|_| {}).unwrap();
+    let report = sweep::execute(
+        Path::new("false"),
+        &planned[..2],
+        3,
+        &|_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
     assert_eq!(
         report.failures(),
         ["spread-mambpo-g10-s0", "spread-mambpo-g10-s1"]
     );
-    let report =
-        sweep::execute(Path::new("/nonexistent/trainer"), &planned[..1], 1, &|_| {}).unwrap();
+    let report = sweep::execute(
+        Path::new("/nonexistent/trainer"),
+        &planned[..1],
+        1,
+        &|_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
     assert!(matches!(report.outcomes[0].1, RunOutcome::NotStarted(_)));
-    assert!(sweep::execute(Path::new("echo"), &planned, 0, &|_| {}).is_err());
+    assert!(sweep::execute(
+        Path::new("echo"),
+        &planned,
+        0,
+        &|_| {},
+        &AtomicBool::new(false)
+    )
+    .is_err());
+    // After Ctrl-C (stop set) nothing new is started.
+    let stopped = sweep::execute(
+        Path::new("echo"),
+        &planned,
+        2,
+        &|_| {},
+        &AtomicBool::new(true),
+    );
+    assert!(stopped.unwrap().outcomes.is_empty());
     let _ = std::fs::remove_dir_all(&root);
 }
 

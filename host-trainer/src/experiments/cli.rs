@@ -2,6 +2,7 @@
 //! only dispatches. Errors are typed and carry the exit status the binary should use.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use thiserror::Error;
 
@@ -147,7 +148,15 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
         manifest.name,
         planned.len()
     );
-    let report = sweep::execute(&program, &planned, jobs, &|line| eprintln!("{line}"))?;
+    static STOP: AtomicBool = AtomicBool::new(false);
+    // The trainers get the terminal's Ctrl-C themselves and write a checkpoint; the sweep only
+    // stops starting new work and waits for them, so the report below is complete.
+    ctrlc::set_handler(|| {
+        STOP.store(true, Ordering::SeqCst);
+        eprintln!("Ctrl-C: starting nothing new, waiting for running trainers to checkpoint");
+    })
+    .map_err(|e| CliError::Failed(format!("installing the Ctrl-C handler: {e}")))?;
+    let report = sweep::execute(&program, &planned, jobs, &|line| eprintln!("{line}"), &STOP)?;
     let failed = report.failures();
     if failed.is_empty() {
         eprintln!(
@@ -158,7 +167,7 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
         Ok(())
     } else {
         Err(CliError::Failed(format!(
-            "{} of {} runs failed: {}",
+            "{} of {} runs did not finish (failed or interrupted): {}",
             failed.len(),
             report.outcomes.len(),
             failed.join(", ")

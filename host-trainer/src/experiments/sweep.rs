@@ -10,7 +10,7 @@
 use std::fs::OpenOptions;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use thiserror::Error;
@@ -139,6 +139,9 @@ pub enum RunOutcome {
     Exited(ExitStatus),
     /// It could not be started (or its log could not be opened).
     NotStarted(String),
+    /// Training exited successfully but the run is not complete (the trainer was interrupted,
+    /// e.g. by Ctrl-C, and wrote a checkpoint); its evaluations were not run.
+    Incomplete,
 }
 
 /// The result of [`execute`]: one entry per run that was started, in manifest order.
@@ -162,12 +165,15 @@ impl SweepReport {
 /// Runs every incomplete run of `planned` as `program <args>`, at most `jobs` at a time.
 ///
 /// `progress` receives one line per start and per finish (it may be called from several
-/// threads). A failing run does not stop the others; the report lists it.
+/// threads). A failing run does not stop the others; the report lists it. Once `stop` is set
+/// (Ctrl-C), no further command is started; running children are waited for (they receive the
+/// terminal's Ctrl-C themselves and write a checkpoint).
 pub fn execute(
     program: &Path,
     planned: &[PlannedRun],
     jobs: usize,
     progress: &(dyn Fn(&str) + Sync),
+    stop: &AtomicBool,
 ) -> Result<SweepReport, SweepError> {
     if jobs == 0 {
         return Err(SweepError::ZeroJobs);
@@ -188,8 +194,15 @@ pub fn execute(
                 let Some((index, run, commands)) = todo.get(k) else {
                     break;
                 };
+                if stop.load(Ordering::SeqCst) {
+                    break;
+                }
                 let mut outcome = RunOutcome::NotStarted("no commands".into());
                 for args in commands {
+                    if stop.load(Ordering::SeqCst) {
+                        outcome = RunOutcome::Incomplete;
+                        break;
+                    }
                     progress(&format!(
                         "start  {} ({}): {}",
                         run.spec.name,
@@ -199,6 +212,11 @@ pub fn execute(
                     outcome = run_child(program, &run.spec.dir, args);
                     // Evaluating a run whose training failed would only add a second error.
                     if !matches!(outcome, RunOutcome::Exited(s) if s.success()) {
+                        break;
+                    }
+                    let trained = args.first().map(String::as_str) == Some("train");
+                    if trained && !matches!(run_state(&run.spec), Ok(RunState::Complete)) {
+                        outcome = RunOutcome::Incomplete;
                         break;
                     }
                 }
@@ -281,5 +299,8 @@ fn describe_outcome(outcome: &RunOutcome) -> String {
         RunOutcome::Exited(s) if s.success() => "ok".to_owned(),
         RunOutcome::Exited(s) => format!("FAILED ({s}); see its sweep.log"),
         RunOutcome::NotStarted(e) => format!("NOT STARTED: {e}"),
+        RunOutcome::Incomplete => {
+            "INTERRUPTED: training stopped early; rerun the sweep to resume".to_owned()
+        }
     }
 }
