@@ -5,8 +5,14 @@
 //!   per row, that the image evaluates after the self-test; without it the image evaluates the
 //!   blob's own golden observations.
 //!
-//! Both are copied into `OUT_DIR` and included with `include_bytes!`, so the image carries
-//! them in flash. `memory.x` is put on the linker path for `cortex-m-rt`'s `link.x`.
+//! * `MCU_MEMORY` (optional): `mps2-an386` (default, `memory-mps2-an386.x`: the STM32F405
+//!   budget at the addresses of QEMU's MPS2 AN386 board) or `stm32f405` (`memory-stm32f405.x`:
+//!   the real part's memory map, for a board or QEMU's `netduinoplus2`).
+//!
+//! Blob and observations are copied into `OUT_DIR` and included with `include_bytes!`, so the
+//! image carries them in flash. The chosen memory layout is put on the linker path as
+//! `memory.x` for `cortex-m-rt`'s `link.x` (no file of that name may sit in the crate root: the
+//! linker would find it first).
 
 use std::path::PathBuf;
 use std::{env, fs};
@@ -15,7 +21,9 @@ fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     println!("cargo:rerun-if-env-changed=POLICY_BLOB");
     println!("cargo:rerun-if-env-changed=POLICY_OBS");
-    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-env-changed=MCU_MEMORY");
+    println!("cargo:rerun-if-changed=memory-mps2-an386.x");
+    println!("cargo:rerun-if-changed=memory-stm32f405.x");
 
     // An empty value counts as unset, so `POLICY_OBS= cargo build` does the obvious thing.
     let var = |name: &str| env::var_os(name).filter(|v| !v.is_empty());
@@ -50,6 +58,14 @@ fn main() {
     };
     fs::write(out.join("observations.bin"), &obs).expect("write OUT_DIR/observations.bin");
 
-    fs::copy("memory.x", out.join("memory.x")).expect("copy memory.x");
+    let layout = match var("MCU_MEMORY").as_deref().map(|v| v.to_string_lossy()) {
+        None => "memory-mps2-an386.x",
+        Some(v) if v == "mps2-an386" => "memory-mps2-an386.x",
+        Some(v) if v == "stm32f405" => "memory-stm32f405.x",
+        Some(other) => {
+            panic!("MCU_MEMORY={other}: expected \"mps2-an386\" (default) or \"stm32f405\"")
+        }
+    };
+    fs::copy(layout, out.join("memory.x")).unwrap_or_else(|e| panic!("copy {layout}: {e}"));
     println!("cargo:rustc-link-search={}", out.display());
 }

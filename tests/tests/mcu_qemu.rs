@@ -72,8 +72,9 @@ fn missing_tools() -> Option<String> {
     None
 }
 
-/// Builds the image with `blob` and `obs` embedded; returns the ELF path.
-fn build_image(blob: &Path, obs: &Path) -> PathBuf {
+/// Builds the image with `blob` and `obs` embedded for the memory layout `memory`
+/// (`mps2-an386` or `stm32f405`, see the image's build.rs); returns the ELF path.
+fn build_image(blob: &Path, obs: &Path, memory: &str) -> PathBuf {
     let mcu = workspace().join("firmware-sim/mcu");
     let target_dir = workspace().join("target/mcu");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
@@ -82,6 +83,7 @@ fn build_image(blob: &Path, obs: &Path) -> PathBuf {
         .args(["build", "--release"])
         .env("POLICY_BLOB", blob)
         .env("POLICY_OBS", obs)
+        .env("MCU_MEMORY", memory)
         .env("CARGO_TARGET_DIR", &target_dir);
     // The outer `cargo test` exports its own build settings; the image has its own (.cargo/).
     for (key, _) in std::env::vars() {
@@ -99,15 +101,13 @@ fn build_image(blob: &Path, obs: &Path) -> PathBuf {
     target_dir.join(TARGET).join("release/policy-mcu")
 }
 
-/// Runs the image under QEMU with `-icount` (instruction-counting virtual clock); returns the
-/// exit code and the semihosting output.
-fn run_image(elf: &Path) -> (i32, String) {
+/// Runs the image on QEMU board `machine` (`mps2-an386`: a Cortex-M4F; `netduinoplus2`: an
+/// STM32F405) with `-icount` (instruction-counting virtual clock); returns the exit code and
+/// the semihosting output.
+fn run_image(elf: &Path, machine: &str) -> (i32, String) {
     let mut child = Command::new(qemu())
+        .args(["-machine", machine])
         .args([
-            "-cpu",
-            "cortex-m4",
-            "-machine",
-            "mps2-an386",
             "-nographic",
             "-monitor",
             "none",
@@ -211,8 +211,8 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
     let blob_file = blob_path(&dir, 0);
     let bytes = std::fs::read(&blob_file).unwrap();
 
-    let elf = build_image(&blob_file, &obs_path);
-    let (code, log) = run_image(&elf);
+    let elf = build_image(&blob_file, &obs_path, "mps2-an386");
+    let (code, log) = run_image(&elf, "mps2-an386");
     println!("{log}");
     assert_eq!(code, 0, "image failed:\n{log}");
     assert!(log.contains("selftest pass"), "{log}");
@@ -259,6 +259,14 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
     // The two hidden activations alone are 2·128 f32 = 1 KiB.
     assert!((1024..4096).contains(&stack), "stack {stack}");
 
+    // The same image linked for the STM32F405's real memory map (flash at 0x0800_0000), on
+    // QEMU's model of that chip: the same actions, bit for bit.
+    let stm32 = build_image(&blob_file, &obs_path, "stm32f405");
+    let (code, stm32_log) = run_image(&stm32, "netduinoplus2");
+    assert_eq!(code, 0, "STM32F405 image failed:\n{stm32_log}");
+    assert_eq!(parse_actions(&stm32_log), mcu, "{stm32_log}");
+    println!("STM32F405 memory map on netduinoplus2: the same {ROWS} actions, bit for bit");
+
     // A blob whose golden action is off by 1e-3: the image must refuse to start.
     let policy = ReferencePolicy::random(Scenario::SimpleSpread, 3);
     let obs = policy.sample_observations(1, 9);
@@ -274,7 +282,10 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
     .unwrap();
     let bad_path = dir.join("bad_golden.blob");
     std::fs::write(&bad_path, bad).unwrap();
-    let (code, log) = run_image(&build_image(&bad_path, &obs_path));
+    let (code, log) = run_image(
+        &build_image(&bad_path, &obs_path, "mps2-an386"),
+        "mps2-an386",
+    );
     println!("{log}");
     assert_ne!(code, 0, "a failing self-test must exit non-zero");
     assert!(log.contains("selftest fail"), "{log}");

@@ -1,6 +1,7 @@
 /* Memory budget of an STM32F405RG (1 MiB flash, 128 KiB SRAM), placed at the addresses of QEMU's
    MPS2 AN386 board, where the image runs: the linker refuses an image that would not fit the
-   real part. (On the STM32 itself flash starts at 0x08000000; see the README.) */
+   real part. (On the STM32 itself flash starts at 0x08000000: build with MCU_MEMORY=stm32f405,
+   memory-stm32f405.x.) */
 MEMORY
 {
   FLASH : ORIGIN = 0x00000000, LENGTH = 1024K
