@@ -16,7 +16,7 @@
 //! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::bench::CORE_PEAK_GFLOPS`]).
 //! B_env content does not change the cost, so the trainer is filled by warm-up episodes only.
 
-use crate::bench::{flops_per_grad_step, CORE_PEAK_GFLOPS};
+use crate::bench::{flops_per_grad_step, process_cpu_seconds, CORE_PEAK_GFLOPS};
 use crate::buffer::TransitionSource;
 use crate::config::TrainConfig;
 use crate::mambpo::{Mambpo, MambpoSettings};
@@ -58,6 +58,11 @@ pub struct MambpoBenchResult {
     pub ratio_to_floor: f64,
     /// Every repeat's ms per env step.
     pub repeats_ms: Vec<f64>,
+    /// Median process CPU ms (user + system, all threads) per env step, same split as the wall
+    /// time; on a shared machine `cpu / cores` bounds what an unloaded run would take.
+    pub cpu_ms_per_env_step: f64,
+    /// Cores actually obtained: CPU time / wall time (median).
+    pub cores_used: f64,
 }
 
 /// Per-env-step figures of one repeat.
@@ -68,6 +73,7 @@ struct Repeat {
     rows: f64,
     rollout_flops: f64,
     train_flops: f64,
+    cpu_ms: f64,
 }
 
 fn median(xs: &[f64]) -> f64 {
@@ -119,10 +125,13 @@ pub fn bench_mambpo(
             let mut model_rng = stream_rng(cfg.seed + rep as u64, Stream::Model);
             let mut replay = stream_rng(cfg.seed + rep as u64, Stream::Replay);
             let mut learner = stream_rng(cfg.seed + rep as u64, Stream::Learner);
+            let cpu0 = process_cpu_seconds().unwrap_or(f64::NAN);
             let t0 = Instant::now();
             hook.train_model(&t.buffer, &mut model_rng)
                 .map_err(|e| e.to_string())?;
             let train_ms_per_step = t0.elapsed().as_secs_f64() * 1e3 / train_steps.max(1) as f64;
+            let cpu1 = process_cpu_seconds().unwrap_or(f64::NAN);
+            let train_cpu_ms_per_step = (cpu1 - cpu0) * 1e3 / train_steps.max(1) as f64;
             let train_profile = hook.take_profile();
             let (mut ms_roll, mut ms_grad) = (0.0, 0.0);
             for _ in 0..env_steps {
@@ -145,6 +154,7 @@ pub fn bench_mambpo(
                 ms_roll += (t2 - t1).as_secs_f64() * 1e3;
                 ms_grad += t2.elapsed().as_secs_f64() * 1e3;
             }
+            let step_cpu_ms = (process_cpu_seconds().unwrap_or(f64::NAN) - cpu1) * 1e3;
             let profile = hook.take_profile();
             // Amortisation: `model_train_steps` (500) Adam steps every `model_train_every` (250) calls.
             let per_call = cfg.model_train_steps as f64 / cfg.model_train_every as f64;
@@ -155,6 +165,7 @@ pub fn bench_mambpo(
                 rows: profile.rows_generated as f64 / env_steps as f64,
                 rollout_flops: profile.rollout_flops / env_steps as f64,
                 train_flops: train_profile.model_train_flops / train_steps.max(1) as f64 * per_call,
+                cpu_ms: step_cpu_ms / env_steps as f64 + train_cpu_ms_per_step * per_call,
             });
         }
         let col = |f: fn(&Repeat) -> f64| median(&runs.iter().map(f).collect::<Vec<_>>());
@@ -185,6 +196,13 @@ pub fn bench_mambpo(
             achieved_gflops: total_flops / 1e9 / (total_ms / 1e3),
             floor_ms_per_env_step: floor_ms,
             ratio_to_floor: total_ms / floor_ms,
+            cpu_ms_per_env_step: col(|r| r.cpu_ms),
+            cores_used: median(
+                &runs
+                    .iter()
+                    .map(|r| r.cpu_ms / (r.grad_ms + r.rollout_ms + r.train_ms))
+                    .collect::<Vec<_>>(),
+            ),
             repeats_ms,
         });
     }

@@ -186,17 +186,18 @@ pub struct AmsgradAdam {
     pub epsilon: f64,
     /// Completed steps t.
     pub step: u64,
-    first_moment: Vec<Tensor<3>>,
-    second_moment: Vec<Tensor<3>>,
-    max_second_moment: Vec<Tensor<3>>,
+    // Host copies: the update is one fused pass per tensor instead of a dozen tensor ops.
+    first_moment: Vec<Vec<f32>>,
+    second_moment: Vec<Vec<f32>>,
+    max_second_moment: Vec<Vec<f32>>,
 }
 
 impl AmsgradAdam {
     /// A fresh optimiser (zero moments) for parameters shaped like `params`.
     pub fn new(config: &ModelConfig, params: &[Tensor<3>]) -> Self {
-        let zeros: Vec<Tensor<3>> = params
+        let zeros: Vec<Vec<f32>> = params
             .iter()
-            .map(|p| p.clone().inner().zeros_like())
+            .map(|p| vec![0.0; p.shape().num_elements()])
             .collect();
         Self {
             learning_rate: config.learning_rate,
@@ -212,36 +213,44 @@ impl AmsgradAdam {
     }
 
     /// Applies one update to every parameter, given its gradient (both without autodiff), and
-    /// returns the new parameter values.
-    pub fn update(&mut self, params: Vec<Tensor<3>>, grads: Vec<Tensor<3>>) -> Vec<Tensor<3>> {
+    /// returns the new parameter values. Element arithmetic is f32 with the bias corrections
+    /// computed in f64, as PyTorch does.
+    pub fn update(
+        &mut self,
+        params: Vec<Tensor<3>>,
+        grads: Vec<Tensor<3>>,
+    ) -> Result<Vec<Tensor<3>>, ModelError> {
         self.step += 1;
         let t = self.step as i32;
         let bias1 = 1.0 - self.beta1.powi(t);
         let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
-        let step_size = self.learning_rate / bias1;
+        let step_size = (self.learning_rate / bias1) as f32;
+        let (b1, b2) = (self.beta1 as f32, self.beta2 as f32);
+        let (wd, eps, inv_bias2_sqrt) = (
+            self.weight_decay as f32,
+            self.epsilon as f32,
+            (1.0 / bias2_sqrt) as f32,
+        );
         let mut out = Vec::with_capacity(params.len());
         for (i, (param, grad)) in params.into_iter().zip(grads).enumerate() {
-            let grad = grad.add(param.clone().mul_scalar(self.weight_decay));
-            let m = self.first_moment[i]
-                .clone()
-                .mul_scalar(self.beta1)
-                .add(grad.clone().mul_scalar(1.0 - self.beta1));
-            let v = self.second_moment[i]
-                .clone()
-                .mul_scalar(self.beta2)
-                .add(grad.square().mul_scalar(1.0 - self.beta2));
-            let v_max = self.max_second_moment[i].clone().max_pair(v.clone());
-            let denom = v_max
-                .clone()
-                .sqrt()
-                .div_scalar(bias2_sqrt)
-                .add_scalar(self.epsilon);
-            out.push(param.sub(m.clone().div(denom).mul_scalar(step_size)));
-            self.first_moment[i] = m;
-            self.second_moment[i] = v;
-            self.max_second_moment[i] = v_max;
+            let shape = param.dims();
+            let device = param.device();
+            let mut p = host(param)?;
+            let g = host(grad)?;
+            let m = &mut self.first_moment[i];
+            let v = &mut self.second_moment[i];
+            let v_max = &mut self.max_second_moment[i];
+            for k in 0..p.len() {
+                let gk = g[k] + wd * p[k];
+                m[k] = b1 * m[k] + (1.0 - b1) * gk;
+                v[k] = b2 * v[k] + (1.0 - b2) * gk * gk;
+                v_max[k] = v_max[k].max(v[k]);
+                let denom = v_max[k].sqrt() * inv_bias2_sqrt + eps;
+                p[k] -= step_size * m[k] / denom;
+            }
+            out.push(Tensor::<3>::from_data(TensorData::new(p, shape), &device));
         }
-        out
+        Ok(out)
     }
 }
 
@@ -544,16 +553,18 @@ impl WorldModel {
         // Phase 2, per shard: the Adam update.
         let mut work: Vec<(&mut Shard, Vec<Tensor<3>>)> =
             self.shards.iter_mut().zip(all_grads).collect();
-        on_threads(&mut work, |(shard, grads)| {
+        let updated = on_threads(&mut work, |(shard, grads)| {
             let values = shard.plain_params();
             let grads = std::mem::take(grads);
             shard.params = shard
                 .optimizer
-                .update(values, grads)
+                .update(values, grads)?
                 .into_iter()
                 .map(|p| p.autodiff().require_grad())
                 .collect();
+            Ok::<(), ModelError>(())
         });
+        updated.into_iter().collect::<Result<(), _>>()?;
         Ok(total)
     }
 
@@ -739,24 +750,23 @@ impl WorldModel {
 
     /// Everything needed to resume training bit for bit: parameters and optimiser state.
     pub fn state(&self) -> Result<ModelState, ModelError> {
-        let gather =
-            |pick: fn(&AmsgradAdam) -> &Vec<Tensor<3>>| -> Result<Vec<Vec<f32>>, ModelError> {
-                let per_shard = self
-                    .shards
+        let gather = |pick: fn(&AmsgradAdam) -> &Vec<Vec<f32>>| -> Vec<Vec<f32>> {
+            concat_members(
+                self.shards
                     .iter()
-                    .map(|s| pick(&s.optimizer).iter().map(|t| host(t.clone())).collect())
-                    .collect::<Result<Vec<Vec<Vec<f32>>>, _>>()?;
-                Ok(concat_members(per_shard))
-            };
+                    .map(|s| pick(&s.optimizer).clone())
+                    .collect(),
+            )
+        };
         Ok(ModelState {
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
             config: self.config.clone(),
             parameters: self.parameters()?,
             optimizer_steps: self.optimizer_steps(),
-            first_moment: gather(|o| &o.first_moment)?,
-            second_moment: gather(|o| &o.second_moment)?,
-            max_second_moment: gather(|o| &o.max_second_moment)?,
+            first_moment: gather(|o| &o.first_moment),
+            second_moment: gather(|o| &o.second_moment),
+            max_second_moment: gather(|o| &o.max_second_moment),
         })
     }
 
@@ -811,29 +821,32 @@ impl WorldModel {
         for s in 0..threads {
             // Members split as evenly as possible, earlier shards taking the remainder.
             let members = e / threads + usize::from(s < e % threads);
-            let take = |values: &Vec<Vec<f32>>, grad: bool| -> Vec<Tensor<3>> {
+            let take = |values: &Vec<Vec<f32>>| -> Vec<Tensor<3>> {
                 values
                     .iter()
                     .zip(&shapes)
                     .map(|(v, &[_, i, o])| {
                         let per = i * o;
                         let slice = v[first * per..(first + members) * per].to_vec();
-                        let t =
-                            Tensor::<3>::from_data(TensorData::new(slice, [members, i, o]), device);
-                        if grad {
-                            t.autodiff().require_grad()
-                        } else {
-                            t
-                        }
+                        Tensor::<3>::from_data(TensorData::new(slice, [members, i, o]), device)
+                            .autodiff()
+                            .require_grad()
                     })
                     .collect()
             };
-            let params = take(&state.parameters, true);
+            let params = take(&state.parameters);
             let mut optimizer = AmsgradAdam::new(&state.config, &params);
             optimizer.step = state.optimizer_steps;
-            optimizer.first_moment = take(&state.first_moment, false);
-            optimizer.second_moment = take(&state.second_moment, false);
-            optimizer.max_second_moment = take(&state.max_second_moment, false);
+            let host_part = |values: &Vec<Vec<f32>>| -> Vec<Vec<f32>> {
+                values
+                    .iter()
+                    .zip(&shapes)
+                    .map(|(v, &[_, i, o])| v[first * i * o..(first + members) * i * o].to_vec())
+                    .collect()
+            };
+            optimizer.first_moment = host_part(&state.first_moment);
+            optimizer.second_moment = host_part(&state.second_moment);
+            optimizer.max_second_moment = host_part(&state.max_second_moment);
             shards.push(Shard {
                 first,
                 members,
@@ -1180,14 +1193,18 @@ mod tests {
         let mut adam = AmsgradAdam::new(&config, std::slice::from_ref(&p0));
         // Gradients chosen so that v shrinks at step 2 (|g2| < |g1|), where AMSGrad's max matters.
         let (g1, g2) = (2.0f64, 0.1f64);
-        let p1 = adam.update(
-            vec![p0],
-            vec![Tensor::from_floats([[[g1 as f32]]], &device)],
-        );
-        let p2 = adam.update(
-            p1.clone(),
-            vec![Tensor::from_floats([[[g2 as f32]]], &device)],
-        );
+        let p1 = adam
+            .update(
+                vec![p0],
+                vec![Tensor::from_floats([[[g1 as f32]]], &device)],
+            )
+            .unwrap();
+        let p2 = adam
+            .update(
+                p1.clone(),
+                vec![Tensor::from_floats([[[g2 as f32]]], &device)],
+            )
+            .unwrap();
         // Hand computation.
         let (b1, b2, lr, wd, eps) = (0.9f64, 0.999f64, 0.01f64, 0.001f64, 1e-8f64);
         let mut p = 0.5f64;
