@@ -507,10 +507,11 @@ fn bench_mambpo(
     })?;
     for r in &results {
         println!(
-            "chosen-member-only {} drawn-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x); speed-up vs reference {:.2}x",
+            "chosen-member-only {} drawn-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x); speed-up vs reference {:.2}x; CPU {:.1} ms/env step ({:.2} cores obtained)",
             r.chosen_member_only, r.drawn_rows_only, r.ms_per_env_step, r.ms_gradient_steps, r.ms_rollouts, r.rows_generated,
             r.ms_model_training, r.gflop_gradient_steps, r.gflop_rollouts, r.gflop_model_training, r.achieved_gflops,
-            r.floor_ms_per_env_step, r.ratio_to_floor, results[0].ms_per_env_step / r.ms_per_env_step
+            r.floor_ms_per_env_step, r.ratio_to_floor, results[0].ms_per_env_step / r.ms_per_env_step,
+            r.cpu_ms_per_env_step, r.cores_used
         );
     }
     if let Some(path) = json {
@@ -523,6 +524,7 @@ fn bench_mambpo(
             "note": "other processes share this machine; compare thread counts only within this file",
             "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
             "cores": cores,
+            "load_average_before": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
             "config": cfg,
             "results": results,
         });
