@@ -202,12 +202,23 @@ pub fn load_policy(path: &Path) -> Result<PolicyCheckpoint, CheckpointError> {
     if ckpt.actors.len() != 3 || ckpt.critics.len() != 3 || ckpt.log_alpha.len() != 3 {
         return Err(corrupt("expected 3 agents"));
     }
+    let obs_dim = match ckpt.config.scenario {
+        crate::config::ScenarioName::SimpleSpread => 18,
+        crate::config::ScenarioName::SimpleTagCoop => 16,
+    };
     for a in &ckpt.actors {
         let expected: usize = a.shapes.iter().map(|&(i, o)| i * o + o).sum();
         if a.shapes.len() != 4 || a.params.len() != expected {
             return Err(corrupt(
                 "actor parameter count does not match its layer shapes",
             ));
+        }
+        if a.shapes != Net::actor_shapes(obs_dim, a.shapes[0].1) {
+            return Err(corrupt(&format!(
+                "actor layer shapes {:?} do not fit {} (observation {obs_dim}, action 2)",
+                a.shapes,
+                ckpt.config.scenario.as_str()
+            )));
         }
         if !a.is_finite() {
             return Err(corrupt("actor weights are not finite"));
@@ -245,13 +256,13 @@ mod tests {
 
     fn tiny_policy() -> PolicyCheckpoint {
         let net = |n: usize| Net {
-            shapes: vec![(1, 1), (1, 1), (1, 2), (1, 2)],
+            shapes: Net::actor_shapes(18, 1),
             params: (0..n).map(|i| i as f32 * 0.1).collect(),
         };
         PolicyCheckpoint {
             config: TrainConfig::default(),
             episode: 250,
-            actors: vec![net(12), net(12), net(12)],
+            actors: vec![net(29), net(29), net(29)],
             critics: (0..3)
                 .map(|_| {
                     let c = Net {
@@ -308,6 +319,17 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("not finite"));
+        // Actors shaped for another scenario (16-dim tag observations in a spread run).
+        let mut wrong = tiny_policy();
+        wrong.actors[0] = Net {
+            shapes: Net::actor_shapes(16, 1),
+            params: vec![0.0; 27],
+        };
+        save_policy(&path, &wrong).unwrap();
+        assert!(load_policy(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("do not fit"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
