@@ -90,8 +90,12 @@ fn sweep_then_report_on_real_runs() {
     assert_eq!(r.efficiency.len(), 1);
     assert_eq!(r.efficiency[0].result.reference_episodes, 2);
     let summary = std::fs::read_to_string(report_dir.join("SUMMARY.md")).unwrap();
+    // The tiny settings differ from the paper's, so they label the groups and no paper value
+    // is put next to them.
+    let variant = "batch_size=16, checkpoint_every=2, real_rows=2, warmup_calls=30";
+    assert_eq!(r.groups[1].key.variant, variant);
     assert!(
-        summary.contains("| spread | MASAC (1 step) | 2 | "),
+        summary.contains(&format!("| spread | MASAC (1 step) [{variant}] | 2 | ")),
         "{summary}"
     );
     assert!(report_dir.join("fig5_spread.svg").is_file());

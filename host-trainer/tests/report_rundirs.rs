@@ -437,3 +437,46 @@ fn table3_pools_the_reward_samples_of_all_runs() {
     assert_eq!(r.groups[0].smoothed.common_length(), 300);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn different_settings_are_different_groups() {
+    let root = scratch("report-variant");
+    for (name, extra) in [
+        ("a", ""),
+        ("b", "log_alpha_init = -2.302585\nthreads = 1\n"),
+    ] {
+        let dir = write_run(
+            &root,
+            &HandRun {
+                name,
+                scenario: "simple_spread",
+                algo: "masac",
+                grad_steps: 1,
+                seed: 0,
+                planned: 3,
+                returns: vec![-1.0; 3],
+                checkpoints: vec![],
+                evals: vec![],
+                model: vec![],
+            },
+        );
+        let config = std::fs::read_to_string(dir.join(rundir::CONFIG_FILE)).unwrap();
+        std::fs::write(dir.join(rundir::CONFIG_FILE), config + extra).unwrap();
+    }
+    let runs: Vec<_> = rundir::expand_run_dirs(std::slice::from_ref(&root))
+        .unwrap()
+        .iter()
+        .map(|d| rundir::load(d).unwrap())
+        .collect();
+    // Same seed, but run b starts at α = 0.1: two groups, not one group with a duplicate seed.
+    // `threads` does not change results and is not part of the setting.
+    assert_eq!(runs[0].variant, "");
+    assert_eq!(runs[1].variant, "log_alpha_init=-2.302585");
+    let r = report::build(runs).unwrap();
+    assert_eq!(r.groups.len(), 2);
+    assert_eq!(
+        r.groups[1].key.label(),
+        "MASAC (1 step) [log_alpha_init=-2.302585]"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

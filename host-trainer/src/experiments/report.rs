@@ -252,7 +252,7 @@ pub fn build(runs: Vec<RunData>) -> Result<Report, ReportError> {
             ));
         }
         groups.push(GroupCurves {
-            key: *key,
+            key: key.clone(),
             runs: runs
                 .iter()
                 .map(|r| RunEntry {
@@ -273,11 +273,11 @@ pub fn build(runs: Vec<RunData>) -> Result<Report, ReportError> {
         checkpoints.sort_unstable();
         checkpoints.dedup();
         for episodes in checkpoints {
-            table1.push(table1_entry(*key, runs, episodes)?);
+            table1.push(table1_entry(key.clone(), runs, episodes)?);
         }
         if key.algo == Algo::Mambpo {
-            model_curves.push((*key, model_points(runs)));
-            if let Some(b) = bias_entry(*key, runs, &mut notes) {
+            model_curves.push((key.clone(), model_points(runs)));
+            if let Some(b) = bias_entry(key.clone(), runs, &mut notes) {
                 bias.push(b);
             }
         }
@@ -299,9 +299,11 @@ fn efficiency_rows(
 ) -> Result<Vec<EfficiencyRow>, ReportError> {
     let mut rows = Vec::new();
     for baseline in groups.iter().filter(|g| g.key.is_baseline()) {
-        let candidates = groups
-            .iter()
-            .filter(|g| g.key.scenario == baseline.key.scenario && g.key.algo == Algo::Mambpo);
+        let candidates = groups.iter().filter(|g| {
+            g.key.scenario == baseline.key.scenario
+                && g.key.algo == Algo::Mambpo
+                && g.key.shared_variant() == baseline.key.variant
+        });
         for cand in candidates {
             let result = sample_efficiency(
                 &cand.smoothed.mean,
@@ -321,19 +323,22 @@ fn efficiency_rows(
             }
             rows.push(EfficiencyRow {
                 scenario: baseline.key.scenario,
-                candidate: cand.key,
+                candidate: cand.key.clone(),
                 result,
             });
         }
     }
     for g in groups {
-        let has_baseline = groups
-            .iter()
-            .any(|b| b.key.is_baseline() && b.key.scenario == g.key.scenario);
+        let has_baseline = groups.iter().any(|b| {
+            b.key.is_baseline()
+                && b.key.scenario == g.key.scenario
+                && b.key.variant == g.key.shared_variant()
+        });
         if g.key.algo == Algo::Mambpo && !has_baseline {
             notes.push(format!(
-                "{}: no MASAC (1 step) runs, so no sample-efficiency ratio",
-                scenario_stem(g.key.scenario)
+                "{} {}: no MASAC (1 step) runs with the same setting, so no sample-efficiency ratio",
+                scenario_stem(g.key.scenario),
+                g.key.label()
             ));
         }
     }
@@ -666,7 +671,7 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|");
     for e in &report.table1 {
-        let paper_value = paper_table1(e.key, e.episodes)
+        let paper_value = paper_table1(&e.key, e.episodes)
             .map(|p| format!("{p:.1}%"))
             .unwrap_or_else(|| "—".into());
         let measured = match &e.cell {
@@ -802,7 +807,10 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     s
 }
 
-fn paper_table1(key: GroupKey, episodes: u64) -> Option<f64> {
+fn paper_table1(key: &GroupKey, episodes: u64) -> Option<f64> {
+    if !key.is_paper_setting() {
+        return None;
+    }
     let col = paper::TABLE1_EPISODES
         .iter()
         .position(|&e| u64::from(e) == episodes)?;
@@ -836,6 +844,7 @@ pub fn report_json(report: &Report) -> serde_json::Value {
             "scenario": g.key.scenario.as_str(),
             "algo": format!("{:?}", g.key.algo).to_lowercase(),
             "grad_steps": g.key.grad_steps,
+            "variant": g.key.variant,
             "runs": g.runs.iter().map(|r| json!({
                 "name": r.name, "seed": r.seed,
                 "episodes_logged": r.episodes_logged, "episodes_planned": r.episodes_planned,
@@ -864,7 +873,8 @@ pub fn report_json(report: &Report) -> serde_json::Value {
             "sem": e.cell.as_ref().and_then(|c| c.sem),
             "failure_fractions": e.cell.as_ref().and_then(|c| c.failure_fractions),
             "missing": e.missing,
-            "paper_percent": paper_table1(e.key, e.episodes),
+            "paper_percent": paper_table1(&e.key, e.episodes),
+            "variant": e.key.variant,
         })).collect::<Vec<_>>(),
         "model": report.model_curves.iter().map(|(k, pts)| json!({
             "scenario": k.scenario.as_str(),

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use crate::config::{Algo, ScenarioName};
+use crate::config::{Algo, ScenarioName, TrainConfig};
 
 use super::aggregate::{EvalCounts, SampleSummary};
 
@@ -27,6 +27,9 @@ pub struct RunData {
     pub seed: u64,
     /// Episodes the run was configured to train.
     pub episodes_planned: u64,
+    /// The configuration fields that differ from the defaults, other than the ones that define
+    /// the group or do not change results (see [`variant_of`]); empty for the paper's setting.
+    pub variant: String,
     /// Training-episode return per episode, from the first episode on, without gaps.
     pub returns: Vec<f64>,
     /// When the logged returns stop early because an episode is missing, the first missing
@@ -67,12 +70,41 @@ impl RunData {
             scenario: self.scenario,
             algo: self.algo,
             grad_steps: self.grad_steps,
+            variant: self.variant.clone(),
         }
     }
 }
 
-/// Runs that differ only in their seed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Fields that never make two runs different experiments: they name the group, the seed, the
+/// length, or only change speed (threads; results are bit-identical for any thread count).
+const NOT_A_VARIANT: [&str; 6] = [
+    "scenario",
+    "algo",
+    "grad_steps",
+    "seed",
+    "episodes",
+    "threads",
+];
+
+/// `field=value` for every configuration field that differs from `TrainConfig::default()`,
+/// except [`NOT_A_VARIANT`], sorted and joined with ", ". Runs are grouped by it, so runs of
+/// different settings are never averaged together.
+pub fn variant_of(config: &TrainConfig) -> String {
+    let table = |c: &TrainConfig| toml::from_str::<toml::Table>(&c.to_toml()).unwrap_or_default();
+    let (this, default) = (table(config), table(&TrainConfig::default()));
+    this.iter()
+        .filter(|(k, v)| !NOT_A_VARIANT.contains(&k.as_str()) && default.get(*k) != Some(*v))
+        .map(|(k, v)| match v {
+            // The config's reals are f32; print them as such, not as their f64 widening.
+            toml::Value::Float(f) => format!("{k}={}", *f as f32),
+            v => format!("{k}={v}"),
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Runs that differ only in their seed (and length).
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GroupKey {
     /// Scenario.
     pub scenario: ScenarioName,
@@ -80,6 +112,8 @@ pub struct GroupKey {
     pub algo: Algo,
     /// G.
     pub grad_steps: u32,
+    /// Non-default settings ([`variant_of`]); empty for the paper's configuration.
+    pub variant: String,
 }
 
 impl GroupKey {
@@ -107,18 +141,39 @@ impl GroupKey {
         } else {
             "steps"
         };
-        format!("{algo} ({} {steps})", self.grad_steps)
+        if self.variant.is_empty() {
+            format!("{algo} ({} {steps})", self.grad_steps)
+        } else {
+            format!("{algo} ({} {steps}) [{}]", self.grad_steps, self.variant)
+        }
     }
 
-    /// True for the paper's baseline of the sample-efficiency ratio: MASAC with G = 1.
+    /// True for the baseline of the sample-efficiency ratio: MASAC with G = 1.
     pub fn is_baseline(&self) -> bool {
         self.algo == Algo::Masac && self.grad_steps == 1
+    }
+
+    /// The variant without the world-model fields, which MASAC does not use: a MAMBPO group is
+    /// compared with the MASAC group whose setting is otherwise the same.
+    pub fn shared_variant(&self) -> String {
+        self.variant
+            .split(", ")
+            .filter(|f| !f.is_empty() && !f.starts_with("model_"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// True for the paper's own configuration (the published numbers apply).
+    pub fn is_paper_setting(&self) -> bool {
+        self.variant.is_empty()
     }
 }
 
 impl Ord for GroupKey {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.rank().cmp(&other.rank())
+        self.rank()
+            .cmp(&other.rank())
+            .then_with(|| self.variant.cmp(&other.variant))
     }
 }
 

@@ -21,7 +21,7 @@ use thiserror::Error;
 use crate::config::TrainConfig;
 
 use super::aggregate::{EvalCounts, FailureCounts, SampleSummary};
-use super::rundata::{ModelQuality, RewardBias, RunData};
+use super::rundata::{variant_of, ModelQuality, RewardBias, RunData};
 
 /// The resolved configuration of a run.
 pub const CONFIG_FILE: &str = "config.toml";
@@ -161,6 +161,7 @@ pub fn load(dir: &Path) -> Result<RunData, RunDirError> {
         grad_steps: config.grad_steps,
         seed: config.seed,
         episodes_planned: config.episodes,
+        variant: variant_of(&config),
         returns: metrics.returns,
         returns_gap_at: metrics.returns_gap_at,
         evals,
