@@ -18,7 +18,7 @@ pub use crate::trajectory::{
 };
 
 use crate::firmware::Swarm;
-use crate::world::{Env, EnvConfig, Scenario, Vec2};
+use crate::world::{Env, EnvConfig, Scenario, Vec2, N_AGENTS};
 
 /// Default tolerance on each action component (the starting point; policy-core's
 /// self-test uses the same bound).
@@ -147,7 +147,10 @@ pub struct ValidationReport {
     pub episodes: Vec<EpisodeParity>,
     /// Largest closed-loop position divergence over all episodes (0 if none recorded).
     pub max_position_divergence: f64,
-    /// Every robot and every episode passed, and the file had something to check.
+    /// Robots the file has no open-loop records for: nothing vouches for them, so the
+    /// validation cannot pass.
+    pub unchecked_robots: Vec<usize>,
+    /// Every robot was checked and passed, and every episode passed.
     pub pass: bool,
 }
 
@@ -185,10 +188,16 @@ pub fn validate(
         .iter()
         .map(|e| e.max_position_divergence)
         .fold(0.0, nan_max);
-    let checked_something =
-        robots.iter().any(|r| r.deterministic.count > 0) || !episodes.is_empty();
-    let pass =
-        checked_something && robots.iter().all(|r| r.pass) && episodes.iter().all(|e| e.pass);
+    let unchecked_robots: Vec<usize> = (0..N_AGENTS)
+        .filter(|&agent| {
+            !robots
+                .iter()
+                .any(|r| r.agent == agent && r.deterministic.count > 0)
+        })
+        .collect();
+    let pass = unchecked_robots.is_empty()
+        && robots.iter().all(|r| r.pass)
+        && episodes.iter().all(|e| e.pass);
     Ok(ValidationReport {
         scenario: file.scenario,
         provenance: file.provenance.clone(),
@@ -197,6 +206,7 @@ pub fn validate(
         robots,
         episodes,
         max_position_divergence,
+        unchecked_robots,
         pass,
     })
 }
@@ -351,11 +361,19 @@ mod tests {
             validate(&swarm, &broken, 1e-5, 1e-4),
             Err(ValidateError::InvalidFile(_))
         ));
+        let (_, mut partial) = setup(Scenario::SimpleSpread);
+        partial.robots.remove(1);
+        let report = validate(&swarm, &partial, 1e-5, 1e-4).unwrap();
+        assert!(report.robots.iter().all(|r| r.pass));
+        assert_eq!(report.unchecked_robots, [1]);
+        assert!(!report.pass, "a robot nobody checked cannot pass");
         let empty = TrajectoryFile {
             robots: vec![],
             episodes: vec![],
             ..broken
         };
-        assert!(!validate(&swarm, &empty, 1e-5, 1e-4).unwrap().pass);
+        let report = validate(&swarm, &empty, 1e-5, 1e-4).unwrap();
+        assert_eq!(report.unchecked_robots, [0, 1, 2]);
+        assert!(!report.pass);
     }
 }
