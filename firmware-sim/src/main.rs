@@ -327,6 +327,12 @@ fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
         report.max_position_divergence,
         report.position_tolerance
     );
+    if !report.unchecked_robots.is_empty() {
+        eprintln!(
+            "robots without records in the trajectory file (unchecked): {:?}",
+            report.unchecked_robots
+        );
+    }
     if report.pass {
         eprintln!(
             "validation passed (action tolerance {:e})",
@@ -335,7 +341,8 @@ fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
         Ok(())
     } else {
         Err(anyhow::anyhow!(
-            "validation failed: onboard actions or paths differ from the trainer's beyond the tolerances"
+            "validation failed: a robot is unchecked, or onboard actions or paths differ from \
+             the trainer's beyond the tolerances"
         ))
     }
 }
