@@ -47,14 +47,21 @@ fn main() {
         model.loss_gradients(&x, &y, rows).unwrap();
     }
     let s = t.elapsed().as_secs_f64() / n as f64;
-    println!("forward + backward (+ host copy of grads): {:.1} ms", s * 1e3);
+    println!(
+        "forward + backward (+ host copy of grads): {:.1} ms",
+        s * 1e3
+    );
     model.set_threads(2).unwrap();
     let t = Instant::now();
     for _ in 0..n {
         model.train_step(&x, &y, rows).unwrap();
     }
     let s = t.elapsed().as_secs_f64() / n as f64;
-    println!("train step, 2 threads: {:.1} ms, {:.1} GFLOP/s", s * 1e3, 3.0 * f * 512.0 * 10.0 / s / 1e9);
+    println!(
+        "train step, 2 threads: {:.1} ms, {:.1} GFLOP/s",
+        s * 1e3,
+        3.0 * f * 512.0 * 10.0 / s / 1e9
+    );
     let big: Vec<f32> = (0..1000 * 54)
         .map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5)
         .collect();

@@ -50,10 +50,13 @@ fn short_fit_reaches_the_stated_r2() {
     let (mut sampled, mut mean) = (vec![0.0f64; n * d], vec![0.0f64; n * d]);
     for r in 0..n {
         let member = index(&mut rng, 3);
-        let p = model.predict_member(member, &x[r * 6..(r + 1) * 6], 1).unwrap();
+        let p = model
+            .predict_member(member, &x[r * 6..(r + 1) * 6], 1)
+            .unwrap();
         for k in 0..d {
             mean[r * d + k] = p.mean[k] as f64;
-            sampled[r * d + k] = (p.mean[k] + (0.5 * p.log_var[k]).exp() * standard_normal(&mut rng)) as f64;
+            sampled[r * d + k] =
+                (p.mean[k] + (0.5 * p.log_var[k]).exp() * standard_normal(&mut rng)) as f64;
         }
     }
     for k in 0..d {
