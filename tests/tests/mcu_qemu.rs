@@ -73,14 +73,15 @@ fn missing_tools() -> Option<String> {
 }
 
 /// Builds the image with `blob` and `obs` embedded for the memory layout `memory`
-/// (`mps2-an386` or `stm32f405`, see the image's build.rs); returns the ELF path.
-fn build_image(blob: &Path, obs: &Path, memory: &str) -> PathBuf {
+/// (`mps2-an386` or `stm32f405`, see the image's build.rs) with cargo `features`; returns the
+/// ELF path.
+fn build_image(blob: &Path, obs: &Path, memory: &str, features: &str) -> PathBuf {
     let mcu = workspace().join("firmware-sim/mcu");
     let target_dir = workspace().join("target/mcu");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut cmd = Command::new(cargo);
     cmd.current_dir(&mcu)
-        .args(["build", "--release"])
+        .args(["build", "--release", "--features", features])
         .env("POLICY_BLOB", blob)
         .env("POLICY_OBS", obs)
         .env("MCU_MEMORY", memory)
@@ -211,7 +212,7 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
     let blob_file = blob_path(&dir, 0);
     let bytes = std::fs::read(&blob_file).unwrap();
 
-    let elf = build_image(&blob_file, &obs_path, "mps2-an386");
+    let elf = build_image(&blob_file, &obs_path, "mps2-an386", "");
     let (code, log) = run_image(&elf, "mps2-an386");
     println!("{log}");
     assert_eq!(code, 0, "image failed:\n{log}");
@@ -261,11 +262,44 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
 
     // The same image linked for the STM32F405's real memory map (flash at 0x0800_0000), on
     // QEMU's model of that chip: the same actions, bit for bit.
-    let stm32 = build_image(&blob_file, &obs_path, "stm32f405");
+    let stm32 = build_image(&blob_file, &obs_path, "stm32f405", "");
     let (code, stm32_log) = run_image(&stm32, "netduinoplus2");
     assert_eq!(code, 0, "STM32F405 image failed:\n{stm32_log}");
     assert_eq!(parse_actions(&stm32_log), mcu, "{stm32_log}");
     println!("STM32F405 memory map on netduinoplus2: the same {ROWS} actions, bit for bit");
+
+    // Weights copied into RAM (the owned actor, as in the simulated swarm): bit-identical to
+    // the host's owned actor.
+    let ram = build_image(&blob_file, &obs_path, "mps2-an386", "ram-weights");
+    let (code, ram_log) = run_image(&ram, "mps2-an386");
+    assert_eq!(code, 0, "RAM-weights image failed:\n{ram_log}");
+    assert!(ram_log.contains("weights in RAM"), "{ram_log}");
+    let ram_actions = parse_actions(&ram_log);
+    assert_eq!(ram_actions.len(), ROWS);
+    for (k, row) in rows.iter().enumerate() {
+        let mut buf = [0.0f64; MAX_OBS_DIM];
+        for (b, &o) in buf.iter_mut().zip(row) {
+            *b = f64::from(o);
+        }
+        assert_eq!(
+            ram_actions[k],
+            robot.actor().act(&buf).map(f32::to_bits),
+            "row {k}: MCU RAM actor and host owned actor differ"
+        );
+    }
+    let figure = |log: &str, key: &str| -> u64 {
+        log.split_whitespace()
+            .find_map(|t| t.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
+            .unwrap_or(0)
+    };
+    println!(
+        "RAM weights: bit-identical to the host's owned actor; {} vs {} SysTick ticks per action \
+         (flash view), nop100k {}; static RAM {} B",
+        figure(&ram_log, "control_step_ticks"),
+        figure(&log, "control_step_ticks"),
+        figure(&ram_log, "nop100k_ticks"),
+        flash_and_ram(&std::fs::read(&ram).unwrap()).1
+    );
 
     // A blob whose golden action is off by 1e-3: the image must refuse to start.
     let policy = ReferencePolicy::random(Scenario::SimpleSpread, 3);
@@ -283,7 +317,7 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
     let bad_path = dir.join("bad_golden.blob");
     std::fs::write(&bad_path, bad).unwrap();
     let (code, log) = run_image(
-        &build_image(&bad_path, &obs_path, "mps2-an386"),
+        &build_image(&bad_path, &obs_path, "mps2-an386", ""),
         "mps2-an386",
     );
     println!("{log}");

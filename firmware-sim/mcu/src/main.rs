@@ -26,7 +26,7 @@ use cortex_m::peripheral::SYST;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use panic_semihosting as _;
-use policy_core::blob::{self, Scenario, SELF_TEST_TOLERANCE};
+use policy_core::blob::{self, GoldenPair, Scenario, SELF_TEST_TOLERANCE};
 use policy_core::Policy;
 
 /// The robot's blob, copied from `POLICY_BLOB` by `build.rs`.
@@ -81,14 +81,35 @@ fn run() -> bool {
 }
 
 fn run_actor<const OBS: usize>() -> bool {
-    let (actor, info) = match blob::view::<OBS, 128, 128, 2>(BLOB) {
+    let (view, info) = match blob::view::<OBS, 128, 128, 2>(BLOB) {
         Ok(v) => v,
         Err(e) => {
             hprintln!("error: invalid policy blob: {}", e);
             return false;
         }
     };
-    match blob::self_test(&actor, &info.golden, SELF_TEST_TOLERANCE) {
+    #[cfg(feature = "ram-weights")]
+    if OBS == 18 {
+        if let Some(actor) = ram_weights::spread_actor() {
+            return match blob::decode_into(BLOB, actor) {
+                Ok(info) => {
+                    hprintln!("weights in RAM (owned actor)");
+                    evaluate(&*actor, &info.golden)
+                }
+                Err(e) => {
+                    hprintln!("error: invalid policy blob: {}", e);
+                    false
+                }
+            };
+        }
+    }
+    hprintln!("weights in flash (zero-copy view)");
+    evaluate(&view, &info.golden)
+}
+
+/// Self-test, the listed actions, and the stack and time figures, for either weight store.
+fn evaluate<const OBS: usize, P: Policy<OBS, 2>>(actor: &P, golden: &[GoldenPair<OBS, 2>]) -> bool {
+    match blob::self_test(actor, golden, SELF_TEST_TOLERANCE) {
         Ok(report) if report.pairs > 0 => hprintln!(
             "selftest pass pairs={} max_abs_error={:08x}",
             report.pairs,
@@ -113,7 +134,7 @@ fn run_actor<const OBS: usize>() -> bool {
         )
     };
     if OBSERVATIONS.is_empty() {
-        for (row, g) in info.golden.iter().enumerate() {
+        for (row, g) in golden.iter().enumerate() {
             print(row, actor.act(&g.obs));
         }
     } else {
@@ -122,7 +143,7 @@ fn run_actor<const OBS: usize>() -> bool {
         }
     }
 
-    let probe = info.golden.first().map(|g| g.obs).unwrap_or([0.0; OBS]);
+    let probe = golden.first().map(|g| g.obs).unwrap_or([0.0; OBS]);
     let stack = measure_stack(|| {
         core::hint::black_box(actor.act(core::hint::black_box(&probe)));
     });
@@ -141,6 +162,30 @@ fn run_actor<const OBS: usize>() -> bool {
     }
     hprintln!("done");
     true
+}
+
+/// With the `ram-weights` feature the spread actor's weights are copied from the blob into RAM
+/// (77,848 B, the owned `policy_core::Actor`) instead of being read in place from flash. It
+/// exists to measure that trade-off; tag blobs still use the view.
+#[cfg(feature = "ram-weights")]
+mod ram_weights {
+    use core::mem::MaybeUninit;
+    use core::sync::atomic::{AtomicBool, Ordering};
+    use policy_core::SpreadActor;
+
+    /// All-zero bytes: placed in `.bss`, so the image carries no 77 KB initialiser.
+    static mut SLOT: MaybeUninit<SpreadActor> = MaybeUninit::zeroed();
+    static TAKEN: AtomicBool = AtomicBool::new(false);
+
+    /// The RAM actor, handed out once.
+    pub fn spread_actor() -> Option<&'static mut SpreadActor> {
+        if TAKEN.swap(true, Ordering::AcqRel) {
+            return None;
+        }
+        // SAFETY: `SpreadActor` holds only `f32`s, for which all-zero bytes are a valid value
+        // (0.0), so the zeroed slot is initialised; `TAKEN` makes this the only reference.
+        Some(unsafe { (*core::ptr::addr_of_mut!(SLOT)).assume_init_mut() })
+    }
 }
 
 /// One observation row from little-endian bytes.
