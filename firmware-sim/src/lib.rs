@@ -17,6 +17,7 @@ pub mod atomic_file;
 pub mod bench;
 pub mod firmware;
 pub mod footprint;
+pub mod provenance;
 pub mod render;
 pub mod replay;
 pub mod testkit;

@@ -220,8 +220,10 @@ fn run_bench(
         );
     }
     if let Some(path) = json {
-        let doc =
-            serde_json::json!({ "steps": steps, "runs": runs, "seed": seed, "results": results });
+        let doc = serde_json::json!({
+            "provenance": firmware_sim::provenance::Provenance::capture(),
+            "steps": steps, "runs": runs, "seed": seed, "results": results
+        });
         let mut bytes = serde_json::to_vec_pretty(&doc)?;
         bytes.push(b'\n');
         firmware_sim::atomic_file::write_atomic(path, &bytes)

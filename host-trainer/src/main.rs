@@ -401,7 +401,7 @@ fn export(
         "host-trainer export {} --checkpoint {} (commit {})",
         run.display(),
         ckpt.episode,
-        shell("git", &["rev-parse", "HEAD"])
+        firmware_sim::provenance::git_commit()
     );
     let summary = host_trainer::export::export(
         &host_trainer::nets::Compute::flex(),
@@ -443,33 +443,61 @@ fn quickstart(
     };
     train(out.to_path_buf(), None, false, "flex", &overrides)?;
     eval(out, "last", 50, 1_000_000, None)?;
-    export(out, "last", &out.join("export"), 3, 1_000_000)
+    let export_dir = out.join("export");
+    export(out, "last", &export_dir, 3, 1_000_000)?;
+    validate_in_firmware(&export_dir)
 }
 
-fn shell(cmd: &str, args: &[&str]) -> String {
-    std::process::Command::new(cmd)
-        .args(args)
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
-}
-
-fn machine_description() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|s| s.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(0);
-    format!("{cpu}, {cores} logical cores available")
+/// The last step of the quickstart: boot one firmware instance per robot from the exported
+/// blobs (checks + golden self-test) and compare their actions and closed-loop episodes with
+/// the trainer's, exactly as `firmware-sim validate` does. Writes `DIR/validation.json`.
+fn validate_in_firmware(export_dir: &std::path::Path) -> Result<(), Failure> {
+    use firmware_sim::firmware::Swarm;
+    use firmware_sim::validate::{
+        validate, TrajectoryFile, DEFAULT_ACTION_TOLERANCE, DEFAULT_POSITION_TOLERANCE,
+    };
+    let runtime = |error: anyhow::Error| Failure { status: 1, error };
+    let file = TrajectoryFile::read(&export_dir.join("trajectories.json"))
+        .map_err(|e| runtime(e.into()))?;
+    let swarm = Swarm::load_dir(export_dir, file.scenario, None)
+        .with_context(|| format!("firmware refused the blobs in {}", export_dir.display()))
+        .map_err(runtime)?;
+    let report = validate(
+        &swarm,
+        &file,
+        DEFAULT_ACTION_TOLERANCE,
+        DEFAULT_POSITION_TOLERANCE,
+    )
+    .map_err(|e| runtime(e.into()))?;
+    let path = export_dir.join("validation.json");
+    let json = serde_json::to_vec_pretty(&report).map_err(|e| runtime(e.into()))?;
+    firmware_sim::atomic_file::write_atomic(&path, &json)
+        .with_context(|| format!("cannot write {}", path.display()))
+        .map_err(runtime)?;
+    for r in &report.robots {
+        println!(
+            "firmware robot {}: deterministic max abs {:.2e}, sampled max abs {:.2e}: {}",
+            r.agent,
+            r.deterministic.max_abs,
+            r.sampled.max_abs,
+            if r.pass { "pass" } else { "FAIL" }
+        );
+    }
+    println!(
+        "firmware closed loop: max position divergence {:.2e} over {} episodes; wrote {}",
+        report.max_position_divergence,
+        report.episodes.len(),
+        path.display()
+    );
+    if report.pass {
+        println!("quickstart: the firmware reproduces the trainer (tolerance {DEFAULT_ACTION_TOLERANCE:e} on actions)");
+        Ok(())
+    } else {
+        Err(runtime(anyhow!(
+            "firmware validation failed: see {}",
+            path.display()
+        )))
+    }
 }
 
 /// `bench --algo mambpo`: every shortcut combination, the reference (both off) first.
@@ -517,9 +545,9 @@ fn bench_mambpo(
     if let Some(path) = json {
         let doc = serde_json::json!({
             "command": std::env::args().collect::<Vec<_>>().join(" "),
-            "commit": shell("git", &["rev-parse", "HEAD"]),
-            "dirty_tree": !shell("git", &["status", "--porcelain", "--untracked-files=no"]).is_empty(),
-            "machine": machine_description(),
+            "commit": firmware_sim::provenance::git_commit(),
+            "dirty_tree": firmware_sim::provenance::Provenance::capture().dirty_tree,
+            "machine": firmware_sim::provenance::machine_description(),
             "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
             "note": "other processes share this machine; compare thread counts only within this file",
             "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
@@ -612,9 +640,9 @@ fn bench(
     if let Some(path) = json {
         let doc = serde_json::json!({
             "command": std::env::args().collect::<Vec<_>>().join(" "),
-            "commit": shell("git", &["rev-parse", "HEAD"]),
-            "dirty_tree": !shell("git", &["status", "--porcelain", "--untracked-files=no"]).is_empty(),
-            "machine": machine_description(),
+            "commit": firmware_sim::provenance::git_commit(),
+            "dirty_tree": firmware_sim::provenance::Provenance::capture().dirty_tree,
+            "machine": firmware_sim::provenance::machine_description(),
             "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
             "note": "other processes share this machine; compare thread counts only within this file",
             "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
@@ -681,7 +709,7 @@ fn main() -> ExitCode {
         }
         Command::Report(args) => {
             let command = std::env::args().collect::<Vec<_>>().join(" ");
-            let commit = Some(shell("git", &["rev-parse", "HEAD"])).filter(|c| c != "unknown");
+            let commit = Some(firmware_sim::provenance::git_commit()).filter(|c| c != "unknown");
             host_trainer::experiments::cli::report(&args, command, commit)
                 .map_err(experiment_failure)
         }

@@ -135,9 +135,11 @@ impl Compute {
             #[cfg(feature = "cuda")]
             "cuda" => Ok(Self::cuda()),
             #[cfg(not(feature = "cuda"))]
-            "cuda" => Err("device cuda: this binary was built without the `cuda` feature \
+            "cuda" => Err(
+                "device cuda: this binary was built without the `cuda` feature \
                  (cargo build --release -p host-trainer --features cuda)"
-                .into()),
+                    .into(),
+            ),
             other => Err(format!("unknown device {other:?}: expected flex or cuda")),
         }
     }

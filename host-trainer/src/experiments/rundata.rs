@@ -87,7 +87,7 @@ const NOT_A_VARIANT: [&str; 6] = [
 ];
 
 /// `field=value` for every configuration field that differs from `TrainConfig::default()`,
-/// except [`NOT_A_VARIANT`], sorted and joined with ", ". Runs are grouped by it, so runs of
+/// except those in `NOT_A_VARIANT`, sorted and joined with ", ". Runs are grouped by it, so runs of
 /// different settings are never averaged together.
 pub fn variant_of(config: &TrainConfig) -> String {
     let table = |c: &TrainConfig| toml::from_str::<toml::Table>(&c.to_toml()).unwrap_or_default();
