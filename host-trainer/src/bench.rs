@@ -80,15 +80,7 @@ pub fn flops_per_grad_step(t: &Trainer) -> f64 {
     N_AGENTS as f64 * b * (7.0 * fa + 12.0 * fc)
 }
 
-fn median(xs: &mut [f64]) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    let n = xs.len();
-    if n % 2 == 1 {
-        xs[n / 2]
-    } else {
-        0.5 * (xs[n / 2 - 1] + xs[n / 2])
-    }
-}
+use firmware_sim::bench::median;
 
 /// Measures `episodes` training episodes after a short warm-up (`warmup_calls` learner calls,
 /// enough for one batch), `repeats` times, with `threads` workers.
@@ -125,14 +117,14 @@ pub fn bench(
     }
     let steps = (episodes * 25) as f64;
     let per = |f: &dyn Fn(&(f64, PhaseTimes)) -> f64| {
-        let mut v: Vec<f64> = runs.iter().map(|r| f(r) * 1e3 / steps).collect();
-        median(&mut v)
+        let v: Vec<f64> = runs.iter().map(|r| f(r) * 1e3 / steps).collect();
+        median(&v)
     };
-    let mut cores: Vec<f64> = cpu.iter().zip(&runs).map(|(c, r)| c / r.0).collect();
-    let cores_used = median(&mut cores);
-    let cpu_ms_per_env_step = median(&mut cpu) * 1e3 / steps;
+    let cores: Vec<f64> = cpu.iter().zip(&runs).map(|(c, r)| c / r.0).collect();
+    let cores_used = median(&cores);
+    let cpu_ms_per_env_step = median(&cpu) * 1e3 / steps;
     let mut repeats_ms: Vec<f64> = runs.iter().map(|r| r.0 * 1e3 / steps).collect();
-    let ms_total = median(&mut repeats_ms.clone());
+    let ms_total = median(&repeats_ms);
     let ms_sampling = per(&|r| r.1.sampling.as_secs_f64());
     let ms_critic = per(&|r| r.1.critic.as_secs_f64());
     let ms_actor = per(&|r| r.1.actor.as_secs_f64());

@@ -76,29 +76,9 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same directory, synced, then
-/// renamed over the target, so a reader never sees a partial file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), std::io::Error> {
-    use std::io::Write;
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
+/// renamed over the target, so a reader never sees a partial file (one definition for the
+/// whole workspace).
+pub use firmware_sim::atomic_file::write_atomic;
 
 fn encode<T: Serialize>(kind: Kind, value: &T) -> Vec<u8> {
     let payload = postcard::to_allocvec(value).expect("in-memory serialisation cannot fail");

@@ -76,16 +76,7 @@ struct Repeat {
     cpu_ms: f64,
 }
 
-fn median(xs: &[f64]) -> f64 {
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
+use firmware_sim::bench::median;
 
 /// Measures `env_steps` env steps, `repeats` times, for each `(chosen_member_only,
 /// drawn_rows_only)` combination, on a trainer built from `base` (whose `algo` is ignored), and

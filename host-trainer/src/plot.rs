@@ -6,18 +6,18 @@ use std::fmt::Write;
 /// The SPEC §8 window.
 pub const WINDOW: usize = 201;
 
-/// Trailing moving average: `out[i] = mean(xs[max(0, i+1−window)..=i])`.
+/// Trailing moving average: `out[i] = mean(xs[max(0, i+1−window)..=i])` (a window of 0 counts
+/// as 1). Each window is summed afresh: O(n·w), about 10^6 additions for a 5000-episode run, and
+/// free of the drift of a running sum that adds and subtracts. The one definition in the crate:
+/// `experiments::aggregate` validates its input and calls this.
 pub fn trailing_mean(xs: &[f64], window: usize) -> Vec<f64> {
-    let mut out = Vec::with_capacity(xs.len());
-    let mut sum = 0.0;
-    for i in 0..xs.len() {
-        sum += xs[i];
-        if i >= window {
-            sum -= xs[i - window];
-        }
-        out.push(sum / (i + 1).min(window) as f64);
-    }
-    out
+    let window = window.max(1);
+    (0..xs.len())
+        .map(|i| {
+            let slice = &xs[(i + 1).saturating_sub(window)..=i];
+            slice.iter().sum::<f64>() / slice.len() as f64
+        })
+        .collect()
 }
 
 /// An SVG document plotting `returns` (thin grey) and their moving average (blue).

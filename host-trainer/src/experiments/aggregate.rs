@@ -54,15 +54,7 @@ pub fn trailing_moving_average(values: &[f64], window: usize) -> Result<Vec<f64>
         return Err(AggregateError::ZeroWindow);
     }
     check_finite(0, values)?;
-    let mut out = Vec::with_capacity(values.len());
-    // Summing each window afresh costs O(n·w) (about 10^6 additions for a 5000-episode run) and
-    // avoids the drift of a running sum that adds and subtracts.
-    for i in 0..values.len() {
-        let start = (i + 1).saturating_sub(window);
-        let slice = &values[start..=i];
-        out.push(slice.iter().sum::<f64>() / slice.len() as f64);
-    }
-    Ok(out)
+    Ok(crate::plot::trailing_mean(values, window))
 }
 
 /// Arithmetic mean; `None` for an empty slice.
