@@ -47,6 +47,62 @@ pub fn r_squared(pred: &[f64], truth: &[f64]) -> f64 {
     1.0 - ss_res / ss_tot
 }
 
+/// Prefix of the per-dimension observation R² tags, `model/r2_obs_<d>`.
+pub const TAG_R2_OBS_DIM_PREFIX: &str = "model/r2_obs_";
+
+/// SPEC §8 drops an observation dimension only if its R² is NaN or ≤ −99 at *every* checkpoint
+/// (the constant comm dims of navigation); the logged per-checkpoint mean can only drop what is
+/// uninformative at that checkpoint. Given the per-dimension values of every checkpoint of a run
+/// (`model/r2_obs_<d>`), this returns each checkpoint's mean over the dimensions informative at
+/// some checkpoint (skipping a kept dimension only where its own R² is NaN). Checkpoints without
+/// per-dimension values are left out, so callers keep the logged mean for them.
+pub fn run_wide_obs_means(per_dim: &[(u64, Vec<f64>)]) -> std::collections::BTreeMap<u64, f64> {
+    let informative = |r: f64| r.is_finite() && r > R2_DROP_BELOW;
+    let n_dims = per_dim.iter().map(|(_, v)| v.len()).max().unwrap_or(0);
+    let kept: Vec<usize> = (0..n_dims)
+        .filter(|&d| {
+            per_dim
+                .iter()
+                .any(|(_, v)| v.get(d).is_some_and(|&r| informative(r)))
+        })
+        .collect();
+    per_dim
+        .iter()
+        .filter(|(_, dims)| !dims.is_empty())
+        .map(|(episode, dims)| {
+            let values: Vec<f64> = kept
+                .iter()
+                .filter_map(|&d| dims.get(d).copied())
+                .filter(|r| !r.is_nan())
+                .collect();
+            let mean = if values.is_empty() {
+                f64::NAN
+            } else {
+                values.iter().sum::<f64>() / values.len() as f64
+            };
+            (*episode, mean)
+        })
+        .collect()
+}
+
+/// The per-dimension observation R² of one metrics line, in dimension order (null → NaN).
+pub fn per_dim_obs_r2(line: &Value) -> Vec<f64> {
+    let mut dims: Vec<(usize, f64)> = line
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter_map(|(k, x)| {
+            let d = k
+                .strip_prefix(TAG_R2_OBS_DIM_PREFIX)?
+                .parse::<usize>()
+                .ok()?;
+            Some((d, x.as_f64().unwrap_or(f64::NAN)))
+        })
+        .collect();
+    dims.sort_by_key(|&(d, _)| d);
+    dims.into_iter().map(|(_, r)| r).collect()
+}
+
 /// Mean of the R² values that are finite and above [`R2_DROP_BELOW`]; NaN if none is.
 pub fn mean_informative_r2(per_dim: &[f64]) -> f64 {
     let kept: Vec<f64> = per_dim
@@ -299,6 +355,8 @@ pub fn read_model_report(run: &Path) -> Result<ModelReport, ModelReportError> {
     })?;
     let mut returns = std::collections::BTreeMap::new();
     let mut checkpoints = Vec::new();
+    // Per checkpoint episode, the per-dimension observation R² (`model/r2_obs_<d>`).
+    let mut per_dim: Vec<(u64, Vec<f64>)> = Vec::new();
     let lines: Vec<&str> = text.lines().collect();
     for (i, line) in lines.iter().enumerate() {
         if line.trim().is_empty() {
@@ -342,6 +400,8 @@ pub fn read_model_report(run: &Path) -> Result<ModelReport, ModelReportError> {
                 }
                 _ => None,
             };
+            per_dim.retain(|(e, _)| *e != episode);
+            per_dim.push((episode, per_dim_obs_r2(&v)));
             checkpoints.retain(|c: &CheckpointQuality| c.episode != episode);
             checkpoints.push(CheckpointQuality {
                 episode,
@@ -355,6 +415,12 @@ pub fn read_model_report(run: &Path) -> Result<ModelReport, ModelReportError> {
         return Err(ModelReportError::NoMeasurements(run.to_owned()));
     }
     checkpoints.sort_by_key(|c| c.episode);
+    let run_wide = run_wide_obs_means(&per_dim);
+    for c in &mut checkpoints {
+        if let Some(&m) = run_wide.get(&c.episode) {
+            c.r2_obs_mean = m;
+        }
+    }
     // The curve is the unbroken run of episodes from 0.
     let returns = returns
         .iter()
@@ -548,6 +614,24 @@ mod tests {
         assert!((b.true_2se - 2.0).abs() < 1e-12);
         assert!((b.pred_2se - 4.0).abs() < 1e-12);
         assert!((b.relative_bias - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn dimensions_are_dropped_only_if_uninformative_at_every_checkpoint() {
+        // Dim 0 is informative at both checkpoints, dim 1 only at the second (R² −150 at the
+        // first), dim 2 is constant (null) at both: SPEC §8 keeps dims 0 and 1 everywhere.
+        let dir = std::env::temp_dir().join(format!("model_report_drop_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let lines = [
+            r#"{"episode":0,"model/r2_reward":0.5,"model/r2_obs_mean":0.8,"model/r2_samples":4,"model/r2_obs_0":0.8,"model/r2_obs_1":-150.0,"model/r2_obs_2":null}"#,
+            r#"{"episode":250,"model/r2_reward":0.6,"model/r2_obs_mean":0.7,"model/r2_samples":4,"model/r2_obs_0":0.9,"model/r2_obs_1":0.5,"model/r2_obs_2":null}"#,
+        ];
+        std::fs::write(dir.join("metrics.jsonl"), lines.join("\n") + "\n").unwrap();
+        let r = read_model_report(&dir).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        // (0.8 + (−150)) / 2 and (0.9 + 0.5) / 2, by hand.
+        assert!((r.checkpoints[0].r2_obs_mean - (-74.6)).abs() < 1e-12);
+        assert!((r.checkpoints[1].r2_obs_mean - 0.7).abs() < 1e-12);
     }
 
     #[test]

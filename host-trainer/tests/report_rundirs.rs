@@ -480,3 +480,39 @@ fn different_settings_are_different_groups() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn model_checkpoints_with_constant_reward_are_kept_and_dims_dropped_run_wide() {
+    let root = scratch("report-r2-nan");
+    let dir = write_run(
+        &root,
+        &HandRun {
+            name: "tag-mambpo-g10-s0",
+            scenario: "simple_tag_coop",
+            algo: "mambpo",
+            grad_steps: 10,
+            seed: 0,
+            planned: 300,
+            returns: vec![0.0; 300],
+            checkpoints: vec![250],
+            evals: vec![],
+            model: vec![],
+        },
+    );
+    // Checkpoint 0: no catch, so the reward R² is null; dim 1 is poor (−150) here but good at
+    // 250, so SPEC §8 keeps it at both; dim 2 is constant (null) everywhere and is dropped.
+    let lines = "{\"episode\":0,\"model/r2_reward\":null,\"model/r2_obs_mean\":0.8,\"model/r2_samples\":4,\
+                 \"model/r2_obs_0\":0.8,\"model/r2_obs_1\":-150.0,\"model/r2_obs_2\":null}\n\
+                 {\"episode\":250,\"model/r2_reward\":0.5,\"model/r2_obs_mean\":0.7,\"model/r2_samples\":4,\
+                 \"model/r2_obs_0\":0.9,\"model/r2_obs_1\":0.5,\"model/r2_obs_2\":null}\n";
+    let mut metrics = std::fs::read_to_string(dir.join(rundir::METRICS_FILE)).unwrap();
+    metrics += lines;
+    std::fs::write(dir.join(rundir::METRICS_FILE), metrics).unwrap();
+    let run = rundir::load(&dir).unwrap();
+    let q0 = &run.model_quality[&0];
+    assert!(q0.r2_reward.is_nan());
+    // By hand: (0.8 + (−150)) / 2 = −74.6 and (0.9 + 0.5) / 2 = 0.7.
+    assert!(close(q0.r2_obs_mean, -74.6));
+    assert!(close(run.model_quality[&250].r2_obs_mean, 0.7));
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -188,7 +188,8 @@ fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
         message: format!("line {line}: {message}"),
     };
     let mut returns: BTreeMap<u64, f64> = BTreeMap::new();
-    let mut model_quality = BTreeMap::new();
+    let mut model_quality: BTreeMap<u64, ModelQuality> = BTreeMap::new();
+    let mut per_dim: Vec<(u64, Vec<f64>)> = Vec::new();
     let lines: Vec<&str> = text.lines().collect();
     for (i, line) in lines.iter().enumerate() {
         let lineno = i + 1;
@@ -217,9 +218,15 @@ fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
         if let Some(r) = number(TAG_RETURN)? {
             returns.insert(episode, r);
         }
-        if let (Some(r2_reward), Some(r2_obs_mean)) =
-            (number(TAG_R2_REWARD)?, number(TAG_R2_OBS_MEAN)?)
-        {
+        // A measurement is marked by its sample count; its reward R² is null (NaN) where the
+        // true reward was constant (e.g. an early tag checkpoint with no catch).
+        let measured = number(TAG_BIAS_SAMPLES)?.is_some()
+            || (number(TAG_R2_REWARD)?.is_some() && number(TAG_R2_OBS_MEAN)?.is_some());
+        if measured {
+            let r2_reward = number(TAG_R2_REWARD)?.unwrap_or(f64::NAN);
+            let r2_obs_mean = number(TAG_R2_OBS_MEAN)?.unwrap_or(f64::NAN);
+            per_dim.retain(|(e, _)| *e != episode);
+            per_dim.push((episode, crate::model_report::per_dim_obs_r2(&v)));
             let bias = match (
                 number(TAG_BIAS_SAMPLES)?,
                 number(TAG_REWARD_TRUE_MEAN)?,
@@ -249,6 +256,11 @@ fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
                     bias,
                 },
             );
+        }
+    }
+    for (episode, mean) in crate::model_report::run_wide_obs_means(&per_dim) {
+        if let Some(q) = model_quality.get_mut(&episode) {
+            q.r2_obs_mean = mean;
         }
     }
     // The curve is the unbroken run of episodes from 0; a hole ends it rather than shifting
