@@ -543,31 +543,10 @@ fn bench_mambpo(
         );
     }
     if let Some(path) = json {
-        let doc = serde_json::json!({
-            "command": std::env::args().collect::<Vec<_>>().join(" "),
-            "commit": firmware_sim::provenance::git_commit(),
-            "dirty_tree": firmware_sim::provenance::Provenance::capture().dirty_tree,
-            "machine": firmware_sim::provenance::machine_description(),
-            "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
-            "note": "other processes share this machine; compare thread counts only within this file",
-            "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
-            "cores": cores,
-            "load_average_before": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
-            "config": cfg,
-            "results": results,
-        });
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("creating {}", dir.display()))
-                .map_err(input)?;
-        }
-        host_trainer::checkpoint::write_atomic(
+        write_bench_json(
             &path,
-            serde_json::to_string_pretty(&doc).unwrap().as_bytes(),
-        )
-        .with_context(|| format!("writing {}", path.display()))
-        .map_err(input)?;
-        println!("wrote {}", path.display());
+            serde_json::json!({ "cores": cores, "config": cfg, "results": results }),
+        )?;
     }
     Ok(())
 }
@@ -638,30 +617,40 @@ fn bench(
         }
     }
     if let Some(path) = json {
-        let doc = serde_json::json!({
-            "command": std::env::args().collect::<Vec<_>>().join(" "),
-            "commit": firmware_sim::provenance::git_commit(),
-            "dirty_tree": firmware_sim::provenance::Provenance::capture().dirty_tree,
-            "machine": firmware_sim::provenance::machine_description(),
-            "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
-            "note": "other processes share this machine; compare thread counts only within this file",
-            "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
-            "config": cfg,
-            "results": results,
-        });
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("creating {}", dir.display()))
-                .map_err(input)?;
-        }
-        host_trainer::checkpoint::write_atomic(
+        write_bench_json(
             &path,
-            serde_json::to_string_pretty(&doc).unwrap().as_bytes(),
-        )
+            serde_json::json!({ "config": cfg, "results": results }),
+        )?;
+    }
+    Ok(())
+}
+
+/// Writes a bench result file: `fields` (config and results) plus where it came from (command,
+/// commit, machine, the load at the end: the machine may be shared) and the FLOP peak used.
+fn write_bench_json(path: &std::path::Path, fields: serde_json::Value) -> Result<(), Failure> {
+    let provenance = firmware_sim::provenance::Provenance::capture();
+    let mut doc = serde_json::json!({
+        "command": provenance.command,
+        "commit": provenance.commit,
+        "dirty_tree": provenance.dirty_tree,
+        "machine": provenance.machine,
+        "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
+        "note": "other processes share this machine; compare thread counts only within this file",
+        "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
+    });
+    if let (Some(doc), serde_json::Value::Object(fields)) = (doc.as_object_mut(), fields) {
+        doc.extend(fields);
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating {}", dir.display()))
+            .map_err(input)?;
+    }
+    let text = serde_json::to_string_pretty(&doc).map_err(|e| input(e.into()))?;
+    host_trainer::checkpoint::write_atomic(path, text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))
         .map_err(input)?;
-        println!("wrote {}", path.display());
-    }
+    println!("wrote {}", path.display());
     Ok(())
 }
 
