@@ -2,36 +2,13 @@
 //! stochastic), the swarm's decentralised `act`, and whole firmware-driven episodes. A counting
 //! global allocator counts per thread, so the harness's other threads do not disturb the count.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 
 use firmware_sim::firmware::{robot_rng, Robot, Swarm};
 use firmware_sim::testkit::{random_team, team_blobs};
 use firmware_sim::world::{episode_rng, Env, EnvConfig, Scenario, MAX_OBS_DIM};
-
-struct Counting;
-
-thread_local! {
-    // Const-initialised, so touching it from inside the allocator never allocates.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn control_steps_and_firmware_episodes_do_not_allocate() {
