@@ -1,18 +1,14 @@
 //! The binary's handling of bad input: clear message, exit status 2, no partial results; and a
 //! tiny end-to-end train → eval → export → resume.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
+
+mod common;
+use common::scratch;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_host-trainer"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ht-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 fn stderr(o: &Output) -> String {

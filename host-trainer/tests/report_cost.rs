@@ -1,17 +1,11 @@
 //! The cost estimate from benchmark files, against hand arithmetic.
 
-use std::path::PathBuf;
-
 use host_trainer::config::{Algo, ScenarioName};
 use host_trainer::experiments::cost::{estimate, read_bench};
 use host_trainer::experiments::manifest::Manifest;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("host-trainer-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::scratch;
 
 #[test]
 fn runs_are_priced_with_the_matching_benchmark() {

@@ -2,19 +2,14 @@
 //! `sweep` finds nothing to do, and the report reads what the trainer wrote (so a change in the
 //! trainer's file layout breaks this test, not a user's sweep).
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use host_trainer::config::Algo;
 use host_trainer::experiments::manifest::Manifest;
 use host_trainer::experiments::{report, rundir, sweep};
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("host-trainer-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::scratch;
 
 #[test]
 fn sweep_then_report_on_real_runs() {

@@ -7,12 +7,8 @@ use host_trainer::config::{Algo, ScenarioName};
 use host_trainer::experiments::report::{self, Provenance};
 use host_trainer::experiments::rundir;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("host-trainer-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::scratch;
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() < 1e-9

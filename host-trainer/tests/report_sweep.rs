@@ -1,19 +1,14 @@
 //! Manifest expansion, the skip/resume decision and the process pool.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use host_trainer::experiments::manifest::{command_line, Algorithm, Manifest, ManifestError};
 use host_trainer::experiments::rundir;
 use host_trainer::experiments::sweep::{self, RunOutcome, RunState};
 
-/// A fresh, empty directory for one test (removed first if a previous run left it).
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("host-trainer-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::scratch;
 
 fn manifest_text(runs_dir: &Path) -> String {
     format!(
