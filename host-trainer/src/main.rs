@@ -662,7 +662,20 @@ fn experiment_failure(e: host_trainer::experiments::cli::CliError) -> Failure {
     }
 }
 
+/// The process-wide numeric set-up, before any computation: subnormals flushed to zero on this
+/// thread, and the same on every thread of the pool that burn's matrix kernels use (see
+/// `host_trainer::fpenv` for why).
+fn init_threads() {
+    host_trainer::fpenv::flush_subnormals();
+    let fp = host_trainer::fpenv::current();
+    // Fails only if the pool already exists, which cannot happen this early in main.
+    let _ = rayon::ThreadPoolBuilder::new()
+        .start_handler(move |_| host_trainer::fpenv::apply(fp))
+        .build_global();
+}
+
 fn main() -> ExitCode {
+    init_threads();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train {

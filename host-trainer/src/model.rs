@@ -287,18 +287,23 @@ pub struct WorldModel {
 }
 
 /// Runs `f` on every item, one scoped thread per item beyond the first (which runs on the
-/// caller), and returns the results in item order.
+/// caller), and returns the results in item order. Workers get the caller's floating-point
+/// environment ([`crate::fpenv`]).
 fn on_threads<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
     if items.len() <= 1 {
         return items.iter_mut().map(&f).collect();
     }
+    let fp = crate::fpenv::current();
     std::thread::scope(|scope| {
         let (first, rest) = items.split_first_mut().expect("at least two items");
         let handles: Vec<_> = rest
             .iter_mut()
             .map(|item| {
                 let f = &f;
-                scope.spawn(move || f(item))
+                scope.spawn(move || {
+                    crate::fpenv::apply(fp);
+                    f(item)
+                })
             })
             .collect();
         let mut out = vec![f(first)];

@@ -2,7 +2,8 @@
 //!
 //! Tasks are split into contiguous chunks, one per thread; the calling thread runs the first
 //! chunk. Each task owns disjoint state and draws no random numbers, so the result does not depend
-//! on thread timing or on the thread count.
+//! on thread timing or on the thread count. Workers get the caller's floating-point environment
+//! ([`crate::fpenv`]) for the same reason.
 
 /// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller).
 pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads: usize, f: F) {
@@ -12,12 +13,16 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
         return;
     }
     let chunk = items.len().div_ceil(threads);
+    let fp = crate::fpenv::current();
     std::thread::scope(|scope| {
         let mut chunks = items.chunks_mut(chunk);
         let first = chunks.next();
         for c in chunks {
             let f = &f;
-            scope.spawn(move || c.iter_mut().for_each(f));
+            scope.spawn(move || {
+                crate::fpenv::apply(fp);
+                c.iter_mut().for_each(f)
+            });
         }
         if let Some(c) = first {
             c.iter_mut().for_each(&f);
