@@ -19,6 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
     about = "MASAC/MAMBPO trainer for the MAMBPO particle-world tasks"
 )]
 struct Cli {
+    /// Keep IEEE subnormal floats instead of flushing them to zero (slower on long runs; for
+    /// comparison and for bit-compatibility with builds before the flush was introduced).
+    #[arg(long, global = true)]
+    keep_subnormals: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -637,6 +641,8 @@ fn write_bench_json(path: &std::path::Path, fields: serde_json::Value) -> Result
         "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
         "note": "other processes share this machine; compare thread counts only within this file",
         "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
+        "flush_subnormals": host_trainer::fpenv::flushes_subnormals(),
+        "rayon_threads": rayon::current_num_threads(),
     });
     if let (Some(doc), serde_json::Value::Object(fields)) = (doc.as_object_mut(), fields) {
         doc.extend(fields);
@@ -663,10 +669,12 @@ fn experiment_failure(e: host_trainer::experiments::cli::CliError) -> Failure {
 }
 
 /// The process-wide numeric set-up, before any computation: subnormals flushed to zero on this
-/// thread, and the same on every thread of the pool that burn's matrix kernels use (see
-/// `host_trainer::fpenv` for why).
-fn init_threads() {
-    host_trainer::fpenv::flush_subnormals();
+/// thread (unless `keep_subnormals`), and the same setting on every thread of the pool that
+/// burn's matrix kernels use (see `host_trainer::fpenv` for why).
+fn init_threads(keep_subnormals: bool) {
+    if !keep_subnormals {
+        host_trainer::fpenv::flush_subnormals();
+    }
     let fp = host_trainer::fpenv::current();
     // Fails only if the pool already exists, which cannot happen this early in main.
     let _ = rayon::ThreadPoolBuilder::new()
@@ -675,8 +683,8 @@ fn init_threads() {
 }
 
 fn main() -> ExitCode {
-    init_threads();
     let cli = Cli::parse();
+    init_threads(cli.keep_subnormals);
     let result = match cli.command {
         Command::Train {
             out,
