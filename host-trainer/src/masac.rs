@@ -488,44 +488,36 @@ impl Masac {
         // 3. α: every agent uses the batch of the last agent's actor update, with its own obs.
         self.alpha_obs
             .copy_from_slice(&self.scratch[N_AGENTS - 1].actor_batch.obs);
-        for i in 0..N_AGENTS {
-            let s = &mut self.scratch[i];
-            agent_obs(&self.alpha_obs, h.obs_dim, i, rows, &mut s.obs_slice);
-            actor_sample(
-                cx,
-                &self.agents[i].actor,
-                h.clamp,
-                &s.obs_slice,
-                rows,
-                &s.alpha_eps,
-                &mut s.act_tmp,
-                &mut s.logp,
-            );
-            let mean_logp = s.logp.iter().map(|&l| l as f64).sum::<f64>() / rows as f64;
-            let agent = &mut self.agents[i];
-            // loss = −log α · mean(log π + H̄), so d loss / d log α = −mean(log π + H̄).
-            let shifted = (mean_logp + h.target_entropy as f64) as f32;
-            self.stats[i].alpha_loss += (-agent.log_alpha * shifted) as f64;
-            let mut grad = [-shifted];
-            let mut param = [agent.log_alpha];
-            agent.alpha_opt.step(&h.alpha_opt, &mut param, &mut grad);
-            agent.log_alpha = param[0];
+        {
+            let alpha_obs = &self.alpha_obs;
+            let mut tasks: Vec<_> = self
+                .agents
+                .iter_mut()
+                .zip(self.scratch.iter_mut())
+                .zip(self.stats.iter_mut())
+                .enumerate()
+                .map(|(i, ((agent, s), st))| (i, agent, s, st))
+                .collect();
+            for_each_parallel(&mut tasks, h.threads, |(i, agent, s, st)| {
+                alpha_step(cx, &h, *i, alpha_obs, agent, s, st);
+            });
+        }
+        for (i, agent) in self.agents.iter().enumerate() {
             if !agent.log_alpha.is_finite() {
                 return Err(diverged(step, format!("log alpha of agent {i}"), "weights"));
             }
         }
         let t4 = Instant::now();
 
-        // 4. Soft target updates: all target actors, then all target critics.
-        for a in self.agents.iter_mut() {
+        // 4. Soft target updates: each agent's target actor, then its target critics (agents
+        // are independent, so their order does not matter).
+        for_each_parallel(&mut self.agents, h.threads, |a| {
             a.actor_target.soft_update_from(&a.actor, h.tau);
-        }
-        for a in self.agents.iter_mut() {
             for c in 0..2 {
                 let (online, target) = (&a.critics[c], &mut a.critic_targets[c]);
                 target.soft_update_from(online, h.tau);
             }
-        }
+        });
         let t5 = Instant::now();
 
         for (st, s) in self.stats.iter_mut().zip(&self.scratch) {
@@ -544,6 +536,38 @@ impl Masac {
         self.grad_steps += 1;
         Ok(())
     }
+}
+
+/// Agent i's α step: loss = −log α · mean(log π + H̄) on its own observations of `alpha_obs`
+/// with freshly sampled actions (noise `s.alpha_eps`), so d loss / d log α = −mean(log π + H̄).
+fn alpha_step(
+    cx: &Compute,
+    h: &Hyper,
+    i: usize,
+    alpha_obs: &[f32],
+    agent: &mut AgentState,
+    s: &mut Scratch,
+    stats: &mut AgentStats,
+) {
+    let rows = h.batch;
+    agent_obs(alpha_obs, h.obs_dim, i, rows, &mut s.obs_slice);
+    actor_sample(
+        cx,
+        &agent.actor,
+        h.clamp,
+        &s.obs_slice,
+        rows,
+        &s.alpha_eps,
+        &mut s.act_tmp,
+        &mut s.logp,
+    );
+    let mean_logp = s.logp.iter().map(|&l| l as f64).sum::<f64>() / rows as f64;
+    let shifted = (mean_logp + h.target_entropy as f64) as f32;
+    stats.alpha_loss += (-agent.log_alpha * shifted) as f64;
+    let mut grad = [-shifted];
+    let mut param = [agent.log_alpha];
+    agent.alpha_opt.step(&h.alpha_opt, &mut param, &mut grad);
+    agent.log_alpha = param[0];
 }
 
 fn diverged(grad_step: u64, network: String, what: &'static str) -> Divergence {
