@@ -1,13 +1,14 @@
 //! The floating-point environment of the trainer's threads: subnormals flushed to zero.
 //!
-//! Why: after some ten thousand gradient steps, Adam's moment estimates of weights whose
-//! gradient is exactly zero (dead ReLU units) decay geometrically into the subnormal range, and
-//! so do some activations and gradients. On x86 every arithmetic instruction that reads or
-//! produces a subnormal takes a microcode assist of a hundred cycles or more, so a long run
-//! slowed down to about half the speed of a fresh one. Flush-to-zero (FTZ) and
-//! denormals-are-zero (DAZ) make those values exact zeros instead; PyTorch offers the same
-//! switch (`torch.set_flush_denormal`). Values below 1.2e-38 carry no information for training
-//! with f32 weights of order 1e-3..1.
+//! Why: a long run produces subnormal values (for example Adam's second-moment estimates of
+//! weights whose gradient is exactly zero, as for dead ReLU units, shrink by 0.999 per step and
+//! spend some 16,000 steps in the subnormal range on their way to zero). On x86 an arithmetic
+//! instruction that reads or produces a subnormal can take a microcode assist of a hundred cycles
+//! or more. Measured on this project's machine: a MASAC run resumed at 1500 episodes ran 1.8–2.1×
+//! faster per episode with flushing than without, same binary (`results/subnormals/`).
+//! Flush-to-zero (FTZ) and denormals-are-zero (DAZ) turn those values into exact zeros;
+//! PyTorch offers the same switch (`torch.set_flush_denormal`). Magnitudes below 1.2e-38 carry
+//! no information for f32 networks.
 //!
 //! The setting is per thread (it lives in the MXCSR register), so [`crate::parallel`] and the
 //! world model's threads copy the caller's setting into every thread they start: a result never
