@@ -8,8 +8,8 @@
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
 //! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume);
-//! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`mod@bench`]: the program's
-//!   outputs.
+//! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`mod@bench`], [`peak`]: the
+//!   program's outputs.
 //!
 //! The MAMBPO world model and its schedule (`model`, `mambpo`) plug into [`trainer::ModelHook`].
 
@@ -30,6 +30,7 @@ pub mod model;
 pub mod model_report;
 pub mod nets;
 pub mod parallel;
+pub mod peak;
 pub mod plot;
 pub mod rng;
 pub mod run;

@@ -153,6 +153,19 @@ enum Command {
         #[command(flatten)]
         overrides: Overrides,
     },
+    /// Measures this machine's f32 FMA peak (AVX2 and AVX-512, 1 and N threads): the rate
+    /// that FLOP floors should be divided by.
+    Peak {
+        /// FMA loop iterations per thread (12 chains each).
+        #[arg(long, default_value_t = 200_000_000)]
+        iters: u64,
+        /// Thread counts to measure.
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads_list: Vec<usize>,
+        /// JSON report path (written atomically).
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Runs a manifest of training runs as child processes (skips complete runs, resumes
     /// interrupted ones); see experiments/README.md.
     Sweep(host_trainer::experiments::cli::SweepArgs),
@@ -261,6 +274,7 @@ fn train(
         }
     };
     let cfg = resolve(base, o).map_err(input)?;
+    init_pool(cfg.threads == 1);
     let mambpo_hook = &host_trainer::mambpo::make_hook;
     let model_hook: Option<&run::ModelHookFactory> = match cfg.algo {
         Algo::Mambpo => Some(mambpo_hook),
@@ -629,6 +643,37 @@ fn bench(
     Ok(())
 }
 
+fn peak(iters: u64, threads_list: &[usize], json: Option<PathBuf>) -> Result<(), Failure> {
+    if iters == 0 || threads_list.is_empty() || threads_list.contains(&0) {
+        return Err(input(anyhow!(
+            "--iters and --threads-list must be positive"
+        )));
+    }
+    let widths = host_trainer::peak::available_widths();
+    if widths.is_empty() {
+        return Err(input(anyhow!(
+            "this CPU has neither AVX2+FMA nor AVX-512F; no FMA loop to measure"
+        )));
+    }
+    let mut rates = Vec::new();
+    for &bits in &widths {
+        for &threads in threads_list {
+            let r = host_trainer::peak::measure(bits, threads, iters)
+                .expect("width was detected and threads > 0");
+            println!(
+                "{bits}-bit FMA, {threads} thread(s): {:.1} GFLOP/s ({:.1} per thread)",
+                r.gflops,
+                r.gflops / threads as f64
+            );
+            rates.push(r);
+        }
+    }
+    if let Some(path) = json {
+        write_bench_json(&path, serde_json::json!({ "peak": rates, "iters": iters }))?;
+    }
+    Ok(())
+}
+
 /// Writes a bench result file: `fields` (config and results) plus where it came from (command,
 /// commit, machine, the load at the end: the machine may be shared) and the FLOP peak used.
 fn write_bench_json(path: &std::path::Path, fields: serde_json::Value) -> Result<(), Failure> {
@@ -669,22 +714,37 @@ fn experiment_failure(e: host_trainer::experiments::cli::CliError) -> Failure {
 }
 
 /// The process-wide numeric set-up, before any computation: subnormals flushed to zero on this
-/// thread (unless `keep_subnormals`), and the same setting on every thread of the pool that
-/// burn's matrix kernels use (see `host_trainer::fpenv` for why).
-fn init_threads(keep_subnormals: bool) {
+/// thread unless `keep_subnormals` (see `host_trainer::fpenv` for why).
+fn init_fp(keep_subnormals: bool) {
     if !keep_subnormals {
         host_trainer::fpenv::flush_subnormals();
     }
+}
+
+/// Builds the thread pool that burn's matrix kernels use, with this thread's floating-point
+/// setting on every worker. `single` keeps the kernels on the calling thread: a trainer with
+/// `threads = 1` then uses exactly one core. Measured (results/bench/README.md): one-thread
+/// MASAC 23.3 ms per env step with a one-thread pool against 26.7 ms with the default pool of
+/// one worker per core; with `threads = 2` the default pool is faster. Results are identical
+/// either way (the kernels split work by output tiles). `RAYON_NUM_THREADS`, if set, wins.
+fn init_pool(single: bool) {
     let fp = host_trainer::fpenv::current();
-    // Fails only if the pool already exists, which cannot happen this early in main.
-    let _ = rayon::ThreadPoolBuilder::new()
-        .start_handler(move |_| host_trainer::fpenv::apply(fp))
-        .build_global();
+    let mut builder =
+        rayon::ThreadPoolBuilder::new().start_handler(move |_| host_trainer::fpenv::apply(fp));
+    if single && std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        builder = builder.num_threads(1);
+    }
+    // Fails only if the pool already exists; it is built once, before any computation.
+    let _ = builder.build_global();
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_threads(cli.keep_subnormals);
+    init_fp(cli.keep_subnormals);
+    // `train` builds the pool once its configuration (and so its thread count) is known.
+    if !matches!(cli.command, Command::Train { .. }) {
+        init_pool(false);
+    }
     let result = match cli.command {
         Command::Train {
             out,
@@ -696,6 +756,11 @@ fn main() -> ExitCode {
         Command::Plot { run } => run::write_plot(&run)
             .map(|p| println!("wrote {}", p.display()))
             .map_err(Failure::from),
+        Command::Peak {
+            iters,
+            threads_list,
+            json,
+        } => peak(iters, &threads_list, json),
         Command::Bench {
             measure_episodes,
             repeats,
