@@ -361,7 +361,7 @@ impl Mambpo {
 
     /// Whether the schedule trains the model at learner call `k` with `real_len` rows in B_env.
     pub fn training_due(&self, k: u64, real_len: usize) -> bool {
-        k % self.settings.train_every == 0 && real_len > self.settings.train_min_rows
+        k.is_multiple_of(self.settings.train_every) && real_len > self.settings.train_min_rows
     }
 
     /// One model training: `train_steps` Adam steps on batches drawn from `real` with `rng`.
@@ -594,10 +594,10 @@ impl ModelHook for Mambpo {
                  (its replay of the batch sampling is out of date; set model_drawn_rows_only = false)"
             ));
         }
-        let episode_start = ctx.k % EPISODE_LEN as u64 == 0;
+        let episode_start = ctx.k.is_multiple_of(EPISODE_LEN as u64);
         let episode = ctx.k / EPISODE_LEN as u64;
         if episode_start
-            && episode % self.settings.checkpoint_every == 0
+            && episode.is_multiple_of(self.settings.checkpoint_every)
             && self.settings.r2_episodes > 0
         {
             // Before this call's training: the measured model is the checkpoint's.
