@@ -91,7 +91,7 @@ fn crossing_and_ratio() {
     let baseline = [0.0, 0.5, 1.0, 1.5, 2.5, 3.0];
     // Both curves have 6 episodes (< 5000), so the baseline is read after 6: value 3.0. The
     // candidate first reaches 3.0 at index 3 = after 4 episodes; ratio 6/4.
-    let r = sample_efficiency(&candidate, &baseline, 5000).unwrap();
+    let r = sample_efficiency(&candidate, &baseline, 5000, 1).unwrap();
     assert_eq!(r.reference_episodes, 6);
     assert!(!r.at_paper_length);
     assert!(close(r.target_value, 3.0));
@@ -99,7 +99,7 @@ fn crossing_and_ratio() {
     assert!(close(r.ratio.unwrap(), 1.5));
     // With the "paper length" at 5: baseline after 5 episodes = 2.5; candidate reaches 2.5 at
     // index 3 (value 3.0) → 4 episodes; ratio 5/4.
-    let r = sample_efficiency(&candidate, &baseline, 5).unwrap();
+    let r = sample_efficiency(&candidate, &baseline, 5, 1).unwrap();
     assert!(r.at_paper_length);
     assert_eq!(r.crossing_episodes, Some(4));
     assert!(close(r.ratio.unwrap(), 1.25));
@@ -112,11 +112,12 @@ fn crossing_with_negative_returns_and_never_reached() {
         &[-190.0, -150.0, -121.0, -119.0],
         &[-190.0, -180.0, -170.0, -120.0],
         5000,
+        1,
     )
     .unwrap();
     assert_eq!(r.crossing_episodes, Some(4));
     assert!(close(r.ratio.unwrap(), 1.0));
-    let r = sample_efficiency(&[-190.0, -150.0], &[-100.0, -100.0], 5000).unwrap();
+    let r = sample_efficiency(&[-190.0, -150.0], &[-100.0, -100.0], 5000, 1).unwrap();
     assert_eq!(r.crossing_episodes, None);
     assert_eq!(r.ratio, None);
 }
@@ -125,10 +126,29 @@ fn crossing_with_negative_returns_and_never_reached() {
 fn shorter_candidate_reads_the_baseline_at_the_last_common_episode() {
     // Baseline 4 episodes [1,2,3,4], candidate 2 episodes [1.5, 2.5]: the baseline is read
     // after 2 episodes (value 2), which the candidate reaches at index 1 → ratio 2/2.
-    let r = sample_efficiency(&[1.5, 2.5], &[1.0, 2.0, 3.0, 4.0], 5000).unwrap();
+    let r = sample_efficiency(&[1.5, 2.5], &[1.0, 2.0, 3.0, 4.0], 5000, 1).unwrap();
     assert_eq!(r.reference_episodes, 2);
     assert!(close(r.target_value, 2.0));
     assert_eq!(r.crossing_episodes, Some(2));
+}
+
+#[test]
+fn crossings_before_the_first_full_window_do_not_count() {
+    // Window 3: the candidate's first two values are means over 1 and 2 episodes. Value 9.0 at
+    // index 0 (one lucky warm-up episode) must not count; the first full-window value that
+    // reaches the baseline's 4.0 is index 4 (value 4.5) → after 5 episodes; ratio 6/5.
+    let candidate = [9.0, 5.0, 1.0, 2.0, 4.5, 6.0];
+    let baseline = [0.0, 1.0, 2.0, 3.0, 3.5, 4.0];
+    let r = sample_efficiency(&candidate, &baseline, 5000, 3).unwrap();
+    assert!(close(r.target_value, 4.0));
+    assert_eq!(r.crossing_episodes, Some(5));
+    assert!(close(r.ratio.unwrap(), 1.2));
+    // Whole-curve search (window 1) takes the lucky first episode.
+    let r = sample_efficiency(&candidate, &baseline, 5000, 1).unwrap();
+    assert_eq!(r.crossing_episodes, Some(1));
+    // A candidate shorter than the window has no full-window value at all.
+    let r = sample_efficiency(&[9.0, 9.0], &[0.0, 1.0], 5000, 3).unwrap();
+    assert_eq!(r.crossing_episodes, None);
 }
 
 #[test]

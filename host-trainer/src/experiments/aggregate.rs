@@ -160,7 +160,7 @@ pub struct SampleEfficiency {
     /// `reference_episodes / crossing_episodes`: how many times fewer episodes the candidate
     /// needs (paper: 5000/2980 ≈ 1.7 navigation, 5000/1340 ≈ 3.7 predator-prey).
     pub ratio: Option<f64>,
-    /// Number of episodes of the candidate curve that were searched.
+    /// Number of episodes of the candidate curve (searched from episode `full_window` on).
     pub candidate_episodes: usize,
 }
 
@@ -168,12 +168,15 @@ pub struct SampleEfficiency {
 ///
 /// The baseline value is read after `min(paper_final, len(baseline), len(candidate))` episodes:
 /// the paper's 5000 when both curves are that long, otherwise the last episode they share (so a
-/// shorter candidate is never compared against a value it had no chance to reach). The whole
-/// candidate curve is searched.
+/// shorter candidate is never compared against a value it had no chance to reach). The
+/// candidate curve is searched from episode `full_window` on: before that its trailing mean
+/// covers fewer than `full_window` episodes, and a handful of lucky warm-up episodes would count
+/// as "reaching" a learnt policy's return (pass 1 to search the whole curve).
 pub fn sample_efficiency(
     candidate: &[f64],
     baseline: &[f64],
     paper_final: usize,
+    full_window: usize,
 ) -> Result<SampleEfficiency, AggregateError> {
     if candidate.is_empty() {
         return Err(AggregateError::EmptyCurve { run: 0 });
@@ -185,7 +188,8 @@ pub fn sample_efficiency(
     check_finite(1, baseline)?;
     let reference_episodes = paper_final.min(baseline.len()).min(candidate.len());
     let target_value = baseline[reference_episodes - 1];
-    let crossing_episodes = first_crossing(candidate, target_value).map(|i| i + 1);
+    let skip = full_window.saturating_sub(1).min(candidate.len());
+    let crossing_episodes = first_crossing(&candidate[skip..], target_value).map(|i| skip + i + 1);
     Ok(SampleEfficiency {
         reference_episodes,
         at_paper_length: reference_episodes == paper_final,

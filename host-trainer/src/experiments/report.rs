@@ -310,6 +310,7 @@ fn efficiency_rows(
                 &cand.smoothed.mean,
                 &baseline.smoothed.mean,
                 PAPER_FINAL_EPISODES,
+                PAPER_WINDOW,
             )
             .map_err(|source| ReportError::Aggregate {
                 group: cand.key.label(),
