@@ -713,14 +713,6 @@ fn experiment_failure(e: host_trainer::experiments::cli::CliError) -> Failure {
     }
 }
 
-/// The process-wide numeric set-up, before any computation: subnormals flushed to zero on this
-/// thread unless `keep_subnormals` (see `host_trainer::fpenv` for why).
-fn init_fp(keep_subnormals: bool) {
-    if !keep_subnormals {
-        host_trainer::fpenv::flush_subnormals();
-    }
-}
-
 /// Builds the thread pool that burn's matrix kernels use, with this thread's floating-point
 /// setting on every worker. `single` keeps the kernels on the calling thread: a trainer with
 /// `threads = 1` then uses exactly one core. Measured (results/bench/README.md): one-thread
@@ -740,7 +732,11 @@ fn init_pool(single: bool) {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_fp(cli.keep_subnormals);
+    // Before any computation: subnormals flushed to zero on this thread, and from it on every
+    // thread the trainer starts (see `host_trainer::fpenv` for why).
+    if !cli.keep_subnormals {
+        host_trainer::fpenv::flush_subnormals();
+    }
     // `train` builds the pool once its configuration (and so its thread count) is known.
     if !matches!(cli.command, Command::Train { .. }) {
         init_pool(false);

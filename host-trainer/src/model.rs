@@ -286,34 +286,17 @@ pub struct WorldModel {
     shards: Vec<Shard>,
 }
 
-/// Runs `f` on every item, one scoped thread per item beyond the first (which runs on the
-/// caller), and returns the results in item order. Workers get the caller's floating-point
-/// environment ([`crate::fpenv`]).
+/// Runs `f` on every item, one thread per item (the first on the caller, through
+/// [`crate::parallel::for_each_parallel`], which also passes on the floating-point
+/// environment), and returns the results in item order.
 fn on_threads<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
-    if items.len() <= 1 {
-        return items.iter_mut().map(&f).collect();
-    }
-    let fp = crate::fpenv::current();
-    std::thread::scope(|scope| {
-        let (first, rest) = items.split_first_mut().expect("at least two items");
-        let handles: Vec<_> = rest
-            .iter_mut()
-            .map(|item| {
-                let f = &f;
-                scope.spawn(move || {
-                    crate::fpenv::apply(fp);
-                    f(item)
-                })
-            })
-            .collect();
-        let mut out = vec![f(first)];
-        out.extend(
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("a world-model worker thread panicked")),
-        );
-        out
-    })
+    let mut slots: Vec<(&mut T, Option<R>)> = items.iter_mut().map(|item| (item, None)).collect();
+    let threads = slots.len();
+    crate::parallel::for_each_parallel(&mut slots, threads, |(item, out)| *out = Some(f(item)));
+    slots
+        .into_iter()
+        .map(|(_, out)| out.expect("for_each_parallel visits every item"))
+        .collect()
 }
 
 impl WorldModel {

@@ -6,7 +6,7 @@ src=/tmp/A
 for round in 1 2; do
 for cfg in "avx2-ieee:/tmp/ht-avx2:" "avx512-ieee:/tmp/ht-new:--keep-subnormals" "avx512-ftz:/tmp/ht-new:"; do
   name=${cfg%%:*}; rest=${cfg#*:}; bin=${rest%%:*}; flag=${rest#*:}
-  d=/tmp/subn_$name_$round; rm -rf $d; mkdir -p $d
+  d=/tmp/subn_${name}_${round}; rm -rf $d; mkdir -p $d
   cp -r $src/config.toml $src/checkpoints $src/resume.state $d/
   head -n 1500 $src/metrics.jsonl > $d/metrics.jsonl
   timeout 40 $bin $flag train --out $d --resume --episodes 1600 > $d.log 2>&1 || true
