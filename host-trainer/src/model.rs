@@ -21,7 +21,7 @@
 //! `D_o+1` dims jointly, summed over members) with one Adam (amsgrad, coupled L2) over every
 //! parameter; [`AmsgradAdam`] is that optimiser, written out so its update is exactly PyTorch's.
 
-use burn::tensor::activation::{leaky_relu, softplus};
+use burn::tensor::activation::{relu, softplus};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand_core::RngCore;
 use serde::{Deserialize, Serialize};
@@ -137,6 +137,20 @@ pub fn soft_clamp_log_var<const D: usize>(raw: Tensor<D>) -> Tensor<D> {
         .neg()
         .add_scalar(LOG_VAR_MAX);
     softplus(upper.sub_scalar(LOG_VAR_MIN), 1.0).add_scalar(LOG_VAR_MIN)
+}
+
+/// LeakyReLU with slope [`LEAKY_SLOPE`], written as `s·x + (1−s)·relu(x)`.
+///
+/// Why not burn's `leaky_relu`: under autodiff it decomposes into a comparison and a
+/// `mask_where`, whose forward and backward run as scalar loops in burn-flex; they took a fifth
+/// of a MAMBPO env step. `relu` has a dedicated vectorised forward and backward, so this form
+/// runs on fast element-wise kernels only. For `x < 0` the value is exactly `s·x`; for `x ≥ 0`
+/// it is `x` to within one rounding (tested against the definition).
+pub fn leaky_relu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let slope = LEAKY_SLOPE as f32;
+    relu(x.clone())
+        .mul_scalar(1.0 - slope)
+        .add(x.mul_scalar(slope))
 }
 
 /// Floating-point operations of one member's forward pass on one row: the matrix products,
@@ -427,7 +441,7 @@ impl WorldModel {
                 .matmul(params[2 * l].clone())
                 .add(params[2 * l + 1].clone());
             if l + 1 < layers {
-                h = leaky_relu(h, LEAKY_SLOPE);
+                h = leaky_relu(h);
             }
         }
         let [e, rows, width] = h.dims();
@@ -952,6 +966,36 @@ mod tests {
         let got = host(soft_clamp_log_var(t)).unwrap();
         for (g, e) in got.iter().zip(expected) {
             assert!((g - e).abs() < 2e-6, "clamp {g} vs {e}");
+        }
+    }
+
+    /// The relu form of LeakyReLU against its definition `x ≥ 0 ? x : 0.01·x`, value and
+    /// gradient (1 for positive inputs, 0.01 for negative ones), over a spread of magnitudes.
+    #[test]
+    fn leaky_relu_matches_definition() {
+        let xs: Vec<f32> = (-60..=60)
+            .map(|i| (i as f32 / 7.0).powi(3) * 1e-2f32.powi(i % 3))
+            .chain([0.0, -0.0, 1e-30, -1e-30, 3.0e7, -3.0e7])
+            .collect();
+        let n = xs.len();
+        let x = Tensor::<1>::from_floats(xs.as_slice(), &Device::flex())
+            .autodiff()
+            .require_grad();
+        let y = leaky_relu(x.clone());
+        let grads = y.clone().sum().backward();
+        let value = host(y.inner()).unwrap();
+        let slope = host(x.grad(&grads).unwrap()).unwrap();
+        assert_eq!(value.len(), n);
+        for ((&x, v), g) in xs.iter().zip(value).zip(slope) {
+            let (want, want_slope) = if x >= 0.0 { (x, 1.0) } else { (0.01 * x, 0.01) };
+            let tol = want.abs() * 2.0 * f32::EPSILON;
+            assert!((v - want).abs() <= tol, "leaky({x}) = {v}, want {want}");
+            if x != 0.0 {
+                assert!(
+                    (g - want_slope).abs() < 1e-6,
+                    "leaky'({x}) = {g}, want {want_slope}"
+                );
+            }
         }
     }
 
