@@ -1,5 +1,6 @@
 //! Times the world model's phases (train step, forward on rollout-sized inputs) in isolation.
-//! `cargo run --release -p host-trainer --example model_timing`
+//! `cargo run --release -p host-trainer --example model_timing` (set `GLIBC_HEAP_DEFAULTS=1` to
+//! time it with glibc's default heap policy instead of `host_trainer::heap`'s).
 use burn::tensor::Device;
 use host_trainer::model::{ModelConfig, WorldModel};
 use rand_core::SeedableRng;
@@ -7,6 +8,9 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
 
 fn main() {
+    if std::env::var_os("GLIBC_HEAP_DEFAULTS").is_none() {
+        host_trainer::heap::keep_freed_memory();
+    }
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
     let mut model =
         WorldModel::new(48, 6, ModelConfig::default(), &mut rng, &Device::flex()).unwrap();

@@ -4,7 +4,8 @@
 //! - [`rng`]: the seeded random streams; [`config`]: every hyperparameter;
 //! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
 //! - [`adam`]: PyTorch Adam with coupled L2 and global-norm clipping; [`nets`]: flat parameters and
-//!   the burn kernels; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero;
+//!   the burn kernels; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
+//!   tensor memory kept for reuse;
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
 //! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume);
@@ -22,6 +23,7 @@ pub mod eval;
 pub mod experiments;
 pub mod export;
 pub mod fpenv;
+pub mod heap;
 pub mod mambpo;
 pub mod mambpo_bench;
 pub mod masac;

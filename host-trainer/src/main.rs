@@ -687,6 +687,7 @@ fn write_bench_json(path: &std::path::Path, fields: serde_json::Value) -> Result
         "note": "other processes share this machine; compare thread counts only within this file",
         "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
         "flush_subnormals": host_trainer::fpenv::flushes_subnormals(),
+        "heap_keeps_freed_memory": host_trainer::heap::keeps_freed_memory(),
         "rayon_threads": rayon::current_num_threads(),
     });
     if let (Some(doc), serde_json::Value::Object(fields)) = (doc.as_object_mut(), fields) {
@@ -737,6 +738,9 @@ fn main() -> ExitCode {
     if !cli.keep_subnormals {
         host_trainer::fpenv::flush_subnormals();
     }
+    // Freed tensor buffers stay in the heap instead of going back to the kernel
+    // (`host_trainer::heap`); a refusal only costs speed.
+    host_trainer::heap::keep_freed_memory();
     // `train` builds the pool once its configuration (and so its thread count) is known.
     if !matches!(cli.command, Command::Train { .. }) {
         init_pool(false);
