@@ -135,9 +135,10 @@ enum Command {
         /// Repeats per thread count (median reported).
         #[arg(long, default_value_t = 3)]
         repeats: usize,
-        /// Thread counts to measure; the first is the baseline.
-        #[arg(long, value_delimiter = ',', default_value = "1,2")]
-        threads_list: Vec<usize>,
+        /// MASAC only: thread counts to measure, the first is the baseline [default: 1,2]. A
+        /// MAMBPO bench measures one thread count, `--threads` (or the config's `threads`).
+        #[arg(long, value_delimiter = ',')]
+        threads_list: Option<Vec<usize>>,
         /// MAMBPO only: env steps measured per repeat and shortcut combination.
         #[arg(long, default_value_t = 5)]
         mambpo_env_steps: usize,
@@ -534,9 +535,9 @@ fn bench_mambpo(
         .map(|n| n.get())
         .unwrap_or(1);
     println!(
-        "bench mambpo: {} G={} M={} E={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
+        "bench mambpo: {} G={} M={} E={} threads={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
         cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
-        cfg.model_ensemble, env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
+        cfg.model_ensemble, cfg.threads, env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
     );
     let combos = [(false, false), (true, false), (false, true), (true, true)];
     let results = host_trainer::mambpo_bench::bench_mambpo(
@@ -573,7 +574,7 @@ fn bench(
     episodes: u64,
     mambpo: (usize, u32),
     repeats: usize,
-    threads_list: &[usize],
+    threads_list: Option<&[usize]>,
     json: Option<PathBuf>,
     config: Option<PathBuf>,
     o: &Overrides,
@@ -584,8 +585,15 @@ fn bench(
     };
     let cfg = resolve(base, o).map_err(input)?;
     if cfg.algo == Algo::Mambpo {
+        if threads_list.is_some() {
+            return Err(input(anyhow!(
+                "--threads-list applies to the MASAC bench; a MAMBPO bench measures one thread \
+                 count: pass --threads N (one run per thread count)"
+            )));
+        }
         return bench_mambpo(&cfg, mambpo, repeats, json);
     }
+    let threads_list = threads_list.unwrap_or(&[1, 2]);
     if threads_list.is_empty() || threads_list.contains(&0) || repeats == 0 || episodes == 0 {
         return Err(input(anyhow!(
             "--threads-list, --repeats and --measure-episodes must be positive"
@@ -774,7 +782,7 @@ fn main() -> ExitCode {
             measure_episodes,
             (mambpo_env_steps, mambpo_train_steps),
             repeats,
-            &threads_list,
+            threads_list.as_deref(),
             json,
             config,
             &overrides,

@@ -139,14 +139,19 @@ pub fn soft_clamp_log_var<const D: usize>(raw: Tensor<D>) -> Tensor<D> {
     softplus(upper.sub_scalar(LOG_VAR_MIN), 1.0).add_scalar(LOG_VAR_MIN)
 }
 
-/// LeakyReLU with slope [`LEAKY_SLOPE`], written as `s·x + (1−s)·relu(x)`.
+/// LeakyReLU with slope [`LEAKY_SLOPE`].
 ///
-/// Why not burn's `leaky_relu`: under autodiff it decomposes into a comparison and a
-/// `mask_where`, whose forward and backward run as scalar loops in burn-flex; they took a fifth
-/// of a MAMBPO env step. `relu` has a dedicated vectorised forward and backward, so this form
-/// runs on fast element-wise kernels only. For `x < 0` the value is exactly `s·x`; for `x ≥ 0`
-/// it is `x` to within one rounding (tested against the definition).
+/// Without autodiff (rollouts, predictions) this is burn-flex's own one-pass kernel. Under
+/// autodiff (training) burn's `leaky_relu` decomposes into a comparison and a `mask_where`,
+/// whose forward and backward run as scalar loops in burn-flex; they took a fifth of a MAMBPO env
+/// step. There it is written as `s·x + (1−s)·relu(x)`: `relu` has a dedicated vectorised forward
+/// and backward, so the graph runs on fast element-wise kernels only. For `x < 0` that value is
+/// exactly `s·x`; for `x ≥ 0` it is `x` to within one rounding. Both forms are tested against
+/// the definition.
 pub fn leaky_relu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !x.is_autodiff() {
+        return burn::tensor::activation::leaky_relu(x, LEAKY_SLOPE);
+    }
     let slope = LEAKY_SLOPE as f32;
     relu(x.clone())
         .mul_scalar(1.0 - slope)
@@ -969,8 +974,9 @@ mod tests {
         }
     }
 
-    /// The relu form of LeakyReLU against its definition `x ≥ 0 ? x : 0.01·x`, value and
-    /// gradient (1 for positive inputs, 0.01 for negative ones), over a spread of magnitudes.
+    /// Both forms of LeakyReLU (autodiff and plain) against the definition `x ≥ 0 ? x : 0.01·x`,
+    /// with the gradient (1 for positive inputs, 0.01 for negative ones), over a spread of
+    /// magnitudes.
     #[test]
     fn leaky_relu_matches_definition() {
         let xs: Vec<f32> = (-60..=60)
@@ -985,8 +991,14 @@ mod tests {
         let grads = y.clone().sum().backward();
         let value = host(y.inner()).unwrap();
         let slope = host(x.grad(&grads).unwrap()).unwrap();
+        let plain = host(leaky_relu(x.inner())).unwrap();
         assert_eq!(value.len(), n);
-        for ((&x, v), g) in xs.iter().zip(value).zip(slope) {
+        for (((&x, v), g), p) in xs.iter().zip(value).zip(slope).zip(plain) {
+            let want = if x >= 0.0 { x } else { 0.01 * x };
+            assert!(
+                (p - want).abs() <= want.abs() * 2.0 * f32::EPSILON,
+                "plain leaky({x}) = {p}"
+            );
             let (want, want_slope) = if x >= 0.0 { (x, 1.0) } else { (0.01 * x, 0.01) };
             let tol = want.abs() * 2.0 * f32::EPSILON;
             assert!((v - want).abs() <= tol, "leaky({x}) = {v}, want {want}");

@@ -87,6 +87,13 @@ fn bad_flags_and_configs_exit_2() {
     std::fs::write(&file, b"x").unwrap();
     let o = train(&file.join("run"), &["--episodes", "1"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    // A MAMBPO bench measures one thread count; a thread list is refused, not ignored.
+    let o = bin()
+        .args(["bench", "--algo", "mambpo", "--threads-list", "1,2"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--threads"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
