@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """PyTorch timing baseline for the trainer's per-env-step learner work (SPEC §5-§7).
 
-This is NOT the authors' code (it is not available here). It is a plain PyTorch implementation
-of the same computation, written from ../shared/spec/SPEC.md for one purpose: to time, on this
-machine and in the same session as `host-trainer bench`, what a straightforward PyTorch version
-of the reference work costs. Where a choice exists it takes the faster one, so the baseline
-favours PyTorch:
+This is NOT the authors' code (their own learner is timed by authors_bench.py next to this file).
+It is a plain PyTorch implementation of the same computation, written from
+../shared/spec/SPEC.md for one purpose: to time, on this machine and in the same session as
+`host-trainer bench`, what a straightforward PyTorch version of the reference work costs, on the
+CPU or (`--device cuda`) on a GPU. Where a choice exists it takes the faster one, so the
+baseline favours PyTorch:
   * the ensemble is one batched computation (torch.baddbmm over [E, rows, width]);
   * the critics are frozen (requires_grad False) during the actor loss, so no critic weight
     gradients are computed there;
@@ -22,6 +23,11 @@ Usage (torch in a venv: `python3 -m venv .venv-torch && .venv-torch/bin/pip inst
       --threads 2 --json results/pytorch/masac_spread_g1_t2.json
   python3 experiments/pytorch-reference/bench.py --algo mambpo --scenario tag --grad-steps 10 \
       --threads 2 --json results/pytorch/mambpo_tag_g10_t2.json
+  python3 experiments/pytorch-reference/bench.py --algo mambpo --scenario tag --grad-steps 10 \
+      --device cuda --json results/pytorch/mambpo_tag_g10_cuda.json
+
+With --device cuda every tensor lives on the GPU and each timed region ends with
+torch.cuda.synchronize(), so the figures are wall time of finished GPU work.
 """
 import argparse
 import json
@@ -41,6 +47,7 @@ import torch.nn.functional as F
 
 N_AGENTS, ACT = 3, 2
 DIMS = {"spread": 18, "tag": 16}  # obs per agent (SPEC §11)
+DEV = torch.device("cpu")  # set from --device in main()
 
 
 class Actor(nn.Module):
@@ -73,9 +80,11 @@ class Agent:
         self.qt = [critic(joint), critic(joint)]
         for q, qt in zip(self.q, self.qt):
             qt.load_state_dict(q.state_dict())
+        for net in [self.actor, self.actor_t, *self.q, *self.qt]:
+            net.to(DEV)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=3e-3, weight_decay=1e-4)
         self.q_opt = [torch.optim.Adam(q.parameters(), lr=3e-3) for q in self.q]
-        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.log_alpha = torch.zeros(1, requires_grad=True, device=DEV)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=3e-3)
 
 
@@ -118,21 +127,23 @@ class Work:
         joint = self.d_o + self.d_a
         self.agents = [Agent(self.obs, joint) for _ in range(N_AGENTS)]
         n = 100_000
-        self.env = dict(o=torch.randn(n, self.d_o), a=torch.rand(n, self.d_a) * 2 - 1,
-                        r=torch.randn(n), o2=torch.randn(n, self.d_o), d=torch.zeros(n))
+        self.env = dict(o=torch.randn(n, self.d_o, device=DEV),
+                        a=torch.rand(n, self.d_a, device=DEV) * 2 - 1,
+                        r=torch.randn(n, device=DEV), o2=torch.randn(n, self.d_o, device=DEV),
+                        d=torch.zeros(n, device=DEV))
         self.model_buf = None
         if args.algo == "mambpo":
-            self.model = Ensemble(10, joint, self.d_o)
+            self.model = Ensemble(10, joint, self.d_o).to(DEV)
             self.model_opt = torch.optim.Adam(self.model.parameters(), lr=0.01, weight_decay=1e-3,
                                               amsgrad=True)
 
     def batch(self):
         if self.model_buf is None:
-            idx = torch.randint(0, 100_000, (256,))
+            idx = torch.randint(0, 100_000, (256,), device=DEV)
             return {k: v[idx] for k, v in self.env.items()}
         m = self.model_buf
-        mi = torch.randint(0, m["o"].shape[0], (231,))
-        ri = torch.randint(0, 100_000, (25,))
+        mi = torch.randint(0, m["o"].shape[0], (231,), device=DEV)
+        ri = torch.randint(0, 100_000, (25,), device=DEV)
         return {k: torch.cat([m[k][mi], self.env[k][ri]]) for k in m}
 
     def own(self, o, j):
@@ -189,20 +200,20 @@ class Work:
 
     def rollout(self, m):
         with torch.no_grad():
-            idx = torch.randint(0, 100_000, (m,))
+            idx = torch.randint(0, 100_000, (m,), device=DEV)
             o = self.env["o"][idx]
             acts = [self.agents[j].actor.sample(self.own(o, j))[0] for j in range(N_AGENTS)]
             a = torch.cat(acts, 1)
             x = torch.cat([o, a], 1)
             mean, lv = self.model(x.unsqueeze(0).expand(10, -1, -1))
             sample = mean + torch.randn_like(mean) * (0.5 * lv).exp()
-            member = torch.randint(0, 10, (m,))
-            kept = sample[member, torch.arange(m)]
+            member = torch.randint(0, 10, (m,), device=DEV)
+            kept = sample[member, torch.arange(m, device=DEV)]
             self.model_buf = dict(o=o, a=a, r=kept[:, -1], o2=o + kept[:, :-1],
-                                  d=torch.zeros(m))
+                                  d=torch.zeros(m, device=DEV))
 
     def model_train_step(self):
-        idx = torch.randint(0, 100_000, (512,))
+        idx = torch.randint(0, 100_000, (512,), device=DEV)
         x = torch.cat([self.env["o"][idx], self.env["a"][idx]], 1)
         y = torch.cat([self.env["o2"][idx] - self.env["o"][idx], self.env["r"][idx, None]], 1)
         mean, lv = self.model(x.unsqueeze(0).expand(10, -1, -1))
@@ -212,9 +223,16 @@ class Work:
         self.model_opt.step()
 
 
+def sync():
+    if DEV.type == "cuda":
+        torch.cuda.synchronize()
+
+
 def timed(f):
+    sync()
     t0, c0 = time.perf_counter(), time.process_time()
     f()
+    sync()
     return time.perf_counter() - t0, time.process_time() - c0
 
 
@@ -228,8 +246,14 @@ def main():
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--model-steps", type=int, default=20, help="model steps timed per repeat")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="cpu or cuda (a GPU; --threads then only "
+                   "sets the host threads)")
     p.add_argument("--json")
     args = p.parse_args()
+    global DEV
+    DEV = torch.device(args.device)
+    if DEV.type == "cuda" and not torch.cuda.is_available():
+        sys.exit("--device cuda: this torch build sees no CUDA device")
     torch.set_num_threads(args.threads)
     w = Work(args)
     g = args.grad_steps
@@ -266,7 +290,8 @@ def main():
               f"grad steps {r['grad_steps_ms']:.1f}, model {r['model_training_ms']:.1f}), "
               f"CPU {r['cpu_ms']:.1f} ms", flush=True)
     med = {k: statistics.median(r[k] for r in repeats) for k in repeats[0]}
-    print(f"pytorch {torch.__version__} {args.algo} {args.scenario} G={g} threads={args.threads}: "
+    print(f"pytorch {torch.__version__} {args.algo} {args.scenario} G={g} threads={args.threads} "
+          f"device={args.device}: "
           f"{med['wall_ms']:.1f} ms/env step (median of {args.repeats})")
     if args.json:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True,
@@ -275,7 +300,8 @@ def main():
                    machine=platform.processor() or platform.machine(),
                    cpu=open("/proc/cpuinfo").read().split("model name")[1].split("\n")[0]
                    .strip(": "),
-                   torch=torch.__version__, threads=args.threads,
+                   torch=torch.__version__, threads=args.threads, device=args.device,
+                   gpu=torch.cuda.get_device_name(DEV) if DEV.type == "cuda" else None,
                    loadavg_at_end=open("/proc/loadavg").read().strip(),
                    args=vars(args), median=med, repeats=repeats,
                    note="a PyTorch implementation of the spec's computation, not the authors' code")

@@ -79,6 +79,32 @@ episodes = 100
     assert!((est.wall_hours(2) - 2.0).abs() < 1e-12);
     assert!((est.wall_hours(8) - 1.0).abs() < 1e-12);
 
+    // A PyTorch file (`bench.py --json`, here as if run with --device cuda): median.wall_ms.
+    let gpu = root.join("gpu.json");
+    std::fs::write(
+        &gpu,
+        r#"{"args":{"algo":"masac","scenario":"tag","grad_steps":10,"threads":2,"device":"cuda"},
+            "median":{"wall_ms":72.0,"rollout_ms":0.0}}"#,
+    )
+    .unwrap();
+    let f3 = read_bench(&gpu).unwrap();
+    assert_eq!(
+        (f3.algo, f3.grad_steps, f3.scenario, f3.device.as_str()),
+        (Algo::Masac, 10, ScenarioName::SimpleTagCoop, "cuda")
+    );
+    // The MASAC G=10 run (100 episodes = 2500 steps × 72 ms = 180 s = 0.05 h) is now priced.
+    let est = estimate(&runs, &[read_bench(&masac).unwrap(), f3]);
+    assert_eq!(est.runs[4].hours.map(|h| (h * 1e6).round()), Some(50_000.0));
+    std::fs::write(
+        root.join("gpu_bad.json"),
+        r#"{"args":{"algo":"masac"},"median":{}}"#,
+    )
+    .unwrap();
+    let e = read_bench(&root.join("gpu_bad.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("scenario"), "{e}");
+
     std::fs::write(root.join("bad.json"), r#"{"config":{"algo":"ppo"}}"#).unwrap();
     let e = read_bench(&root.join("bad.json")).unwrap_err().to_string();
     assert!(e.contains("bad.json") && e.contains("algo"), "{e}");

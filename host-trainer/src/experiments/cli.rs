@@ -197,11 +197,12 @@ fn estimate_text(
         match (&r.figure, r.hours) {
             (Some(f), Some(h)) => {
                 s += &format!(
-                    "  {:<24} {:>9} env steps x {:>8.1} ms = {:>7.1} h  ({}{})\n",
+                    "  {:<24} {:>9} env steps x {:>8.1} ms = {:>7.1} h  ({}, {}{})\n",
                     r.run,
                     r.env_steps,
                     f.ms_per_env_step,
                     h,
+                    f.device,
                     f.source.display(),
                     if r.other_scenario {
                         ", measured on the other scenario"

@@ -1,5 +1,7 @@
 //! What a manifest costs: per-run env steps × measured milliseconds per env step, from the JSON
-//! files `host-trainer bench --json` writes, divided over the parallel jobs.
+//! files `host-trainer bench --json` writes, divided over the parallel jobs. Files of
+//! `experiments/pytorch-reference/bench.py --json` are read too: that is how a GPU figure (its
+//! `--device cuda`) prices a manifest, since the trainer's own CUDA build cannot be made offline.
 //!
 //! A run of `E` episodes takes `25·E` env steps. The figure used for a run is the benchmark of
 //! the same algorithm, G and scenario; failing that, the same algorithm and G on the other
@@ -31,6 +33,8 @@ pub struct BenchFigure {
     pub ms_per_env_step: f64,
     /// Worker threads of the measurement.
     pub threads: usize,
+    /// Where it ran: `cpu` for `host-trainer bench`, the `--device` of a PyTorch file.
+    pub device: String,
     /// The file it came from.
     pub source: PathBuf,
 }
@@ -71,6 +75,9 @@ pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
         message: message.to_owned(),
     };
     let v: Value = serde_json::from_str(&text).map_err(|e| bad(&format!("not JSON: {e}")))?;
+    if v.get("args").is_some() && v.get("median").is_some() {
+        return read_pytorch_bench(&v, path);
+    }
     let config = v.get("config").ok_or_else(|| bad("no \"config\""))?;
     let text_field = |key: &str| config.get(key).and_then(Value::as_str);
     let algo = match text_field("algo") {
@@ -119,6 +126,50 @@ pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
         scenario,
         ms_per_env_step: ms,
         threads,
+        device: "cpu".to_owned(),
+        source: path.to_owned(),
+    })
+}
+
+/// A `bench.py --json` file: `args` (algo, scenario, grad_steps, threads, device) and
+/// `median.wall_ms`, the median ms per env step of the reference work.
+fn read_pytorch_bench(v: &Value, path: &Path) -> Result<BenchFigure, CostError> {
+    let bad = |message: &str| CostError::Malformed {
+        path: path.to_owned(),
+        message: message.to_owned(),
+    };
+    let args = &v["args"];
+    let algo = args
+        .get("algo")
+        .and_then(Value::as_str)
+        .and_then(|a| Algo::parse(a).ok())
+        .ok_or_else(|| bad("args.algo is not masac or mambpo"))?;
+    let scenario = args
+        .get("scenario")
+        .and_then(Value::as_str)
+        .and_then(|s| ScenarioName::parse(s).ok())
+        .ok_or_else(|| bad("args.scenario is not a known scenario"))?;
+    let grad_steps = args
+        .get("grad_steps")
+        .and_then(Value::as_u64)
+        .and_then(|g| u32::try_from(g).ok())
+        .ok_or_else(|| bad("args.grad_steps is not an integer"))?;
+    let ms = v["median"]
+        .get("wall_ms")
+        .and_then(Value::as_f64)
+        .filter(|m| m.is_finite() && *m > 0.0)
+        .ok_or_else(|| bad("median.wall_ms is not a positive number"))?;
+    Ok(BenchFigure {
+        algo,
+        grad_steps,
+        scenario,
+        ms_per_env_step: ms,
+        threads: args.get("threads").and_then(Value::as_u64).unwrap_or(1) as usize,
+        device: args
+            .get("device")
+            .and_then(Value::as_str)
+            .unwrap_or("cpu")
+            .to_owned(),
         source: path.to_owned(),
     })
 }
