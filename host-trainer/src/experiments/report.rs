@@ -750,8 +750,8 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
                 "| {} | {} | {} | {} |",
                 p.episodes,
                 p.runs,
-                pm(p.r2_reward, p.r2_reward_sem, 3),
-                pm(p.r2_obs_mean, p.r2_obs_mean_sem, 3)
+                r2_cell(p.r2_reward, p.r2_reward_sem),
+                r2_cell(p.r2_obs_mean, p.r2_obs_mean_sem)
             );
         }
         let _ = writeln!(s);
@@ -827,6 +827,16 @@ fn pm(v: f64, sem: Option<f64>, digits: usize) -> String {
     match sem {
         Some(e) => format!("{v:.digits$} ± {e:.digits$}"),
         None => format!("{v:.digits$}"),
+    }
+}
+
+/// An R² cell: NaN means the true values were constant over the sampled steps (for example no
+/// reward at all in the untrained episode-0 policy's steps), where R² is undefined.
+fn r2_cell(v: f64, sem: Option<f64>) -> String {
+    if v.is_nan() {
+        "undefined (true values constant)".to_owned()
+    } else {
+        pm(v, sem, 3)
     }
 }
 
@@ -933,4 +943,16 @@ pub fn write(
         written.push(path);
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::r2_cell;
+
+    #[test]
+    fn undefined_r2_is_said_in_words() {
+        assert_eq!(r2_cell(f64::NAN, None), "undefined (true values constant)");
+        assert_eq!(r2_cell(0.76149, None), "0.761");
+        assert_eq!(r2_cell(-0.5, Some(0.25)), "-0.500 ± 0.250");
+    }
 }
