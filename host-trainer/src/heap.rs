@@ -7,10 +7,11 @@
 //! allocation of that size faults in fresh, zeroed pages from the kernel: in a profile of the
 //! model's train step, page faults and page clearing took about 6 % of the time. Raising both
 //! thresholds keeps those blocks in the heap's free lists. Measured on this project's machine
-//! (`cargo run --release -p host-trainer --example model_timing`, three alternating pairs on a
-//! loaded machine): 245 / 261 / 239 ms per model train step with glibc's defaults against
-//! 211 / 211 / 208 ms with the thresholds raised. The cost is memory that stays mapped after a
-//! peak, bounded by the largest working set the process has had.
+//! (`cargo run --release -p host-trainer --example model_timing`, alternating pairs on a loaded
+//! machine, ms per model train step): with glibc's defaults against this policy, 252 / 317 / 313
+//! against 218 / 303 / 278; an earlier round that set the thresholds through glibc's environment
+//! variables gave 245 / 261 / 239 against 211 / 211 / 208. The cost is memory that stays mapped
+//! after a peak, bounded by the largest working set the process has had.
 //!
 //! Only glibc has these knobs; on other targets [`keep_freed_memory`] does nothing.
 
