@@ -15,6 +15,8 @@
 //!
 //! Only glibc has these knobs; on other targets [`keep_freed_memory`] does nothing.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 /// Largest block glibc may still serve from the heap instead of `mmap`: its documented maximum
 /// on 64-bit targets (`DEFAULT_MMAP_THRESHOLD_MAX`, 32 MiB), well above any tensor the trainer
 /// makes.
@@ -23,8 +25,6 @@ const MMAP_THRESHOLD: libc::c_int = 32 * 1024 * 1024;
 /// Free memory at the top of the heap that glibc keeps instead of returning it (1 GiB).
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
 const TRIM_THRESHOLD: libc::c_int = 1 << 30;
-
-use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Whether [`keep_freed_memory`] has been applied successfully in this process.
 static KEPT: AtomicBool = AtomicBool::new(false);

@@ -994,13 +994,12 @@ mod tests {
         let plain = host(leaky_relu(x.inner())).unwrap();
         assert_eq!(value.len(), n);
         for (((&x, v), g), p) in xs.iter().zip(value).zip(slope).zip(plain) {
-            let want = if x >= 0.0 { x } else { 0.01 * x };
-            assert!(
-                (p - want).abs() <= want.abs() * 2.0 * f32::EPSILON,
-                "plain leaky({x}) = {p}"
-            );
             let (want, want_slope) = if x >= 0.0 { (x, 1.0) } else { (0.01 * x, 0.01) };
             let tol = want.abs() * 2.0 * f32::EPSILON;
+            assert!(
+                (p - want).abs() <= tol,
+                "plain leaky({x}) = {p}, want {want}"
+            );
             assert!((v - want).abs() <= tol, "leaky({x}) = {v}, want {want}");
             if x != 0.0 {
                 assert!(

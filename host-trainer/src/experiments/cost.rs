@@ -60,7 +60,7 @@ pub enum CostError {
     },
 }
 
-/// Reads a `host-trainer bench --json` file.
+/// Reads a `host-trainer bench --json` file (or a `bench.py --json` one, see below).
 ///
 /// MASAC files hold one result per thread count: the 1-thread one is used (the manifests run one
 /// thread per run). MAMBPO files hold one result per combination of the model shortcuts: the
@@ -70,29 +70,13 @@ pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
         path: path.to_owned(),
         source,
     })?;
-    let bad = |message: &str| CostError::Malformed {
-        path: path.to_owned(),
-        message: message.to_owned(),
-    };
+    let bad = |message: &str| malformed(path, message);
     let v: Value = serde_json::from_str(&text).map_err(|e| bad(&format!("not JSON: {e}")))?;
     if v.get("args").is_some() && v.get("median").is_some() {
         return read_pytorch_bench(&v, path);
     }
     let config = v.get("config").ok_or_else(|| bad("no \"config\""))?;
-    let text_field = |key: &str| config.get(key).and_then(Value::as_str);
-    let algo = match text_field("algo") {
-        Some("masac") => Algo::Masac,
-        Some("mambpo") => Algo::Mambpo,
-        _ => return Err(bad("config.algo is not masac or mambpo")),
-    };
-    let scenario = text_field("scenario")
-        .and_then(|s| ScenarioName::parse(s).ok())
-        .ok_or_else(|| bad("config.scenario is not a known scenario"))?;
-    let grad_steps = config
-        .get("grad_steps")
-        .and_then(Value::as_u64)
-        .and_then(|g| u32::try_from(g).ok())
-        .ok_or_else(|| bad("config.grad_steps is not an integer"))?;
+    let (algo, scenario, grad_steps) = setting(config, "config", path)?;
     let results = v
         .get("results")
         .and_then(Value::as_array)
@@ -110,11 +94,7 @@ pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
             .or_else(|| results.first()),
     }
     .ok_or_else(|| bad("no result for the benchmarked configuration"))?;
-    let ms = chosen
-        .get("ms_per_env_step")
-        .and_then(Value::as_f64)
-        .filter(|m| m.is_finite() && *m > 0.0)
-        .ok_or_else(|| bad("ms_per_env_step is not a positive number"))?;
+    let ms = positive_ms(chosen.get("ms_per_env_step"), "ms_per_env_step", path)?;
     let threads = chosen
         .get("threads")
         .and_then(Value::as_u64)
@@ -134,31 +114,9 @@ pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
 /// A `bench.py --json` file: `args` (algo, scenario, grad_steps, threads, device) and
 /// `median.wall_ms`, the median ms per env step of the reference work.
 fn read_pytorch_bench(v: &Value, path: &Path) -> Result<BenchFigure, CostError> {
-    let bad = |message: &str| CostError::Malformed {
-        path: path.to_owned(),
-        message: message.to_owned(),
-    };
     let args = &v["args"];
-    let algo = args
-        .get("algo")
-        .and_then(Value::as_str)
-        .and_then(|a| Algo::parse(a).ok())
-        .ok_or_else(|| bad("args.algo is not masac or mambpo"))?;
-    let scenario = args
-        .get("scenario")
-        .and_then(Value::as_str)
-        .and_then(|s| ScenarioName::parse(s).ok())
-        .ok_or_else(|| bad("args.scenario is not a known scenario"))?;
-    let grad_steps = args
-        .get("grad_steps")
-        .and_then(Value::as_u64)
-        .and_then(|g| u32::try_from(g).ok())
-        .ok_or_else(|| bad("args.grad_steps is not an integer"))?;
-    let ms = v["median"]
-        .get("wall_ms")
-        .and_then(Value::as_f64)
-        .filter(|m| m.is_finite() && *m > 0.0)
-        .ok_or_else(|| bad("median.wall_ms is not a positive number"))?;
+    let (algo, scenario, grad_steps) = setting(args, "args", path)?;
+    let ms = positive_ms(v["median"].get("wall_ms"), "median.wall_ms", path)?;
     Ok(BenchFigure {
         algo,
         grad_steps,
@@ -172,6 +130,41 @@ fn read_pytorch_bench(v: &Value, path: &Path) -> Result<BenchFigure, CostError> 
             .to_owned(),
         source: path.to_owned(),
     })
+}
+
+fn malformed(path: &Path, message: &str) -> CostError {
+    CostError::Malformed {
+        path: path.to_owned(),
+        message: message.to_owned(),
+    }
+}
+
+/// The measured setting, `algo`, `scenario` and `grad_steps` of the object `section` names.
+fn setting(
+    obj: &Value,
+    section: &str,
+    path: &Path,
+) -> Result<(Algo, ScenarioName, u32), CostError> {
+    let text = |key: &str| obj.get(key).and_then(Value::as_str);
+    let algo = text("algo")
+        .and_then(|a| Algo::parse(a).ok())
+        .ok_or_else(|| malformed(path, &format!("{section}.algo is not masac or mambpo")))?;
+    let scenario = text("scenario")
+        .and_then(|s| ScenarioName::parse(s).ok())
+        .ok_or_else(|| malformed(path, &format!("{section}.scenario is not a known scenario")))?;
+    let grad_steps = obj
+        .get("grad_steps")
+        .and_then(Value::as_u64)
+        .and_then(|g| u32::try_from(g).ok())
+        .ok_or_else(|| malformed(path, &format!("{section}.grad_steps is not an integer")))?;
+    Ok((algo, scenario, grad_steps))
+}
+
+/// A finite, positive milliseconds figure, or an error naming the field.
+fn positive_ms(v: Option<&Value>, field: &str, path: &Path) -> Result<f64, CostError> {
+    v.and_then(Value::as_f64)
+        .filter(|m| m.is_finite() && *m > 0.0)
+        .ok_or_else(|| malformed(path, &format!("{field} is not a positive number")))
 }
 
 /// The cost of one run.
