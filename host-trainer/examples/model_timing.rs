@@ -1,7 +1,9 @@
 //! Times the world model's phases (train step, forward on rollout-sized inputs) in isolation.
 //! `cargo run --release -p host-trainer --example model_timing` (set `GLIBC_HEAP_DEFAULTS=1` to
-//! time it with glibc's default heap policy instead of `host_trainer::heap`'s).
+//! time it with glibc's default heap policy instead of `host_trainer::heap`'s, and
+//! `MODEL_KERNELS=burn` to time burn's kernels instead of the fused ones).
 use burn::tensor::Device;
+use host_trainer::dense::Kernels;
 use host_trainer::model::{ModelConfig, WorldModel};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -14,6 +16,10 @@ fn main() {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
     let mut model =
         WorldModel::new(48, 6, ModelConfig::default(), &mut rng, &Device::flex()).unwrap();
+    if std::env::var("MODEL_KERNELS").as_deref() == Ok("burn") {
+        model.set_kernels(Kernels::Burn);
+    }
+    println!("kernels: {:?}", model.kernels());
     let rows = 512;
     let x: Vec<f32> = (0..rows * 54)
         .map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5)

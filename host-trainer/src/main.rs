@@ -6,6 +6,7 @@
 use anyhow::{anyhow, Context, Result};
 use clap::{Parser, Subcommand};
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
+use host_trainer::nets::Kernels;
 use host_trainer::run::{self, RunEnd, RunError, RunOptions};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -68,6 +69,10 @@ enum Command {
         /// Compute device: flex (pure-Rust CPU) or cuda (needs the `cuda` build feature).
         #[arg(long, default_value = "flex")]
         device: String,
+        /// Network kernels on the CPU: fused (hand-fused host kernels) or burn (burn's
+        /// operations and autodiff, the reference). Same functions, equal to rounding.
+        #[arg(long, default_value = "fused")]
+        kernels: String,
         #[command(flatten)]
         overrides: Overrides,
     },
@@ -145,6 +150,9 @@ enum Command {
         /// MAMBPO only: model Adam steps measured (then amortised as 500 per 250 calls).
         #[arg(long, default_value_t = 20)]
         mambpo_train_steps: u32,
+        /// Network kernels: fused or burn (see `train --kernels`).
+        #[arg(long, default_value = "fused")]
+        kernels: String,
         /// JSON report path (written atomically).
         #[arg(long)]
         json: Option<PathBuf>,
@@ -262,10 +270,13 @@ fn train(
     out: PathBuf,
     config: Option<PathBuf>,
     resume: bool,
-    device: &str,
+    (device, kernels): (&str, &str),
     o: &Overrides,
 ) -> Result<(), Failure> {
-    let compute = host_trainer::nets::Compute::from_name(device).map_err(|e| input(anyhow!(e)))?;
+    let kernels = Kernels::from_name(kernels).map_err(|e| input(anyhow!(e)))?;
+    let compute = host_trainer::nets::Compute::from_name(device)
+        .map_err(|e| input(anyhow!(e)))?
+        .with_kernels(kernels);
     let base = if resume {
         run::load_run_config(&out)?
     } else {
@@ -460,7 +471,13 @@ fn quickstart(
         episodes: Some(episodes),
         ..Overrides::default()
     };
-    train(out.to_path_buf(), None, false, "flex", &overrides)?;
+    train(
+        out.to_path_buf(),
+        None,
+        false,
+        ("flex", "fused"),
+        &overrides,
+    )?;
     eval(out, "last", 50, 1_000_000, None)?;
     let export_dir = out.join("export");
     export(out, "last", &export_dir, 3, 1_000_000)?;
@@ -524,7 +541,7 @@ fn bench_mambpo(
     cfg: &TrainConfig,
     (env_steps, train_steps): (usize, u32),
     repeats: usize,
-    json: Option<PathBuf>,
+    (kernels, json): (Kernels, Option<PathBuf>),
 ) -> Result<(), Failure> {
     if env_steps == 0 || train_steps == 0 || repeats == 0 {
         return Err(input(anyhow!(
@@ -535,9 +552,9 @@ fn bench_mambpo(
         .map(|n| n.get())
         .unwrap_or(1);
     println!(
-        "bench mambpo: {} G={} M={} E={} threads={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
+        "bench mambpo: {} G={} M={} E={} threads={} kernels={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
         cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
-        cfg.model_ensemble, cfg.threads, env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
+        cfg.model_ensemble, cfg.threads, kernels.as_str(), env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
     );
     let combos = [(false, false), (true, false), (false, true), (true, true)];
     let results = host_trainer::mambpo_bench::bench_mambpo(
@@ -547,6 +564,7 @@ fn bench_mambpo(
         repeats,
         train_steps,
         cores,
+        kernels,
     )
     .map_err(|e| Failure {
         status: 1,
@@ -564,7 +582,7 @@ fn bench_mambpo(
     if let Some(path) = json {
         write_bench_json(
             &path,
-            serde_json::json!({ "cores": cores, "config": cfg, "results": results }),
+            serde_json::json!({ "cores": cores, "kernels": kernels, "config": cfg, "results": results }),
         )?;
     }
     Ok(())
@@ -575,10 +593,11 @@ fn bench(
     mambpo: (usize, u32),
     repeats: usize,
     threads_list: Option<&[usize]>,
-    json: Option<PathBuf>,
+    (kernels, json): (&str, Option<PathBuf>),
     config: Option<PathBuf>,
     o: &Overrides,
 ) -> Result<(), Failure> {
+    let kernels = Kernels::from_name(kernels).map_err(|e| input(anyhow!(e)))?;
     let base = match &config {
         Some(p) => TrainConfig::from_file(p).map_err(|e| input(e.into()))?,
         None => TrainConfig::default(),
@@ -591,7 +610,7 @@ fn bench(
                  count: pass --threads N (one run per thread count)"
             )));
         }
-        return bench_mambpo(&cfg, mambpo, repeats, json);
+        return bench_mambpo(&cfg, mambpo, repeats, (kernels, json));
     }
     let threads_list = threads_list.unwrap_or(&[1, 2]);
     if threads_list.is_empty() || threads_list.contains(&0) || repeats == 0 || episodes == 0 {
@@ -600,10 +619,11 @@ fn bench(
         )));
     }
     println!(
-        "bench: {} G={} batch={} ({} episodes x {} repeats per thread count)",
+        "bench: {} G={} batch={} kernels={} ({} episodes x {} repeats per thread count)",
         cfg.scenario.as_str(),
         cfg.grad_steps,
         cfg.batch_size,
+        kernels.as_str(),
         episodes,
         repeats
     );
@@ -616,9 +636,11 @@ fn bench(
     let mut results = Vec::new();
     for &threads in threads_list {
         let r =
-            host_trainer::bench::bench(&cfg, threads, episodes, repeats).map_err(|e| Failure {
-                status: 1,
-                error: anyhow!("bench: {e}"),
+            host_trainer::bench::bench(&cfg, threads, episodes, repeats, kernels).map_err(|e| {
+                Failure {
+                    status: 1,
+                    error: anyhow!("bench: {e}"),
+                }
             })?;
         println!(
             "threads {}: {:.2} ms/env step (repeats {:?}) = sampling {:.2} + critic {:.2} + actor {:.2} + alpha {:.2} + target {:.2} + env/other {:.2}; {:.3} GFLOP/grad step, {:.1} GFLOP/s achieved; floor {:.2} ms ({:.2}x)",
@@ -645,7 +667,7 @@ fn bench(
     if let Some(path) = json {
         write_bench_json(
             &path,
-            serde_json::json!({ "config": cfg, "results": results }),
+            serde_json::json!({ "kernels": kernels, "config": cfg, "results": results }),
         )?;
     }
     Ok(())
@@ -759,8 +781,9 @@ fn main() -> ExitCode {
             config,
             resume,
             device,
+            kernels,
             overrides,
-        } => train(out, config, resume, &device, &overrides),
+        } => train(out, config, resume, (&device, &kernels), &overrides),
         Command::Plot { run } => run::write_plot(&run)
             .map(|p| println!("wrote {}", p.display()))
             .map_err(Failure::from),
@@ -775,6 +798,7 @@ fn main() -> ExitCode {
             threads_list,
             mambpo_env_steps,
             mambpo_train_steps,
+            kernels,
             json,
             config,
             overrides,
@@ -783,7 +807,7 @@ fn main() -> ExitCode {
             (mambpo_env_steps, mambpo_train_steps),
             repeats,
             threads_list.as_deref(),
-            json,
+            (&kernels, json),
             config,
             &overrides,
         ),

@@ -317,6 +317,7 @@ impl Mambpo {
             cx.plain_device(),
         )?;
         model.set_threads(settings.threads)?;
+        model.set_kernels(cx.kernels());
         let train_batch = Batch::new(dims, settings.train_batch);
         let capacity = settings.rollouts_per_grad_step.max(1);
         Ok(Self {
@@ -568,15 +569,14 @@ impl Mambpo {
 ///
 /// The ensemble is initialised from its own stream, derived from the run seed, so adding the
 /// model does not shift the actor-critic initialisation of the same seed.
-pub fn make_hook(cfg: &TrainConfig, obs_dim: usize) -> Result<Box<dyn ModelHook>, String> {
+pub fn make_hook(
+    cfg: &TrainConfig,
+    obs_dim: usize,
+    cx: &Compute,
+) -> Result<Box<dyn ModelHook>, String> {
     let mut init = Rng::seed_from_u64(splitmix(cfg.seed ^ 0x4D4F_4445_4C49_4E49));
-    let hook = Mambpo::new(
-        MambpoSettings::from_config(cfg),
-        obs_dim,
-        &mut init,
-        &Compute::flex(),
-    )
-    .map_err(|e| format!("world model: {e}"))?;
+    let hook = Mambpo::new(MambpoSettings::from_config(cfg), obs_dim, &mut init, cx)
+        .map_err(|e| format!("world model: {e}"))?;
     Ok(Box::new(hook))
 }
 
@@ -647,6 +647,7 @@ impl ModelHook for Mambpo {
         model
             .set_threads(self.settings.threads)
             .map_err(|e| e.to_string())?;
+        model.set_kernels(self.model.kernels());
         self.model = model;
         Ok(())
     }

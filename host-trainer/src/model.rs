@@ -21,6 +21,8 @@
 //! `D_o+1` dims jointly, summed over members) with one Adam (amsgrad, coupled L2) over every
 //! parameter; [`AmsgradAdam`] is that optimiser, written out so its update is exactly PyTorch's.
 
+use crate::dense::Kernels;
+use crate::ensemble_kernels::{self, Net, Workspace};
 use burn::tensor::activation::{relu, softplus};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand_core::RngCore;
@@ -189,8 +191,8 @@ pub struct Prediction {
 /// ```
 ///
 /// burn's own Adam computes the same update, but it optimises `Module`s and lives behind the
-/// `optim` feature; the ensemble's parameters are plain stacked tensors, so the update is written
-/// out here and tested against a hand-computed step.
+/// `optim` feature; the ensemble's parameters are plain host vectors, so the update is written
+/// out here, one fused pass per tensor, and tested against a hand-computed step.
 #[derive(Debug, Clone)]
 pub struct AmsgradAdam {
     /// Learning rate.
@@ -205,19 +207,15 @@ pub struct AmsgradAdam {
     pub epsilon: f64,
     /// Completed steps t.
     pub step: u64,
-    // Host copies: the update is one fused pass per tensor instead of a dozen tensor ops.
     first_moment: Vec<Vec<f32>>,
     second_moment: Vec<Vec<f32>>,
     max_second_moment: Vec<Vec<f32>>,
 }
 
 impl AmsgradAdam {
-    /// A fresh optimiser (zero moments) for parameters shaped like `params`.
-    pub fn new(config: &ModelConfig, params: &[Tensor<3>]) -> Self {
-        let zeros: Vec<Vec<f32>> = params
-            .iter()
-            .map(|p| vec![0.0; p.shape().num_elements()])
-            .collect();
+    /// A fresh optimiser (zero moments) for parameter tensors of `lens` values each.
+    pub fn new(config: &ModelConfig, lens: &[usize]) -> Self {
+        let zeros: Vec<Vec<f32>> = lens.iter().map(|&n| vec![0.0; n]).collect();
         Self {
             learning_rate: config.learning_rate,
             weight_decay: config.weight_decay,
@@ -231,14 +229,14 @@ impl AmsgradAdam {
         }
     }
 
-    /// Applies one update to every parameter, given its gradient (both without autodiff), and
-    /// returns the new parameter values. Element arithmetic is f32 with the bias corrections
-    /// computed in f64, as PyTorch does.
-    pub fn update(
-        &mut self,
-        params: Vec<Tensor<3>>,
-        grads: Vec<Tensor<3>>,
-    ) -> Result<Vec<Tensor<3>>, ModelError> {
+    /// Applies one update to every parameter in place, given its gradient. Element arithmetic
+    /// is f32 with the bias corrections computed in f64, as PyTorch does.
+    ///
+    /// # Panics
+    /// If `params` or `grads` do not have the shapes the optimiser was built for.
+    pub fn update(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) {
+        assert_eq!(params.len(), self.first_moment.len(), "parameter tensors");
+        assert_eq!(grads.len(), self.first_moment.len(), "gradient tensors");
         self.step += 1;
         let t = self.step as i32;
         let bias1 = 1.0 - self.beta1.powi(t);
@@ -250,30 +248,28 @@ impl AmsgradAdam {
             self.epsilon as f32,
             (1.0 / bias2_sqrt) as f32,
         );
-        let mut out = Vec::with_capacity(params.len());
-        for (i, (param, grad)) in params.into_iter().zip(grads).enumerate() {
-            let shape = param.dims();
-            let device = param.device();
-            let mut p = host(param)?;
-            let g = host(grad)?;
-            let m = &mut self.first_moment[i];
-            let v = &mut self.second_moment[i];
-            let v_max = &mut self.max_second_moment[i];
-            for k in 0..p.len() {
-                let gk = g[k] + wd * p[k];
-                m[k] = b1 * m[k] + (1.0 - b1) * gk;
-                v[k] = b2 * v[k] + (1.0 - b2) * gk * gk;
-                v_max[k] = v_max[k].max(v[k]);
-                let denom = v_max[k].sqrt() * inv_bias2_sqrt + eps;
-                p[k] -= step_size * m[k] / denom;
+        for (i, (p, g)) in params.iter_mut().zip(grads).enumerate() {
+            let (m, v, v_max) = (
+                &mut self.first_moment[i],
+                &mut self.second_moment[i],
+                &mut self.max_second_moment[i],
+            );
+            assert!(p.len() == m.len() && g.len() == m.len(), "tensor {i} size");
+            // Zipped iterators, no indexing: the loop compiles to vector instructions.
+            let moments = m.iter_mut().zip(v.iter_mut()).zip(v_max.iter_mut());
+            for ((pk, &gk), ((mk, vk), vmk)) in p.iter_mut().zip(g.iter()).zip(moments) {
+                let gk = gk + wd * *pk;
+                *mk = b1 * *mk + (1.0 - b1) * gk;
+                *vk = b2 * *vk + (1.0 - b2) * gk * gk;
+                *vmk = vmk.max(*vk);
+                let denom = vmk.sqrt() * inv_bias2_sqrt + eps;
+                *pk -= step_size * *mk / denom;
             }
-            out.push(Tensor::<3>::from_data(TensorData::new(p, shape), &device));
         }
-        Ok(out)
     }
 }
 
-/// A contiguous group of members with its own parameter tensors and optimiser state. Members are
+/// A contiguous group of members with its own parameters and optimiser state. Members are
 /// independent, so shards can train and predict on separate threads with results identical to a
 /// single shard (each member's arithmetic is the same; only the order in which the reported loss
 /// is summed differs).
@@ -283,24 +279,60 @@ struct Shard {
     first: usize,
     /// Members in this shard.
     members: usize,
-    /// `[w_0, b_0, w_1, b_1, …, w_head, b_head]`, weights `[E_s, in, out]`, biases
-    /// `[E_s, 1, out]`, on the autodiff device, each a leaf that requires grad.
-    params: Vec<Tensor<3>>,
+    /// `[w_0, b_0, w_1, b_1, …, w_head, b_head]` on the host, weights `[E_s, in, out]`, biases
+    /// `[E_s, 1, out]`, row-major.
+    params: Vec<Vec<f32>>,
     optimizer: AmsgradAdam,
+    /// Gradients of the last step, same layout (reused from step to step).
+    grads: Vec<Vec<f32>>,
+    /// Buffers of the fused training step.
+    workspace: Workspace,
 }
 
 impl Shard {
-    fn plain_params(&self) -> Vec<Tensor<3>> {
-        self.params.iter().map(|p| p.clone().inner()).collect()
+    /// The parameters as burn tensors (`autodiff`: leaves that require grad), for the burn path.
+    fn tensors(&self, net: &Net, device: &Device, autodiff: bool) -> Vec<Tensor<3>> {
+        self.params
+            .iter()
+            .zip(tensor_shapes(net, self.members))
+            .map(|(v, shape)| {
+                let t = Tensor::<3>::from_data(TensorData::new(v.clone(), shape), device);
+                if autodiff {
+                    t.autodiff().require_grad()
+                } else {
+                    t
+                }
+            })
+            .collect()
     }
+
+    /// Member `local`'s parameters alone, as a one-member parameter set.
+    fn member_params(&self, local: usize) -> Vec<Vec<f32>> {
+        self.params
+            .iter()
+            .map(|v| {
+                let per = v.len() / self.members;
+                v[local * per..][..per].to_vec()
+            })
+            .collect()
+    }
+}
+
+/// `[E_s, in, out]` and `[E_s, 1, out]` of every parameter tensor of a shard of `members`.
+fn tensor_shapes(net: &Net, members: usize) -> Vec<[usize; 3]> {
+    net.shapes
+        .iter()
+        .flat_map(|&(i, o)| [[members, i, o], [members, 1, o]])
+        .collect()
 }
 
 /// The ensemble: parameters, optimiser state and dimensions.
 #[derive(Debug, Clone)]
 pub struct WorldModel {
-    obs_dim: usize,
     act_dim: usize,
     config: ModelConfig,
+    net: Net,
+    kernels: Kernels,
     device: Device,
     shards: Vec<Shard>,
 }
@@ -323,8 +355,9 @@ impl WorldModel {
     /// dimensions. Every weight and bias is drawn like PyTorch's default `Linear` init,
     /// U(−1/√fan_in, 1/√fan_in), member after member, layer after layer, from `rng`.
     ///
-    /// `device` is the plain (non-autodiff) device; autodiff is enabled internally for training.
-    /// The model runs on one thread; see [`WorldModel::set_threads`].
+    /// `device` is the plain (non-autodiff) device of the burn path. The model runs on one
+    /// thread with the fused kernels; see [`WorldModel::set_threads`] and
+    /// [`WorldModel::set_kernels`].
     pub fn new(
         obs_dim: usize,
         act_dim: usize,
@@ -374,8 +407,10 @@ impl WorldModel {
     pub fn set_threads(&mut self, threads: usize) -> Result<(), ModelError> {
         let threads = threads.clamp(1, self.members());
         if threads != self.shards.len() {
+            let kernels = self.kernels;
             let state = self.state()?;
             *self = Self::from_state_sharded(state, &self.device, threads)?;
+            self.kernels = kernels;
         }
         Ok(())
     }
@@ -385,14 +420,25 @@ impl WorldModel {
         self.shards.len()
     }
 
-    /// The plain device the model runs on.
+    /// Chooses the implementation of training and prediction (parameters and optimiser state
+    /// carry over unchanged).
+    pub fn set_kernels(&mut self, kernels: Kernels) {
+        self.kernels = kernels;
+    }
+
+    /// The implementation in use.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
+    }
+
+    /// The plain device of the burn path.
     pub fn device(&self) -> &Device {
         &self.device
     }
 
     /// Joint-observation dimension D_o.
     pub fn obs_dim(&self) -> usize {
-        self.obs_dim
+        self.net.obs_dim
     }
 
     /// Joint-action dimension.
@@ -402,12 +448,12 @@ impl WorldModel {
 
     /// Input dimension `D_o + D_a`.
     pub fn input_dim(&self) -> usize {
-        self.obs_dim + self.act_dim
+        self.net.obs_dim + self.act_dim
     }
 
     /// Width of the prediction target `[o' | r]`, `D_o + 1`.
     pub fn target_dim(&self) -> usize {
-        self.obs_dim + 1
+        self.net.target_dim()
     }
 
     /// Ensemble size E.
@@ -427,7 +473,7 @@ impl WorldModel {
 
     /// FLOPs of one member's forward pass on one row.
     pub fn forward_flops_per_row(&self) -> u64 {
-        forward_flops_per_row(self.input_dim(), self.obs_dim, &self.config)
+        forward_flops_per_row(self.input_dim(), self.net.obs_dim, &self.config)
     }
 
     /// Head outputs `(mean, log_var)` of every member of `params`, `[E_s, rows, D_o+1]` each, for
@@ -509,17 +555,61 @@ impl WorldModel {
         weighted.add(log_var).sum().div_scalar(per_member_count)
     }
 
-    /// The §6 loss of the current parameters on one batch (no gradient), for tests and logging.
+    /// The §6 loss of the current parameters on one batch (no gradient), for tests and logging;
+    /// computed with burn's operations whatever the kernels.
     pub fn loss(&self, inputs: &[f32], targets: &[f32], rows: usize) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
         let mut total = 0.0;
         for shard in &self.shards {
-            let loss =
-                Self::loss_tensor(self.obs_dim, &shard.plain_params(), inputs, targets, rows);
+            let params = shard.tensors(&self.net, &self.device, false);
+            let loss = Self::loss_tensor(self.net.obs_dim, &params, inputs, targets, rows);
             total += scalar(loss)?;
         }
         Ok(total)
+    }
+
+    /// The loss of one shard's members on one batch, summed over them, with the gradient left
+    /// in `shard.grads`.
+    fn shard_loss_and_gradients(
+        net: &Net,
+        kernels: Kernels,
+        device: &Device,
+        shard: &mut Shard,
+        inputs: &[f32],
+        targets: &[f32],
+        rows: usize,
+    ) -> Result<f32, ModelError> {
+        match kernels {
+            Kernels::Fused => {
+                let mut total = 0.0f64;
+                for m in 0..shard.members {
+                    total += ensemble_kernels::loss_and_gradient(
+                        net,
+                        &shard.params,
+                        m,
+                        inputs,
+                        targets,
+                        rows,
+                        &mut shard.workspace,
+                        &mut shard.grads,
+                    );
+                }
+                Ok(total as f32)
+            }
+            Kernels::Burn => {
+                let params = shard.tensors(net, device, true);
+                let loss = Self::loss_tensor(net.obs_dim, &params, inputs, targets, rows);
+                let grads = loss.backward();
+                for (p, out) in params.iter().zip(shard.grads.iter_mut()) {
+                    *out = match p.grad(&grads) {
+                        Some(g) => host(g)?,
+                        None => vec![0.0; out.len()],
+                    };
+                }
+                scalar(loss)
+            }
+        }
     }
 
     /// One optimiser step on one batch shared by all members: forward, §6 loss, backward, Adam.
@@ -533,45 +623,22 @@ impl WorldModel {
     ) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let obs_dim = self.obs_dim;
+        let (net, kernels, device) = (&self.net, self.kernels, &self.device);
         // Phase 1, per shard: loss and gradients.
-        let results = on_threads(&mut self.shards, |shard| {
-            let loss = Self::loss_tensor(obs_dim, &shard.params, inputs, targets, rows);
-            let grads = loss.backward();
-            let grads: Vec<Tensor<3>> = shard
-                .params
-                .iter()
-                .map(|p| {
-                    p.grad(&grads)
-                        .unwrap_or_else(|| p.clone().inner().zeros_like())
-                })
-                .collect();
-            (scalar(loss), grads)
+        let losses = on_threads(&mut self.shards, |shard| {
+            Self::shard_loss_and_gradients(net, kernels, device, shard, inputs, targets, rows)
         });
         let mut total = 0.0f32;
-        let mut all_grads = Vec::with_capacity(results.len());
-        for (loss, grads) in results {
+        for loss in losses {
             total += loss?;
-            all_grads.push(grads);
         }
         if !total.is_finite() {
             return Err(ModelError::NonFinite(total));
         }
         // Phase 2, per shard: the Adam update.
-        let mut work: Vec<(&mut Shard, Vec<Tensor<3>>)> =
-            self.shards.iter_mut().zip(all_grads).collect();
-        let updated = on_threads(&mut work, |(shard, grads)| {
-            let values = shard.plain_params();
-            let grads = std::mem::take(grads);
-            shard.params = shard
-                .optimizer
-                .update(values, grads)?
-                .into_iter()
-                .map(|p| p.autodiff().require_grad())
-                .collect();
-            Ok::<(), ModelError>(())
+        on_threads(&mut self.shards, |shard| {
+            shard.optimizer.update(&mut shard.params, &shard.grads);
         });
-        updated.into_iter().collect::<Result<(), _>>()?;
         Ok(total)
     }
 
@@ -587,24 +654,17 @@ impl WorldModel {
         self.check_rows("targets", targets, rows, self.target_dim())?;
         let mut per_shard = Vec::with_capacity(self.shards.len());
         for shard in &self.shards {
-            let params: Vec<Tensor<3>> = shard
-                .plain_params()
-                .into_iter()
-                .map(|p| p.autodiff().require_grad())
-                .collect();
-            let loss = Self::loss_tensor(self.obs_dim, &params, inputs, targets, rows);
-            let grads = loss.backward();
-            per_shard.push(
-                params
-                    .iter()
-                    .map(|p| {
-                        host(
-                            p.grad(&grads)
-                                .unwrap_or_else(|| p.clone().inner().zeros_like()),
-                        )
-                    })
-                    .collect::<Result<Vec<_>, _>>()?,
-            );
+            let mut scratch = shard.clone();
+            Self::shard_loss_and_gradients(
+                &self.net,
+                self.kernels,
+                &self.device,
+                &mut scratch,
+                inputs,
+                targets,
+                rows,
+            )?;
+            per_shard.push(scratch.grads);
         }
         Ok(concat_members(per_shard))
     }
@@ -612,13 +672,11 @@ impl WorldModel {
     /// Every member's prediction on the same rows: `[E, rows, D_o+1]` flattened member-major.
     pub fn predict_all(&self, inputs: &[f32], rows: usize) -> Result<Prediction, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
-        let (obs_dim, input_dim) = (self.obs_dim, self.input_dim());
         let mut shards: Vec<&Shard> = self.shards.iter().collect();
         let parts = on_threads(&mut shards, |shard| {
-            let x = Self::input(inputs, rows, input_dim, &self.device);
-            let obs = x.clone().slice([0..1, 0..rows, 0..obs_dim]);
-            let (mean, log_var) = Self::forward_heads(&shard.plain_params(), x, obs, obs_dim);
-            Ok::<_, ModelError>((host(mean)?, host(log_var)?))
+            (0..shard.members)
+                .map(|local| self.predict_in_shard(shard, local, inputs, rows))
+                .collect::<Result<Vec<_>, _>>()
         });
         let mut out = Prediction {
             rows: rows * self.members(),
@@ -626,9 +684,10 @@ impl WorldModel {
             log_var: Vec::with_capacity(rows * self.members() * self.target_dim()),
         };
         for part in parts {
-            let (mean, log_var) = part?;
-            out.mean.extend(mean);
-            out.log_var.extend(log_var);
+            for p in part? {
+                out.mean.extend(p.mean);
+                out.log_var.extend(p.log_var);
+            }
         }
         Ok(out)
     }
@@ -652,47 +711,44 @@ impl WorldModel {
             .iter()
             .find(|s| (s.first..s.first + s.members).contains(&member))
             .expect("shards cover every member");
-        Self::predict_in_shard(
-            shard,
-            member - shard.first,
-            inputs,
-            rows,
-            self.obs_dim,
-            &self.device,
-        )
+        self.predict_in_shard(shard, member - shard.first, inputs, rows)
     }
 
     fn predict_in_shard(
+        &self,
         shard: &Shard,
         local: usize,
         inputs: &[f32],
         rows: usize,
-        obs_dim: usize,
-        device: &Device,
     ) -> Result<Prediction, ModelError> {
-        if rows == 0 {
-            return Ok(Prediction {
-                rows: 0,
-                mean: Vec::new(),
-                log_var: Vec::new(),
-            });
-        }
-        let params: Vec<Tensor<3>> = shard
-            .params
-            .iter()
-            .map(|p| {
-                let [_, i, o] = p.dims();
-                p.clone().inner().slice([local..local + 1, 0..i, 0..o])
-            })
-            .collect();
-        let x = Self::input(inputs, rows, inputs.len() / rows, device);
-        let obs = x.clone().slice([0..1, 0..rows, 0..obs_dim]);
-        let (mean, log_var) = Self::forward_heads(&params, x, obs, obs_dim);
-        Ok(Prediction {
+        let mut out = Prediction {
             rows,
-            mean: host(mean)?,
-            log_var: host(log_var)?,
-        })
+            mean: Vec::new(),
+            log_var: Vec::new(),
+        };
+        if rows == 0 {
+            return Ok(out);
+        }
+        match self.kernels {
+            Kernels::Fused => {
+                (out.mean, out.log_var) =
+                    ensemble_kernels::predict(&self.net, &shard.params, local, inputs, rows);
+            }
+            Kernels::Burn => {
+                let one = Shard {
+                    params: shard.member_params(local),
+                    members: 1,
+                    ..shard.clone()
+                };
+                let params = one.tensors(&self.net, &self.device, false);
+                let x = Self::input(inputs, rows, self.input_dim(), &self.device);
+                let obs = x.clone().slice([0..1, 0..rows, 0..self.net.obs_dim]);
+                let (mean, log_var) = Self::forward_heads(&params, x, obs, self.net.obs_dim);
+                out.mean = host(mean)?;
+                out.log_var = host(log_var)?;
+            }
+        }
+        Ok(out)
     }
 
     /// Each member's prediction on its own rows: `inputs[m]` holds `rows[m]` rows of `[o | a]`
@@ -716,16 +772,7 @@ impl WorldModel {
         let mut shards: Vec<&Shard> = self.shards.iter().collect();
         let parts = on_threads(&mut shards, |shard| {
             (shard.first..shard.first + shard.members)
-                .map(|m| {
-                    Self::predict_in_shard(
-                        shard,
-                        m - shard.first,
-                        &inputs[m],
-                        rows[m],
-                        self.obs_dim,
-                        &self.device,
-                    )
-                })
+                .map(|m| self.predict_in_shard(shard, m - shard.first, &inputs[m], rows[m]))
                 .collect::<Result<Vec<_>, _>>()
         });
         let mut out = Vec::with_capacity(self.members());
@@ -738,12 +785,9 @@ impl WorldModel {
     /// Every parameter as a host vector, `[w_0, b_0, …, w_head, b_head]`, each member-major in
     /// the tensor layout described in the module docs.
     pub fn parameters(&self) -> Result<Vec<Vec<f32>>, ModelError> {
-        let per_shard = self
-            .shards
-            .iter()
-            .map(|s| s.plain_params().into_iter().map(host).collect())
-            .collect::<Result<Vec<Vec<Vec<f32>>>, _>>()?;
-        Ok(concat_members(per_shard))
+        Ok(concat_members(
+            self.shards.iter().map(|s| s.params.clone()).collect(),
+        ))
     }
 
     /// Replaces every parameter (same layout as [`WorldModel::parameters`]); the optimiser state
@@ -751,7 +795,9 @@ impl WorldModel {
     pub fn set_parameters(&mut self, values: Vec<Vec<f32>>) -> Result<(), ModelError> {
         let mut state = self.state()?;
         state.parameters = values;
+        let kernels = self.kernels;
         *self = Self::from_state_sharded(state, &self.device, self.shards.len())?;
+        self.kernels = kernels;
         Ok(())
     }
 
@@ -766,7 +812,7 @@ impl WorldModel {
             )
         };
         Ok(ModelState {
-            obs_dim: self.obs_dim,
+            obs_dim: self.net.obs_dim,
             act_dim: self.act_dim,
             config: self.config.clone(),
             parameters: self.parameters()?,
@@ -777,7 +823,8 @@ impl WorldModel {
         })
     }
 
-    /// Rebuilds a one-thread model from [`WorldModel::state`], checking every shape.
+    /// Rebuilds a one-thread, fused-kernel model from [`WorldModel::state`], checking every
+    /// shape.
     pub fn from_state(state: ModelState, device: &Device) -> Result<Self, ModelError> {
         Self::from_state_sharded(state, device, 1)
     }
@@ -791,12 +838,12 @@ impl WorldModel {
         if state.obs_dim == 0 || state.act_dim == 0 {
             return Err(ModelError::State("zero obs_dim or act_dim".into()));
         }
-        let shapes = layer_shapes(state.obs_dim + state.act_dim, state.obs_dim, &state.config);
+        let net = Net {
+            shapes: layer_shapes(state.obs_dim + state.act_dim, state.obs_dim, &state.config),
+            obs_dim: state.obs_dim,
+        };
         let e = state.config.members;
-        let shapes: Vec<[usize; 3]> = shapes
-            .iter()
-            .flat_map(|&(i, o)| [[e, i, o], [e, 1, o]])
-            .collect();
+        let shapes = tensor_shapes(&net, e);
         let check = |what: &str, values: &Vec<Vec<f32>>| -> Result<(), ModelError> {
             if values.len() != shapes.len() {
                 return Err(ModelError::State(format!(
@@ -828,44 +875,35 @@ impl WorldModel {
         for s in 0..threads {
             // Members split as evenly as possible, earlier shards taking the remainder.
             let members = e / threads + usize::from(s < e % threads);
-            let take = |values: &Vec<Vec<f32>>| -> Vec<Tensor<3>> {
-                values
-                    .iter()
-                    .zip(&shapes)
-                    .map(|(v, &[_, i, o])| {
-                        let per = i * o;
-                        let slice = v[first * per..(first + members) * per].to_vec();
-                        Tensor::<3>::from_data(TensorData::new(slice, [members, i, o]), device)
-                            .autodiff()
-                            .require_grad()
-                    })
-                    .collect()
-            };
-            let params = take(&state.parameters);
-            let mut optimizer = AmsgradAdam::new(&state.config, &params);
-            optimizer.step = state.optimizer_steps;
-            let host_part = |values: &Vec<Vec<f32>>| -> Vec<Vec<f32>> {
+            let part = |values: &Vec<Vec<f32>>| -> Vec<Vec<f32>> {
                 values
                     .iter()
                     .zip(&shapes)
                     .map(|(v, &[_, i, o])| v[first * i * o..(first + members) * i * o].to_vec())
                     .collect()
             };
-            optimizer.first_moment = host_part(&state.first_moment);
-            optimizer.second_moment = host_part(&state.second_moment);
-            optimizer.max_second_moment = host_part(&state.max_second_moment);
+            let params = part(&state.parameters);
+            let lens: Vec<usize> = params.iter().map(Vec::len).collect();
+            let mut optimizer = AmsgradAdam::new(&state.config, &lens);
+            optimizer.step = state.optimizer_steps;
+            optimizer.first_moment = part(&state.first_moment);
+            optimizer.second_moment = part(&state.second_moment);
+            optimizer.max_second_moment = part(&state.max_second_moment);
             shards.push(Shard {
                 first,
                 members,
+                grads: lens.iter().map(|&n| vec![0.0; n]).collect(),
                 params,
                 optimizer,
+                workspace: Workspace::default(),
             });
             first += members;
         }
         Ok(Self {
-            obs_dim: state.obs_dim,
             act_dim: state.act_dim,
             config: state.config,
+            net,
+            kernels: Kernels::default(),
             device: device.clone(),
             shards,
         })
@@ -1231,23 +1269,14 @@ mod tests {
             weight_decay: 0.001,
             ..ModelConfig::default()
         };
-        let device = Device::flex();
-        let p0 = Tensor::<3>::from_floats([[[0.5f32]]], &device);
-        let mut adam = AmsgradAdam::new(&config, std::slice::from_ref(&p0));
+        let mut adam = AmsgradAdam::new(&config, &[1]);
         // Gradients chosen so that v shrinks at step 2 (|g2| < |g1|), where AMSGrad's max matters.
         let (g1, g2) = (2.0f64, 0.1f64);
-        let p1 = adam
-            .update(
-                vec![p0],
-                vec![Tensor::from_floats([[[g1 as f32]]], &device)],
-            )
-            .unwrap();
-        let p2 = adam
-            .update(
-                p1.clone(),
-                vec![Tensor::from_floats([[[g2 as f32]]], &device)],
-            )
-            .unwrap();
+        let mut p = vec![vec![0.5f32]];
+        adam.update(&mut p, &[vec![g1 as f32]]);
+        let got1 = p[0][0] as f64;
+        adam.update(&mut p, &[vec![g2 as f32]]);
+        let got2 = p[0][0] as f64;
         // Hand computation.
         let (b1, b2, lr, wd, eps) = (0.9f64, 0.999f64, 0.01f64, 0.001f64, 1e-8f64);
         let mut p = 0.5f64;
@@ -1262,8 +1291,6 @@ mod tests {
             p -= lr / (1.0 - b1.powi(t)) * m / denom;
             expected.push(p);
         }
-        let got1 = host(p1[0].clone()).unwrap()[0] as f64;
-        let got2 = host(p2[0].clone()).unwrap()[0] as f64;
         assert!(
             (got1 - expected[0]).abs() < 1e-6,
             "{got1} vs {}",
@@ -1391,5 +1418,67 @@ mod tests {
             WorldModel::from_state(state, &Device::flex()),
             Err(ModelError::State(_))
         ));
+    }
+
+    /// The fused kernels and burn's compute the same model: gradients, predictions and a few
+    /// training steps agree to rounding, at full size (tag's joint dimensions).
+    #[test]
+    fn fused_and_burn_kernels_agree() {
+        let (obs_dim, act_dim, rows) = (48, 6, 64);
+        let mut fused = WorldModel::new(
+            obs_dim,
+            act_dim,
+            ModelConfig::default(),
+            &mut rng(30),
+            &Device::flex(),
+        )
+        .unwrap();
+        assert_eq!(fused.kernels(), Kernels::Fused);
+        let mut burn = fused.clone();
+        burn.set_kernels(Kernels::Burn);
+        burn.set_threads(2).unwrap();
+        assert_eq!(burn.kernels(), Kernels::Burn, "kept across re-sharding");
+        let mut r = rng(31);
+        let x = data(&mut r, rows * (obs_dim + act_dim));
+        // Targets near o (as in the data) but with rewards and a spread of residuals.
+        let y = data(&mut r, rows * (obs_dim + 1));
+        let relative = |a: &[f32], b: &[f32], tol: f32, what: &str| {
+            let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-3);
+            for (k, (p, q)) in a.iter().zip(b).enumerate() {
+                assert!((p - q).abs() <= tol * scale, "{what}[{k}]: {p} vs {q}");
+            }
+        };
+        let gf = fused.loss_gradients(&x, &y, rows).unwrap();
+        let gb = burn.loss_gradients(&x, &y, rows).unwrap();
+        for (t, (a, b)) in gf.iter().zip(&gb).enumerate() {
+            relative(a, b, 1e-4, &format!("gradient tensor {t}"));
+        }
+        let pf = fused.predict_all(&x, rows).unwrap();
+        let pb = burn.predict_all(&x, rows).unwrap();
+        relative(&pf.mean, &pb.mean, 1e-5, "mean");
+        relative(&pf.log_var, &pb.log_var, 1e-5, "log-variance");
+        let start = fused.parameters().unwrap();
+        for _ in 0..5 {
+            let lf = fused.train_step(&x, &y, rows).unwrap();
+            let lb = burn.train_step(&x, &y, rows).unwrap();
+            assert!((lf - lb).abs() <= 1e-4 * lb.abs(), "loss {lf} vs {lb}");
+        }
+        // Adam divides by √v̂, so a parameter whose gradient is ~0 moves by a rounding-sized
+        // direction: compare the updates as a whole, ‖Δ_fused − Δ_burn‖ against ‖Δ_burn‖.
+        let (af, ab) = (fused.parameters().unwrap(), burn.parameters().unwrap());
+        let (mut diff, mut norm) = (0.0f64, 0.0f64);
+        for ((a, b), s0) in af.iter().zip(&ab).zip(&start) {
+            for ((&p, &q), &p0) in a.iter().zip(b).zip(s0) {
+                diff += f64::from(p - q).powi(2);
+                norm += f64::from(q - p0).powi(2);
+            }
+        }
+        assert!(norm > 0.0);
+        assert!(
+            diff.sqrt() < 1e-3 * norm.sqrt(),
+            "updates differ: {} against {}",
+            diff.sqrt(),
+            norm.sqrt()
+        );
     }
 }

@@ -5,10 +5,12 @@
 //!   row-major — burn's `x·W` layout — then bias). Initialisation, soft updates, optimiser steps,
 //!   checkpoints and export all work on this vector.
 //! - The kernel functions ([`actor_sample`], [`critic_value`], [`critic_loss_grad`],
-//!   [`actor_loss_grad`], ...) take host slices in and write host slices out. They upload the
-//!   parameters into burn tensors on a [`Compute`] device (Flex CPU by default, CUDA behind the
-//!   `cuda` feature), run the forward pass and, where a gradient is needed, burn's autodiff.
-//!   Nothing else in the crate touches burn.
+//!   [`actor_loss_grad`], ...) take host slices in and write host slices out. With
+//!   [`Kernels::Fused`] (the default on the CPU) they run the hand-fused host kernels of
+//!   [`crate::fused_nets`]; with [`Kernels::Burn`] they upload the parameters into burn tensors
+//!   on the [`Compute`] device (Flex CPU, or CUDA behind the `cuda` feature), run the forward
+//!   pass and, where a gradient is needed, burn's autodiff. Nothing else in the crate touches
+//!   burn (apart from the world model's own reference path).
 //!
 //! Actor (SPEC §5): `obs → 128 → ReLU → 128 → ReLU`, heads μ and ρ (`128 → 2` each),
 //! `log σ = clamp(ρ, −20, 2)`, `u = μ + σ·ε`, `a = tanh u`,
@@ -16,6 +18,8 @@
 //! (`(u−μ)²/2σ² = ε²/2` exactly, and its gradient through μ and σ is zero either way.)
 //! Critic: `[o_joint | a_joint] → 256 → ReLU → 256 → ReLU → 1`.
 
+pub use crate::dense::Kernels;
+use crate::fused_nets;
 use crate::rng::unit_f64;
 use burn::tensor::activation::{relu, softplus};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -23,7 +27,7 @@ use rand_core::RngCore;
 use serde::{Deserialize, Serialize};
 
 /// ½·ln(2π).
-const HALF_LN_2PI: f32 = 0.918_938_5;
+pub(crate) const HALF_LN_2PI: f32 = 0.918_938_5;
 
 /// A fully connected network's parameters, flat.
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
@@ -105,21 +109,42 @@ impl Net {
     }
 }
 
-/// Where the kernels run. Holds the plain device (inference) and its autodiff twin (training).
+/// Where and how the kernels run: the implementation ([`Kernels`]), and for the burn path the
+/// plain device (inference) and its autodiff twin (training).
 #[derive(Clone, Debug)]
 pub struct Compute {
     plain: Device,
     grad: Device,
+    kernels: Kernels,
 }
 
 impl Compute {
-    /// burn's pure-Rust Flex CPU backend.
+    /// The CPU: the fused host kernels, with burn's pure-Rust Flex backend for the burn path.
     pub fn flex() -> Self {
         let plain = Device::flex();
         Self {
             grad: plain.clone().autodiff(),
             plain,
+            kernels: Kernels::Fused,
         }
+    }
+
+    /// The same device with `kernels` chosen. The fused kernels run on the host only, so on a
+    /// CUDA device the burn path is kept whatever is asked.
+    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
+        if self.is_host() {
+            self.kernels = kernels;
+        }
+        self
+    }
+
+    /// The implementation the kernels use.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
+    }
+
+    fn is_host(&self) -> bool {
+        self.plain == Device::flex()
     }
 
     /// The plain (non-autodiff) device, for modules that manage their own tensors (the world
@@ -151,6 +176,7 @@ impl Compute {
         Self {
             grad: plain.clone().autodiff(),
             plain,
+            kernels: Kernels::Burn,
         }
     }
 }
@@ -260,6 +286,9 @@ fn actor_heads(
     mu: &mut [f32],
     log_std: &mut [f32],
 ) {
+    if cx.kernels == Kernels::Fused {
+        return fused_nets::actor_heads(actor, clamp, obs, rows, mu, log_std);
+    }
     let p = Uploaded::new(actor, &cx.plain, false);
     let x = matrix(obs, rows, actor.shapes[0].0, &cx.plain);
     let h = p.trunk(x);
@@ -312,6 +341,9 @@ pub fn actor_deterministic(
 
 /// Q-values of a critic for `rows` inputs `x = [o_joint | a_joint]` (no gradient).
 pub fn critic_value(cx: &Compute, critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
+    if cx.kernels == Kernels::Fused {
+        return fused_nets::critic_value(critic, x, rows, out);
+    }
     let p = Uploaded::new(critic, &cx.plain, false);
     let h = p.trunk(matrix(x, rows, critic.shapes[0].0, &cx.plain));
     to_host(p.linear(2, h), out);
@@ -326,6 +358,9 @@ pub fn critic_loss_grad(
     rows: usize,
     grads: &mut [f32],
 ) -> f32 {
+    if cx.kernels == Kernels::Fused {
+        return fused_nets::critic_loss_grad(critic, x, y, rows, grads);
+    }
     let p = Uploaded::new(critic, &cx.grad, true);
     let h = p.trunk(matrix(x, rows, critic.shapes[0].0, &cx.grad));
     let q = p.linear(2, h);
@@ -393,6 +428,9 @@ pub fn actor_loss_grad(
     inp: &ActorLossInputs<'_>,
     grads: &mut [f32],
 ) -> ActorLossOut {
+    if cx.kernels == Kernels::Fused {
+        return fused_nets::actor_loss_grad(actor, clamp, critics, inp, grads);
+    }
     let dev = &cx.grad;
     let pa = Uploaded::new(actor, dev, true);
     let h = pa.trunk(matrix(inp.obs, inp.rows, actor.shapes[0].0, dev));
@@ -555,5 +593,128 @@ mod tests {
                 grads[k]
             );
         }
+    }
+
+    fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}: lengths");
+        let scale = b.iter().fold(0.0f32, |m, x| m.max(x.abs())).max(1e-3);
+        for (k, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (x - y).abs() <= tol * scale,
+                "{what}[{k}]: fused {x} vs burn {y} (scale {scale})"
+            );
+        }
+    }
+
+    /// The fused host kernels and burn's kernels compute the same functions: values, losses
+    /// and every parameter gradient, on full-size networks (tag: 3 agents, obs 16), with one
+    /// log-σ output beyond its clamp so that both clamp branches are exercised.
+    #[test]
+    fn fused_kernels_match_burn() {
+        let fused = Compute::flex();
+        assert_eq!(fused.kernels(), Kernels::Fused);
+        let burn = Compute::flex().with_kernels(Kernels::Burn);
+        assert_eq!(burn.kernels(), Kernels::Burn);
+        let mut rng = stream_rng(11, Stream::Init);
+        let (obs_dim, rows, agents) = (16, 64, 3);
+        let in_dim = agents * obs_dim + agents * 2;
+        let mut actor = Net::pytorch_init(&Net::actor_shapes(obs_dim, 128), &mut rng);
+        // The log-σ head's bias of dimension 0 pushes it past the upper clamp (2) on most rows.
+        let ls_bias = {
+            let shapes = &actor.shapes;
+            let off: usize = shapes[..3].iter().map(|&(i, o)| i * o + o).sum();
+            off + shapes[3].0 * shapes[3].1
+        };
+        actor.params[ls_bias] = 2.5;
+        let critics = [
+            Net::pytorch_init(&Net::critic_shapes(in_dim, 256), &mut rng),
+            Net::pytorch_init(&Net::critic_shapes(in_dim, 256), &mut rng),
+        ];
+        let draw = |n: usize, rng: &mut crate::rng::Rng| -> Vec<f32> {
+            (0..n)
+                .map(|_| (2.0 * unit_f64(rng) - 1.0) as f32 * 1.5)
+                .collect()
+        };
+        let obs = draw(rows * obs_dim, &mut rng);
+        let eps = draw(rows * 2, &mut rng);
+        let x = draw(rows * in_dim, &mut rng);
+        let y = draw(rows, &mut rng);
+        let clamp = LogStdClamp {
+            min: -20.0,
+            max: 2.0,
+        };
+
+        let mut q = [vec![0.0; rows], vec![0.0; rows]];
+        for (cx, out) in [&fused, &burn].into_iter().zip(q.iter_mut()) {
+            critic_value(cx, &critics[0], &x, rows, out);
+        }
+        close(&q[0], &q[1], 1e-5, "critic value");
+
+        let mut g = [vec![0.0; critics[0].len()], vec![0.0; critics[0].len()]];
+        let mut loss = [0.0f32; 2];
+        for ((cx, out), l) in [&fused, &burn].into_iter().zip(g.iter_mut()).zip(&mut loss) {
+            *l = critic_loss_grad(cx, &critics[0], &x, &y, rows, out);
+        }
+        close(&loss[..1], &loss[1..], 1e-5, "critic loss");
+        close(&g[0], &g[1], 1e-4, "critic gradient");
+
+        let mut act = [vec![0.0; rows * 2], vec![0.0; rows * 2]];
+        let mut logp = [vec![0.0; rows], vec![0.0; rows]];
+        for ((cx, a), lp) in [&fused, &burn]
+            .into_iter()
+            .zip(act.iter_mut())
+            .zip(logp.iter_mut())
+        {
+            actor_sample(cx, &actor, clamp, &obs, rows, &eps, a, lp);
+        }
+        close(&act[0], &act[1], 1e-5, "sampled action");
+        close(&logp[0], &logp[1], 1e-5, "log-probability");
+        for (cx, a) in [&fused, &burn].into_iter().zip(act.iter_mut()) {
+            actor_deterministic(cx, &actor, clamp, &obs, rows, a);
+        }
+        close(&act[0], &act[1], 1e-5, "deterministic action");
+
+        // Agent 1's actor loss: its action sits between agent 0's and agent 2's columns.
+        let left_cols = agents * obs_dim + 2;
+        let left: Vec<f32> = (0..rows)
+            .flat_map(|r| x[r * in_dim..][..left_cols].to_vec())
+            .collect();
+        let right: Vec<f32> = (0..rows)
+            .flat_map(|r| x[r * in_dim + left_cols + 2..][..2].to_vec())
+            .collect();
+        let inp = ActorLossInputs {
+            obs: &obs,
+            eps: &eps,
+            left: &left,
+            left_cols,
+            right: &right,
+            right_cols: 2,
+            rows,
+            alpha: 0.7,
+        };
+        let mut ga = [vec![0.0; actor.len()], vec![0.0; actor.len()]];
+        let mut out = Vec::new();
+        for (cx, grads) in [&fused, &burn].into_iter().zip(ga.iter_mut()) {
+            out.push(actor_loss_grad(
+                cx,
+                &actor,
+                clamp,
+                [&critics[0], &critics[1]],
+                &inp,
+                grads,
+            ));
+        }
+        close(&[out[0].loss], &[out[1].loss], 1e-5, "actor loss");
+        close(
+            &[out[0].mean_logp],
+            &[out[1].mean_logp],
+            1e-5,
+            "mean log-probability",
+        );
+        close(&ga[0], &ga[1], 1e-4, "actor gradient");
+        // The clamped dimension's head gets no gradient on either path.
+        assert_eq!(ga[0][ls_bias], 0.0);
+        assert_eq!(ga[1][ls_bias], 0.0);
+        assert!(ga[0][ls_bias + 1] != 0.0);
     }
 }

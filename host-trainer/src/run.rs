@@ -65,8 +65,10 @@ pub struct RunOptions<'a> {
     pub model_hook: Option<&'a ModelHookFactory>,
 }
 
-/// Builds a model hook from the configuration and the per-agent observation dimension.
-pub type ModelHookFactory = dyn Fn(&TrainConfig, usize) -> Result<Box<dyn ModelHook>, String>;
+/// Builds a model hook from the configuration, the per-agent observation dimension and the
+/// trainer's compute (whose kernels the model uses too).
+pub type ModelHookFactory =
+    dyn Fn(&TrainConfig, usize, &crate::nets::Compute) -> Result<Box<dyn ModelHook>, String>;
 
 /// Path of the resume state in a run directory.
 pub fn resume_path(run: &Path) -> PathBuf {
@@ -126,7 +128,7 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
         let mut t = Trainer::from_state(cfg.clone(), cx, state.clone())
             .map_err(|e| RunError::Input(format!("{}: {e}", resume_path(run).display())))?;
         if let Some(make) = opts.model_hook {
-            t.set_model_hook(make(&t.cfg, t.obs_dim()).map_err(RunError::Input)?);
+            t.set_model_hook(make(&t.cfg, t.obs_dim(), &t.cx).map_err(RunError::Input)?);
             t.load_model_state(&state.model_state)
                 .map_err(|e| RunError::Input(e.to_string()))?;
         }
@@ -140,7 +142,7 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
         }
         let mut t = Trainer::new(cfg.clone(), cx);
         if let Some(make) = opts.model_hook {
-            t.set_model_hook(make(&t.cfg, t.obs_dim()).map_err(RunError::Input)?);
+            t.set_model_hook(make(&t.cfg, t.obs_dim(), &t.cx).map_err(RunError::Input)?);
         }
         t
     };

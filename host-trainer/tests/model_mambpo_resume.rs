@@ -33,7 +33,7 @@ fn tiny() -> TrainConfig {
 
 fn trainer(cfg: &TrainConfig) -> Trainer {
     let mut t = Trainer::new(cfg.clone(), Compute::flex());
-    t.set_model_hook(make_hook(cfg, t.obs_dim()).unwrap());
+    t.set_model_hook(make_hook(cfg, t.obs_dim(), &t.cx).unwrap());
     t
 }
 
@@ -81,7 +81,7 @@ fn resumed_mambpo_run_continues_exactly() {
     let saved = first.state(0.0);
     drop(first);
     let mut resumed = Trainer::from_state(cfg.clone(), Compute::flex(), saved.clone()).unwrap();
-    resumed.set_model_hook(make_hook(&cfg, resumed.obs_dim()).unwrap());
+    resumed.set_model_hook(make_hook(&cfg, resumed.obs_dim(), &resumed.cx).unwrap());
     resumed.load_model_state(&saved.model_state).unwrap();
     let rest: Vec<String> = (0..3)
         .map(|_| fingerprint(&resumed.run_episode().unwrap()))

@@ -1,0 +1,272 @@
+//! Hand-fused CPU kernels of the world-model ensemble: forward pass, §6 loss and its gradient,
+//! written out on host buffers around one matrix-product routine.
+//!
+//! # Why
+//! The ensemble's networks are small (512 rows × 200 units), so in burn every element-wise
+//! operation of the graph (bias add, LeakyReLU, the two softplus of the clamp, the NLL terms and
+//! each of their backward passes) is its own pass over memory with a fresh allocation, and those
+//! passes cost about as much as the matrix products (`results/bench/README.md`, "Where the time
+//! goes"). Here the same computation runs as
+//!
+//! * the matrix products, through the `gemm` crate (the kernels burn-flex itself calls);
+//! * the bias and the LeakyReLU applied in one pass over the product, and the activation's
+//!   derivative read back from the stored output (it has the sign of its input, so no
+//!   pre-activation needs keeping);
+//! * one pass over the head output that computes the clamp, the loss and the loss gradient
+//!   together, writing the gradient over the output it read.
+//!
+//! Members run one after the other on preallocated buffers ([`Workspace`]), so a training step
+//! allocates nothing. The arithmetic is the §6 definition, not burn's: results agree with the
+//! burn path to rounding (tested in `model.rs` against it and against an f64 reference), not
+//! bit for bit.
+//!
+//! # Layout
+//! Parameters are the host vectors of [`crate::model::WorldModel::parameters`] for one shard:
+//! `[w_0, b_0, …, w_head, b_head]`, weights `[members, in, out]` row-major, biases
+//! `[members, out]`. The head's `2·T` output columns are `[mean of o' − o | r (T) | raw log-var
+//! (T)]` with `T = D_o + 1`.
+
+use crate::dense::{
+    add_bias, add_bias_activation, matmul, scale_by_activation_slope, sum_rows, Stored,
+};
+use crate::model::{LEAKY_SLOPE, LOG_VAR_MAX, LOG_VAR_MIN};
+
+/// The dimensions of one member's network.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Net {
+    /// `(fan_in, fan_out)` per layer, the combined head last.
+    pub shapes: Vec<(usize, usize)>,
+    /// Joint-observation dimension D_o (the residual part of the mean).
+    pub obs_dim: usize,
+}
+
+impl Net {
+    /// Width of the prediction target `[o' | r]`, `T = D_o + 1`.
+    pub fn target_dim(&self) -> usize {
+        self.obs_dim + 1
+    }
+
+    fn input_dim(&self) -> usize {
+        self.shapes[0].0
+    }
+
+    fn hidden_layers(&self) -> usize {
+        self.shapes.len() - 1
+    }
+
+    /// Member `m`'s weight `[in, out]` and bias `[out]` of layer `l`.
+    fn layer<'p>(&self, params: &'p [Vec<f32>], l: usize, m: usize) -> (&'p [f32], &'p [f32]) {
+        let (i, o) = self.shapes[l];
+        (
+            &params[2 * l][m * i * o..][..i * o],
+            &params[2 * l + 1][m * o..][..o],
+        )
+    }
+}
+
+/// Buffers of one member's forward and backward pass, sized for a number of rows and reused
+/// from step to step.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    rows: usize,
+    /// Post-activation output of every hidden layer, `[rows, fan_out]`.
+    hidden: Vec<Vec<f32>>,
+    /// Head output, then (in training) the loss gradient with respect to it, `[rows, 2T]`.
+    head: Vec<f32>,
+    /// Gradients with respect to a hidden layer's output: the current and the next one down.
+    grad: [Vec<f32>; 2],
+}
+
+impl Workspace {
+    /// Sizes the forward buffers for `rows` rows (and, for training, the gradient buffers),
+    /// reallocating only when the row count changes.
+    fn fit(&mut self, net: &Net, rows: usize, training: bool) {
+        if self.rows != rows || self.hidden.len() != net.hidden_layers() {
+            self.rows = rows;
+            self.hidden = net.shapes[..net.hidden_layers()]
+                .iter()
+                .map(|&(_, o)| vec![0.0; rows * o])
+                .collect();
+            self.head = vec![0.0; rows * net.shapes[net.hidden_layers()].1];
+            self.grad = [Vec::new(), Vec::new()];
+        }
+        if training && self.grad[0].is_empty() {
+            let widest = net.shapes.iter().map(|s| s.1).max().unwrap_or(0);
+            self.grad = [vec![0.0; rows * widest], vec![0.0; rows * widest]];
+        }
+    }
+}
+
+/// Member `m`'s forward pass on `x` (`[rows, in]`): the hidden activations and the raw head
+/// output, left in `ws`.
+fn forward(net: &Net, params: &[Vec<f32>], m: usize, x: &[f32], rows: usize, ws: &mut Workspace) {
+    let layers = net.hidden_layers();
+    for l in 0..=layers {
+        let (fan_in, fan_out) = net.shapes[l];
+        let (w, b) = net.layer(params, l, m);
+        let (done, rest) = ws.hidden.split_at_mut(l);
+        let input: &[f32] = if l == 0 { x } else { &done[l - 1] };
+        let out: &mut [f32] = if l < layers {
+            &mut rest[0]
+        } else {
+            &mut ws.head
+        };
+        matmul(
+            out,
+            input,
+            Stored::AsIs,
+            w,
+            Stored::AsIs,
+            (rows, fan_in, fan_out),
+            false,
+        );
+        if l < layers {
+            add_bias_activation(out, b, LEAKY_SLOPE as f32);
+        } else {
+            add_bias(out, b);
+        }
+    }
+}
+
+/// The soft clamp `lv = MIN + softplus(MAX − softplus(MAX − raw) − MIN)`, with `e^{−lv}` and
+/// `d lv / d raw`, from one exponential and one logarithm.
+///
+/// With `a = MAX − raw`, `c = MAX − MIN − softplus(a)` and `K = e^{MAX−MIN}`:
+/// `e^c = K / (1 + e^a)`, so `lv = MIN + ln(1 + e^c)`, `e^{−lv} = e^{−MIN} / (1 + e^c)` and
+/// `d lv / d raw = σ(c)·σ(a)`, where `σ(a) = e^a / (1 + e^a)` and `σ(c) = e^c / (1 + e^c)`.
+/// `e^a` is formed from `e^{−|a|} ≤ 1` so that nothing overflows; `e^c` always lies in
+/// `(0, K)`.
+#[inline]
+fn clamp(raw: f32) -> (f32, f32, f32) {
+    let k = (LOG_VAR_MAX - LOG_VAR_MIN).exp();
+    let a = LOG_VAR_MAX - raw;
+    let e = (-a.abs()).exp();
+    let (exp_c, sigma_a) = if a >= 0.0 {
+        // e^a = 1/e: K/(1 + 1/e) = K·e/(1 + e); σ(a) = 1/(1 + e).
+        (k * e / (1.0 + e), 1.0 / (1.0 + e))
+    } else {
+        (k / (1.0 + e), e / (1.0 + e))
+    };
+    let lv = LOG_VAR_MIN + exp_c.ln_1p();
+    let precision = (-LOG_VAR_MIN).exp() / (1.0 + exp_c);
+    let sigma_c = exp_c / (1.0 + exp_c);
+    (lv, precision, sigma_c * sigma_a)
+}
+
+/// Turns the raw head output `[rows, 2T]` into `(mean, clamped log-variance)` rows of `T`, with
+/// the residual `o` (the first D_o columns of `x`) added to the mean.
+fn read_prediction(net: &Net, head: &[f32], x: &[f32], mean: &mut [f32], log_var: &mut [f32]) {
+    let t = net.target_dim();
+    let d_in = net.input_dim();
+    for (r, out) in head.chunks_exact(2 * t).enumerate() {
+        let obs = &x[r * d_in..][..net.obs_dim];
+        for k in 0..t {
+            let residual = if k < net.obs_dim { obs[k] } else { 0.0 };
+            mean[r * t + k] = out[k] + residual;
+            log_var[r * t + k] = clamp(out[t + k]).0;
+        }
+    }
+}
+
+/// Member `m`'s prediction on `rows` rows of `x`: means and clamped log-variances, `[rows, T]`
+/// each. Rollouts predict a different number of rows every time, so the buffers are the call's
+/// own.
+pub fn predict(
+    net: &Net,
+    params: &[Vec<f32>],
+    m: usize,
+    x: &[f32],
+    rows: usize,
+) -> (Vec<f32>, Vec<f32>) {
+    let t = net.target_dim();
+    let (mut mean, mut log_var) = (vec![0.0; rows * t], vec![0.0; rows * t]);
+    if rows > 0 {
+        let mut ws = Workspace::default();
+        ws.fit(net, rows, false);
+        forward(net, params, m, x, rows, &mut ws);
+        read_prediction(net, &ws.head, x, &mut mean, &mut log_var);
+    }
+    (mean, log_var)
+}
+
+/// Member `m`'s §6 loss on one batch, `mean over rows and T dims of (μ − y)²·e^{−lv} + lv`, with
+/// its gradient written into member `m`'s slices of `grads` (same layout as `params`,
+/// overwritten).
+#[allow(clippy::too_many_arguments)]
+pub fn loss_and_gradient(
+    net: &Net,
+    params: &[Vec<f32>],
+    m: usize,
+    x: &[f32],
+    y: &[f32],
+    rows: usize,
+    ws: &mut Workspace,
+    grads: &mut [Vec<f32>],
+) -> f64 {
+    ws.fit(net, rows, true);
+    forward(net, params, m, x, rows, ws);
+    let t = net.target_dim();
+    let d_in = net.input_dim();
+    let scale = 1.0 / (rows * t) as f32;
+
+    // The loss and its gradient with respect to the head output, over the output in place.
+    let mut loss = 0.0f64;
+    for (r, out) in ws.head.chunks_exact_mut(2 * t).enumerate() {
+        let obs = &x[r * d_in..][..net.obs_dim];
+        let target = &y[r * t..][..t];
+        for k in 0..t {
+            let residual = if k < net.obs_dim { obs[k] } else { 0.0 };
+            let diff = out[k] + residual - target[k];
+            let (lv, precision, slope) = clamp(out[t + k]);
+            let weighted = diff * diff * precision;
+            loss += f64::from(weighted + lv);
+            out[k] = 2.0 * diff * precision * scale;
+            out[t + k] = (1.0 - weighted) * scale * slope;
+        }
+    }
+    let loss = loss / (rows * t) as f64;
+
+    // Backward, head first. `grad[0]` holds the gradient with respect to the current layer's
+    // output (after the activation), `grad[1]` receives the one below.
+    let layers = net.hidden_layers();
+    for l in (0..=layers).rev() {
+        let (fan_in, fan_out) = net.shapes[l];
+        let (w, _) = net.layer(params, l, m);
+        let [upstream, below] = &mut ws.grad;
+        let d_out: &mut [f32] = if l == layers {
+            &mut ws.head
+        } else {
+            // Through the LeakyReLU: its output has the sign of its input.
+            let d = &mut upstream[..rows * fan_out];
+            scale_by_activation_slope(d, &ws.hidden[l], LEAKY_SLOPE as f32);
+            d
+        };
+        let input: &[f32] = if l == 0 { x } else { &ws.hidden[l - 1] };
+        let (gw, gb) = grads.split_at_mut(2 * l + 1);
+        let gw = &mut gw[2 * l][m * fan_in * fan_out..][..fan_in * fan_out];
+        let gb = &mut gb[0][m * fan_out..][..fan_out];
+        matmul(
+            gw,
+            input,
+            Stored::Transposed,
+            d_out,
+            Stored::AsIs,
+            (fan_in, rows, fan_out),
+            false,
+        );
+        sum_rows(d_out, gb);
+        if l > 0 {
+            matmul(
+                &mut below[..rows * fan_in],
+                d_out,
+                Stored::AsIs,
+                w,
+                Stored::Transposed,
+                (rows, fan_out, fan_in),
+                false,
+            );
+            std::mem::swap(upstream, below);
+        }
+    }
+    loss
+}

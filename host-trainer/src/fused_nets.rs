@@ -1,0 +1,299 @@
+//! Hand-fused host versions of the actor and critic kernels of [`crate::nets`]: the same
+//! functions of the same host slices, computed with [`crate::dense`] instead of burn.
+//!
+//! The networks are small (256 rows × 256 units), so in burn each bias add, ReLU, clamp, the
+//! tanh-Gaussian terms and every backward pass of them is its own pass with a fresh
+//! allocation, and the parameters are copied into tensors on every call. Here the parameters
+//! are read in place, each layer is one matrix product plus one pass, and the gradients are
+//! written out by hand from SPEC §5:
+//!
+//! * critic: `q = W₂ᵀ relu(W₁ᵀ relu(W₀ᵀ x + b₀) + b₁) + b₂`, loss `mean((q − y)²)`;
+//! * actor: `u = μ + e^{log σ}·ε`, `a = tanh u`,
+//!   `log π = Σ[−ε²/2 − log σ − ½ ln 2π] − Σ 2(ln 2 − u − softplus(−2u))`, so
+//!   `∂ log π/∂u = 2 − 4σ(−2u)` and `∂ log π/∂ log σ = −1` (ε is the fixed noise);
+//! * actor loss `mean(α log π − min(Q₁, Q₂))`: the gradient reaches the actor through the
+//!   chosen critic's action input, `∂q/∂a = (relu' ⊙ (relu' ⊙ ∂q/∂h₂)·W₁ᵀ)·W₀[a rows]ᵀ`, of
+//!   which only the agent's two action columns are computed.
+//!
+//! `nets.rs` tests these against the burn path and against plain f64 computations.
+
+use crate::dense::{
+    linear, linear_input_grad, linear_param_grads, matmul, scale_by_activation_slope, Stored,
+};
+use crate::nets::{ActorLossInputs, ActorLossOut, LogStdClamp, Net};
+
+/// ReLU as an activation of slope 0.
+const RELU: Option<f32> = Some(0.0);
+
+/// Offsets of every layer's weight and bias in the flat parameter vector.
+fn layer_offsets(net: &Net) -> Vec<(usize, usize)> {
+    let mut off = 0;
+    net.shapes
+        .iter()
+        .map(|&(i, o)| {
+            let at = (off, off + i * o);
+            off += i * o + o;
+            at
+        })
+        .collect()
+}
+
+/// Mutable `(weight, bias)` gradient slices of layer `l` in a flat gradient vector.
+fn layer_grads<'g>(net: &Net, grads: &'g mut [f32], l: usize) -> (&'g mut [f32], &'g mut [f32]) {
+    let (w_off, b_off) = layer_offsets(net)[l];
+    let (i, o) = net.shapes[l];
+    let (w, rest) = grads[w_off..].split_at_mut(i * o);
+    debug_assert_eq!(w_off + i * o, b_off);
+    (w, &mut rest[..o])
+}
+
+/// The two ReLU hidden layers both networks start with, on `rows` rows of `x`.
+struct Trunk {
+    h1: Vec<f32>,
+    h2: Vec<f32>,
+}
+
+impl Trunk {
+    fn forward(net: &Net, x: &[f32], rows: usize) -> Self {
+        let (s0, s1) = (net.shapes[0], net.shapes[1]);
+        let mut h1 = vec![0.0; rows * s0.1];
+        linear(&mut h1, x, rows, net.layer(0), s0, RELU);
+        let mut h2 = vec![0.0; rows * s1.1];
+        linear(&mut h2, &h1, rows, net.layer(1), s1, RELU);
+        Self { h1, h2 }
+    }
+
+    /// Back from the gradient at `h2` (consumed) to the trunk's parameter gradients, and, when
+    /// asked, to the gradient at the input (`rows × in`).
+    fn backward(
+        &self,
+        net: &Net,
+        x: &[f32],
+        rows: usize,
+        mut d_h2: Vec<f32>,
+        grads: Option<&mut [f32]>,
+        d_x: Option<&mut [f32]>,
+    ) -> Vec<f32> {
+        let (s0, s1) = (net.shapes[0], net.shapes[1]);
+        scale_by_activation_slope(&mut d_h2, &self.h2, 0.0);
+        let mut grads = grads;
+        if let Some(g) = grads.as_deref_mut() {
+            linear_param_grads(layer_grads(net, g, 1), &self.h1, &d_h2, rows, s1);
+        }
+        let mut d_h1 = vec![0.0; rows * s1.0];
+        linear_input_grad(&mut d_h1, &d_h2, net.layer(1).0, rows, s1);
+        scale_by_activation_slope(&mut d_h1, &self.h1, 0.0);
+        if let Some(g) = grads {
+            linear_param_grads(layer_grads(net, g, 0), x, &d_h1, rows, s0);
+        }
+        if let Some(d_x) = d_x {
+            linear_input_grad(d_x, &d_h1, net.layer(0).0, rows, s0);
+        }
+        d_h1
+    }
+}
+
+/// `(μ, log σ)` of the actor, rows of 2, with the log-σ head clamped.
+pub fn actor_heads(
+    actor: &Net,
+    clamp: LogStdClamp,
+    obs: &[f32],
+    rows: usize,
+    mu: &mut [f32],
+    log_std: &mut [f32],
+) {
+    let trunk = Trunk::forward(actor, obs, rows);
+    linear(mu, &trunk.h2, rows, actor.layer(2), actor.shapes[2], None);
+    linear(
+        log_std,
+        &trunk.h2,
+        rows,
+        actor.layer(3),
+        actor.shapes[3],
+        None,
+    );
+    for v in &mut log_std[..rows * 2] {
+        *v = v.clamp(clamp.min, clamp.max);
+    }
+}
+
+/// Q-values of a critic for `rows` inputs.
+pub fn critic_value(critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
+    let trunk = Trunk::forward(critic, x, rows);
+    linear(
+        out,
+        &trunk.h2,
+        rows,
+        critic.layer(2),
+        critic.shapes[2],
+        None,
+    );
+}
+
+/// Critic regression loss `mean((Q(x) − y)²)` and its gradient.
+pub fn critic_loss_grad(critic: &Net, x: &[f32], y: &[f32], rows: usize, grads: &mut [f32]) -> f32 {
+    let trunk = Trunk::forward(critic, x, rows);
+    let mut q = vec![0.0; rows];
+    linear(
+        &mut q,
+        &trunk.h2,
+        rows,
+        critic.layer(2),
+        critic.shapes[2],
+        None,
+    );
+    let mut loss = 0.0f64;
+    let scale = 2.0 / rows as f32;
+    for (qr, &yr) in q.iter_mut().zip(y) {
+        let diff = *qr - yr;
+        loss += f64::from(diff * diff);
+        *qr = scale * diff;
+    }
+    let s2 = critic.shapes[2];
+    linear_param_grads(layer_grads(critic, grads, 2), &trunk.h2, &q, rows, s2);
+    let mut d_h2 = vec![0.0; rows * s2.0];
+    linear_input_grad(&mut d_h2, &q, critic.layer(2).0, rows, s2);
+    trunk.backward(critic, x, rows, d_h2, Some(grads), None);
+    (loss / rows as f64) as f32
+}
+
+/// `σ(z)` without overflow.
+#[inline]
+fn sigmoid(z: f32) -> f32 {
+    let e = (-z.abs()).exp();
+    if z >= 0.0 {
+        1.0 / (1.0 + e)
+    } else {
+        e / (1.0 + e)
+    }
+}
+
+/// The actor loss of SPEC §5 step 2 and its gradient with respect to the actor's parameters;
+/// the critics are constants reached through their action input.
+pub fn actor_loss_grad(
+    actor: &Net,
+    clamp: LogStdClamp,
+    critics: [&Net; 2],
+    inp: &ActorLossInputs<'_>,
+    grads: &mut [f32],
+) -> ActorLossOut {
+    let rows = inp.rows;
+    let trunk = Trunk::forward(actor, inp.obs, rows);
+    let (mut mu, mut raw_ls) = (vec![0.0; rows * 2], vec![0.0; rows * 2]);
+    linear(
+        &mut mu,
+        &trunk.h2,
+        rows,
+        actor.layer(2),
+        actor.shapes[2],
+        None,
+    );
+    linear(
+        &mut raw_ls,
+        &trunk.h2,
+        rows,
+        actor.layer(3),
+        actor.shapes[3],
+        None,
+    );
+
+    // The squashed sample, its log-probability, and the critics' input [left | a | right].
+    let width = inp.left_cols + 2 + inp.right_cols;
+    let mut x = vec![0.0; rows * width];
+    let (mut u, mut act) = (vec![0.0; rows * 2], vec![0.0; rows * 2]);
+    let mut logp = vec![0.0f32; rows];
+    for r in 0..rows {
+        let row = &mut x[r * width..][..width];
+        row[..inp.left_cols].copy_from_slice(&inp.left[r * inp.left_cols..][..inp.left_cols]);
+        row[inp.left_cols + 2..]
+            .copy_from_slice(&inp.right[r * inp.right_cols..][..inp.right_cols]);
+        for d in 0..2 {
+            let k = 2 * r + d;
+            let ls = raw_ls[k].clamp(clamp.min, clamp.max);
+            let eps = inp.eps[k];
+            u[k] = mu[k] + ls.exp() * eps;
+            act[k] = u[k].tanh();
+            row[inp.left_cols + d] = act[k];
+            let gauss = -0.5 * eps * eps - ls - crate::nets::HALF_LN_2PI;
+            let z = -2.0 * u[k];
+            let softplus = z.max(0.0) + (-z.abs()).exp().ln_1p();
+            logp[r] += gauss - 2.0 * (std::f32::consts::LN_2 - u[k] - softplus);
+        }
+    }
+
+    // Both critics forward; the loss picks the smaller value per row.
+    let [c1, c2] = critics;
+    let trunks = [Trunk::forward(c1, &x, rows), Trunk::forward(c2, &x, rows)];
+    let mut q = [vec![0.0; rows], vec![0.0; rows]];
+    for ((c, t), q) in [c1, c2].iter().zip(&trunks).zip(q.iter_mut()) {
+        linear(q, &t.h2, rows, c.layer(2), c.shapes[2], None);
+    }
+    let inv_rows = 1.0 / rows as f32;
+    let (mut loss, mut sum_logp) = (0.0f64, 0.0f64);
+    // Gradient of the loss at each critic's output: −1/rows where that critic is the minimum.
+    let mut d_q = [vec![0.0f32; rows], vec![0.0f32; rows]];
+    for r in 0..rows {
+        let first = q[0][r] <= q[1][r];
+        let min_q = if first { q[0][r] } else { q[1][r] };
+        d_q[usize::from(!first)][r] = -inv_rows;
+        loss += f64::from(inp.alpha * logp[r] - min_q);
+        sum_logp += f64::from(logp[r]);
+    }
+
+    // ∂loss/∂a through each critic's two action columns.
+    let mut d_act = vec![0.0f32; rows * 2];
+    for ((c, t), d_q) in [c1, c2].iter().zip(&trunks).zip(d_q) {
+        let s2 = c.shapes[2];
+        let mut d_h2 = vec![0.0; rows * s2.0];
+        linear_input_grad(&mut d_h2, &d_q, c.layer(2).0, rows, s2);
+        let d_h1 = t.backward(c, &x, rows, d_h2, None, None);
+        let (fan_in, fan_out) = c.shapes[0];
+        debug_assert_eq!(fan_in, width);
+        // Rows left_cols, left_cols+1 of W₀ ([in][out]) are the action's: d_act += d_h1·W₀[a]ᵀ.
+        let w_act = &c.layer(0).0[inp.left_cols * fan_out..][..2 * fan_out];
+        matmul(
+            &mut d_act,
+            &d_h1,
+            Stored::AsIs,
+            w_act,
+            Stored::Transposed,
+            (rows, fan_out, 2),
+            true,
+        );
+    }
+
+    // Back through the squashing to the heads.
+    let d_logp = inp.alpha * inv_rows;
+    let (mut d_mu, mut d_ls) = (vec![0.0f32; rows * 2], vec![0.0f32; rows * 2]);
+    for k in 0..rows * 2 {
+        let d_u = d_act[k] * (1.0 - act[k] * act[k]) + d_logp * (2.0 - 4.0 * sigmoid(-2.0 * u[k]));
+        d_mu[k] = d_u;
+        let raw = raw_ls[k];
+        let inside = raw >= clamp.min && raw <= clamp.max;
+        let ls = raw.clamp(clamp.min, clamp.max);
+        d_ls[k] = if inside {
+            d_u * ls.exp() * inp.eps[k] - d_logp
+        } else {
+            0.0
+        };
+    }
+    let (s2, s3) = (actor.shapes[2], actor.shapes[3]);
+    linear_param_grads(layer_grads(actor, grads, 2), &trunk.h2, &d_mu, rows, s2);
+    linear_param_grads(layer_grads(actor, grads, 3), &trunk.h2, &d_ls, rows, s3);
+    let mut d_h2 = vec![0.0; rows * s2.0];
+    linear_input_grad(&mut d_h2, &d_mu, actor.layer(2).0, rows, s2);
+    matmul(
+        &mut d_h2,
+        &d_ls,
+        Stored::AsIs,
+        actor.layer(3).0,
+        Stored::Transposed,
+        (rows, s3.1, s3.0),
+        true,
+    );
+    trunk.backward(actor, inp.obs, rows, d_h2, Some(grads), None);
+    ActorLossOut {
+        loss: (loss / rows as f64) as f32,
+        mean_logp: (sum_logp / rows as f64) as f32,
+    }
+}
