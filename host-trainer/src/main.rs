@@ -150,6 +150,10 @@ enum Command {
         /// MAMBPO only: model Adam steps measured (then amortised as 500 per 250 calls).
         #[arg(long, default_value_t = 20)]
         mambpo_train_steps: u32,
+        /// MAMBPO only: measure the default path (both shortcuts on) alone, without the
+        /// reference and single-shortcut combinations (quick A/B of builds or kernels).
+        #[arg(long)]
+        default_path_only: bool,
         /// Network kernels: fused or burn (see `train --kernels`).
         #[arg(long, default_value = "fused")]
         kernels: String,
@@ -536,10 +540,11 @@ fn validate_in_firmware(export_dir: &std::path::Path) -> Result<(), Failure> {
     }
 }
 
-/// `bench --algo mambpo`: every shortcut combination, the reference (both off) first.
+/// `bench --algo mambpo`: every shortcut combination, the reference (both off) first (or the
+/// default path alone).
 fn bench_mambpo(
     cfg: &TrainConfig,
-    (env_steps, train_steps): (usize, u32),
+    (env_steps, train_steps, default_path_only): (usize, u32, bool),
     repeats: usize,
     (kernels, json): (Kernels, Option<PathBuf>),
 ) -> Result<(), Failure> {
@@ -556,10 +561,11 @@ fn bench_mambpo(
         cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
         cfg.model_ensemble, cfg.threads, kernels.as_str(), env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
     );
-    let combos = [(false, false), (true, false), (false, true), (true, true)];
+    let all = [(false, false), (true, false), (false, true), (true, true)];
+    let combos: &[(bool, bool)] = if default_path_only { &all[3..] } else { &all };
     let results = host_trainer::mambpo_bench::bench_mambpo(
         cfg,
-        &combos,
+        combos,
         env_steps,
         repeats,
         train_steps,
@@ -571,12 +577,20 @@ fn bench_mambpo(
         error: anyhow!("bench: {e}"),
     })?;
     for r in &results {
+        // The reference (both shortcuts off) is measured first unless only the default ran.
+        let vs_reference = if default_path_only {
+            String::new()
+        } else {
+            format!(
+                "; speed-up vs reference {:.2}x",
+                results[0].ms_per_env_step / r.ms_per_env_step
+            )
+        };
         println!(
-            "chosen-member-only {} drawn-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x); speed-up vs reference {:.2}x; CPU {:.1} ms/env step ({:.2} cores obtained)",
+            "chosen-member-only {} drawn-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x){vs_reference}; CPU {:.1} ms/env step ({:.2} cores obtained)",
             r.chosen_member_only, r.drawn_rows_only, r.ms_per_env_step, r.ms_gradient_steps, r.ms_rollouts, r.rows_generated,
             r.ms_model_training, r.gflop_gradient_steps, r.gflop_rollouts, r.gflop_model_training, r.achieved_gflops,
-            r.floor_ms_per_env_step, r.ratio_to_floor, results[0].ms_per_env_step / r.ms_per_env_step,
-            r.cpu_ms_per_env_step, r.cores_used
+            r.floor_ms_per_env_step, r.ratio_to_floor, r.cpu_ms_per_env_step, r.cores_used
         );
     }
     if let Some(path) = json {
@@ -590,7 +604,7 @@ fn bench_mambpo(
 
 fn bench(
     episodes: u64,
-    mambpo: (usize, u32),
+    mambpo: (usize, u32, bool),
     repeats: usize,
     threads_list: Option<&[usize]>,
     (kernels, json): (&str, Option<PathBuf>),
@@ -798,13 +812,14 @@ fn main() -> ExitCode {
             threads_list,
             mambpo_env_steps,
             mambpo_train_steps,
+            default_path_only,
             kernels,
             json,
             config,
             overrides,
         } => bench(
             measure_episodes,
-            (mambpo_env_steps, mambpo_train_steps),
+            (mambpo_env_steps, mambpo_train_steps, default_path_only),
             repeats,
             threads_list.as_deref(),
             (&kernels, json),

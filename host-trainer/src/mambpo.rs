@@ -441,9 +441,15 @@ impl Mambpo {
         let (o_dim, a_dim) = (dims.obs, dims.act);
         let noise_len = a_dim + o_dim + 1;
         let members = self.model.members();
-        let draws: Vec<RowDraws> = wanted
-            .iter()
-            .map(|&i| draw_row(key, i, real.len(), members, noise_len))
+        // Each row's draws come from its own counter-based stream, so they can be drawn on any
+        // thread in any order with the same result.
+        let mut slots: Vec<(usize, Option<RowDraws>)> = wanted.iter().map(|&i| (i, None)).collect();
+        for_each_parallel(&mut slots, s.threads, |(i, out)| {
+            *out = Some(draw_row(key, *i, real.len(), members, noise_len));
+        });
+        let draws: Vec<RowDraws> = slots
+            .into_iter()
+            .map(|(_, d)| d.expect("for_each_parallel visits every row"))
             .collect();
 
         // Start observations and the online actors' stochastic actions.
@@ -537,24 +543,30 @@ impl Mambpo {
         }
         self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
 
-        // Sample and store (o, a, r̂, ô', done = 0).
+        // Sample `[ô' | r̂]` from each row's Gaussian (in parallel: rows are independent), then
+        // store (o, a, r̂, ô', done = 0).
+        let mut sampled = vec![0.0f32; n * d];
+        {
+            let mut rows: Vec<(usize, &mut [f32])> = sampled.chunks_mut(d).enumerate().collect();
+            for_each_parallel(&mut rows, s.threads, |(r, out)| {
+                let noise = &draws[*r].noise[a_dim..];
+                for (k, v) in out.iter_mut().enumerate() {
+                    *v = mean[*r * d + k] + (0.5 * log_var[*r * d + k]).exp() * noise[k];
+                }
+            });
+        }
         let buffer = &mut self.buffer;
         buffer.rows.clear();
         buffer.slot.iter_mut().for_each(|s| *s = NOT_GENERATED);
         buffer.logical_len = m_rows;
-        let mut next = vec![0.0f32; o_dim];
-        for (r, dr) in draws.iter().enumerate() {
-            let noise = &dr.noise[a_dim..];
-            for k in 0..o_dim {
-                next[k] = mean[r * d + k] + (0.5 * log_var[r * d + k]).exp() * noise[k];
-            }
-            let reward = mean[r * d + o_dim] + (0.5 * log_var[r * d + o_dim]).exp() * noise[o_dim];
+        for r in 0..n {
+            let target = &sampled[r * d..(r + 1) * d];
             buffer.slot[wanted[r]] = buffer.rows.len() as u32;
             buffer.rows.push(
                 &obs[r * o_dim..(r + 1) * o_dim],
                 &act[r * a_dim..(r + 1) * a_dim],
-                reward,
-                &next,
+                target[o_dim],
+                &target[..o_dim],
                 0.0,
             );
         }
