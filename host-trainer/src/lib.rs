@@ -4,7 +4,8 @@
 //! - [`rng`]: the seeded random streams; [`config`]: every hyperparameter;
 //! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
 //! - [`adam`]: PyTorch Adam with coupled L2 and global-norm clipping; [`nets`]: flat parameters and
-//!   the burn kernels; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
+//!   the kernel functions, computed by [`fused_nets`] (hand-fused host kernels on [`dense`]) or by
+//!   burn; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
 //!   tensor memory kept for reuse;
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
@@ -12,7 +13,8 @@
 //! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`mod@bench`], [`peak`]: the
 //!   program's outputs.
 //!
-//! The MAMBPO world model and its schedule (`model`, `mambpo`) plug into [`trainer::ModelHook`].
+//! The MAMBPO world model and its schedule (`model`, with its fused kernels in
+//! [`ensemble_kernels`]; `mambpo`) plug into [`trainer::ModelHook`].
 
 pub mod adam;
 pub mod bench;

@@ -292,18 +292,7 @@ struct Shard {
 impl Shard {
     /// The parameters as burn tensors (`autodiff`: leaves that require grad), for the burn path.
     fn tensors(&self, net: &Net, device: &Device, autodiff: bool) -> Vec<Tensor<3>> {
-        self.params
-            .iter()
-            .zip(tensor_shapes(net, self.members))
-            .map(|(v, shape)| {
-                let t = Tensor::<3>::from_data(TensorData::new(v.clone(), shape), device);
-                if autodiff {
-                    t.autodiff().require_grad()
-                } else {
-                    t
-                }
-            })
-            .collect()
+        to_tensors(self.params.clone(), net, self.members, device, autodiff)
     }
 
     /// Member `local`'s parameters alone, as a one-member parameter set.
@@ -316,6 +305,28 @@ impl Shard {
             })
             .collect()
     }
+}
+
+/// Host parameters of `members` members as burn tensors (`autodiff`: leaves that require grad).
+fn to_tensors(
+    params: Vec<Vec<f32>>,
+    net: &Net,
+    members: usize,
+    device: &Device,
+    autodiff: bool,
+) -> Vec<Tensor<3>> {
+    params
+        .into_iter()
+        .zip(tensor_shapes(net, members))
+        .map(|(v, shape)| {
+            let t = Tensor::<3>::from_data(TensorData::new(v, shape), device);
+            if autodiff {
+                t.autodiff().require_grad()
+            } else {
+                t
+            }
+        })
+        .collect()
 }
 
 /// `[E_s, in, out]` and `[E_s, 1, out]` of every parameter tensor of a shard of `members`.
@@ -735,12 +746,13 @@ impl WorldModel {
                     ensemble_kernels::predict(&self.net, &shard.params, local, inputs, rows);
             }
             Kernels::Burn => {
-                let one = Shard {
-                    params: shard.member_params(local),
-                    members: 1,
-                    ..shard.clone()
-                };
-                let params = one.tensors(&self.net, &self.device, false);
+                let params = to_tensors(
+                    shard.member_params(local),
+                    &self.net,
+                    1,
+                    &self.device,
+                    false,
+                );
                 let x = Self::input(inputs, rows, self.input_dim(), &self.device);
                 let obs = x.clone().slice([0..1, 0..rows, 0..self.net.obs_dim]);
                 let (mean, log_var) = Self::forward_heads(&params, x, obs, self.net.obs_dim);
