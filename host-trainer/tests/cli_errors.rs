@@ -94,6 +94,22 @@ fn bad_flags_and_configs_exit_2() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--threads"), "{}", stderr(&o));
+    // An unknown kernel implementation is named, on train and on bench.
+    let o = train(&dir.join("e"), &["--kernels", "fast", "--episodes", "1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("unknown kernels \"fast\""),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.join("e").join("metrics.jsonl").exists());
+    let o = bin().args(["bench", "--kernels", "gpu"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("expected fused or burn"),
+        "{}",
+        stderr(&o)
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
