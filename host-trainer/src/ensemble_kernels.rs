@@ -147,7 +147,10 @@ fn clamp(raw: f32) -> (f32, f32, f32) {
     } else {
         (k / (1.0 + e), e / (1.0 + e))
     };
-    let lv = LOG_VAR_MIN + exp_c.ln_1p();
+    // `ln(1 + e^c)` rather than `ln_1p(e^c)`: glibc's `log1pf` costs several times `logf`,
+    // and here the sum is added to MIN = −5, so the rounding of `1 + e^c` (relative 2⁻²⁴) moves
+    // `lv` by less than a quarter of its own last place.
+    let lv = LOG_VAR_MIN + (1.0 + exp_c).ln();
     let precision = (-LOG_VAR_MIN).exp() / (1.0 + exp_c);
     let sigma_c = exp_c / (1.0 + exp_c);
     (lv, precision, sigma_c * sigma_a)
@@ -269,4 +272,53 @@ pub fn loss_and_gradient(
         }
     }
     loss
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The one-exponential clamp against SPEC T3, its `e^{−lv}` against the exponential of its
+    /// value, and its slope against a central difference of an f64 evaluation of the definition.
+    #[test]
+    fn clamp_matches_t3_and_its_derivative() {
+        let raw = [-10.0f32, -5.0, -3.5, -2.0, 0.0, 5.0];
+        let t3 = [
+            -4.993287f32,
+            -4.330851,
+            -3.460102,
+            -2.598224,
+            -2.071943,
+            -1.952281,
+        ];
+        let softplus = |z: f64| z.max(0.0) + (-z.abs()).exp().ln_1p();
+        let definition = |r: f64| {
+            let (max, min) = (f64::from(LOG_VAR_MAX), f64::from(LOG_VAR_MIN));
+            min + softplus(max - softplus(max - r) - min)
+        };
+        for (&r, want) in raw.iter().zip(t3) {
+            let (lv, precision, slope) = clamp(r);
+            assert!((lv - want).abs() < 2e-6, "clamp({r}) = {lv}, T3 {want}");
+            let exp = (-f64::from(lv)).exp();
+            assert!(
+                (f64::from(precision) - exp).abs() < 1e-5 * exp,
+                "e^-lv at {r}"
+            );
+            let h = 1e-3;
+            let fd = (definition(f64::from(r) + h) - definition(f64::from(r) - h)) / (2.0 * h);
+            assert!(
+                (f64::from(slope) - fd).abs() < 1e-5,
+                "slope at {r}: {slope} vs {fd}"
+            );
+        }
+        // Far outside the range nothing overflows: the value saturates and the slope vanishes.
+        for r in [-1e30f32, -200.0, 200.0, 1e30] {
+            let (lv, precision, slope) = clamp(r);
+            assert!(
+                lv.is_finite() && precision.is_finite() && slope.is_finite(),
+                "{r}"
+            );
+            assert!(slope.abs() < 1e-6, "{r}");
+        }
+    }
 }
