@@ -63,33 +63,29 @@ impl Trunk {
         Self { h1, h2 }
     }
 
-    /// Back from the gradient at `h2` (consumed) to the trunk's parameter gradients, and, when
-    /// asked, to the gradient at the input (`rows × in`).
+    /// Back from the gradient at `h2` (consumed) through both ReLU layers: the trunk's parameter
+    /// gradients (when `grads` is given) and the gradient at the first layer's pre-activation,
+    /// from which a caller reaches the input (`d_x = d_z1·W₀ᵀ`, or some of its columns).
     fn backward(
         &self,
         net: &Net,
         x: &[f32],
         rows: usize,
         mut d_h2: Vec<f32>,
-        grads: Option<&mut [f32]>,
-        d_x: Option<&mut [f32]>,
+        mut grads: Option<&mut [f32]>,
     ) -> Vec<f32> {
         let (s0, s1) = (net.shapes[0], net.shapes[1]);
         scale_by_activation_slope(&mut d_h2, &self.h2, 0.0);
-        let mut grads = grads;
         if let Some(g) = grads.as_deref_mut() {
             linear_param_grads(layer_grads(net, g, 1), &self.h1, &d_h2, rows, s1);
         }
-        let mut d_h1 = vec![0.0; rows * s1.0];
-        linear_input_grad(&mut d_h1, &d_h2, net.layer(1).0, rows, s1);
-        scale_by_activation_slope(&mut d_h1, &self.h1, 0.0);
+        let mut d_z1 = vec![0.0; rows * s1.0];
+        linear_input_grad(&mut d_z1, &d_h2, net.layer(1).0, rows, s1);
+        scale_by_activation_slope(&mut d_z1, &self.h1, 0.0);
         if let Some(g) = grads {
-            linear_param_grads(layer_grads(net, g, 0), x, &d_h1, rows, s0);
+            linear_param_grads(layer_grads(net, g, 0), x, &d_z1, rows, s0);
         }
-        if let Some(d_x) = d_x {
-            linear_input_grad(d_x, &d_h1, net.layer(0).0, rows, s0);
-        }
-        d_h1
+        d_z1
     }
 }
 
@@ -153,7 +149,7 @@ pub fn critic_loss_grad(critic: &Net, x: &[f32], y: &[f32], rows: usize, grads: 
     linear_param_grads(layer_grads(critic, grads, 2), &trunk.h2, &q, rows, s2);
     let mut d_h2 = vec![0.0; rows * s2.0];
     linear_input_grad(&mut d_h2, &q, critic.layer(2).0, rows, s2);
-    trunk.backward(critic, x, rows, d_h2, Some(grads), None);
+    trunk.backward(critic, x, rows, d_h2, Some(grads));
     (loss / rows as f64) as f32
 }
 
@@ -246,14 +242,14 @@ pub fn actor_loss_grad(
         let s2 = c.shapes[2];
         let mut d_h2 = vec![0.0; rows * s2.0];
         linear_input_grad(&mut d_h2, &d_q, c.layer(2).0, rows, s2);
-        let d_h1 = t.backward(c, &x, rows, d_h2, None, None);
+        let d_z1 = t.backward(c, &x, rows, d_h2, None);
         let (fan_in, fan_out) = c.shapes[0];
         debug_assert_eq!(fan_in, width);
-        // Rows left_cols, left_cols+1 of W₀ ([in][out]) are the action's: d_act += d_h1·W₀[a]ᵀ.
+        // Rows left_cols, left_cols+1 of W₀ ([in][out]) are the action's: d_act += d_z1·W₀[a]ᵀ.
         let w_act = &c.layer(0).0[inp.left_cols * fan_out..][..2 * fan_out];
         matmul(
             &mut d_act,
-            &d_h1,
+            &d_z1,
             Stored::AsIs,
             w_act,
             Stored::Transposed,
@@ -291,7 +287,7 @@ pub fn actor_loss_grad(
         (rows, s3.1, s3.0),
         true,
     );
-    trunk.backward(actor, inp.obs, rows, d_h2, Some(grads), None);
+    trunk.backward(actor, inp.obs, rows, d_h2, Some(grads));
     ActorLossOut {
         loss: (loss / rows as f64) as f32,
         mean_logp: (sum_logp / rows as f64) as f32,
