@@ -26,9 +26,7 @@
 //! `[members, out]`. The head's `2·T` output columns are `[mean of o' − o | r (T) | raw log-var
 //! (T)]` with `T = D_o + 1`.
 
-use crate::dense::{
-    add_bias, add_bias_activation, matmul, scale_by_activation_slope, sum_rows, Stored,
-};
+use crate::dense::{linear, matmul, scale_by_activation_slope, sum_rows, Stored};
 use crate::model::{LEAKY_SLOPE, LOG_VAR_MAX, LOG_VAR_MIN};
 
 /// The dimensions of one member's network.
@@ -111,20 +109,8 @@ fn forward(net: &Net, params: &[Vec<f32>], m: usize, x: &[f32], rows: usize, ws:
         } else {
             &mut ws.head
         };
-        matmul(
-            out,
-            input,
-            Stored::AsIs,
-            w,
-            Stored::AsIs,
-            (rows, fan_in, fan_out),
-            false,
-        );
-        if l < layers {
-            add_bias_activation(out, b, LEAKY_SLOPE as f32);
-        } else {
-            add_bias(out, b);
-        }
+        let slope = (l < layers).then_some(LEAKY_SLOPE as f32);
+        linear(out, input, rows, (w, b), (fan_in, fan_out), slope);
     }
 }
 
@@ -282,21 +268,12 @@ mod tests {
     /// value, and its slope against a central difference of an f64 evaluation of the definition.
     #[test]
     fn clamp_matches_t3_and_its_derivative() {
-        let raw = [-10.0f32, -5.0, -3.5, -2.0, 0.0, 5.0];
-        let t3 = [
-            -4.993287f32,
-            -4.330851,
-            -3.460102,
-            -2.598224,
-            -2.071943,
-            -1.952281,
-        ];
         let softplus = |z: f64| z.max(0.0) + (-z.abs()).exp().ln_1p();
         let definition = |r: f64| {
             let (max, min) = (f64::from(LOG_VAR_MAX), f64::from(LOG_VAR_MIN));
             min + softplus(max - softplus(max - r) - min)
         };
-        for (&r, want) in raw.iter().zip(t3) {
+        for (r, want) in crate::model::T3_CLAMP {
             let (lv, precision, slope) = clamp(r);
             assert!((lv - want).abs() < 2e-6, "clamp({r}) = {lv}, T3 {want}");
             let exp = (-f64::from(lv)).exp();

@@ -25,25 +25,10 @@ use crate::nets::{ActorLossInputs, ActorLossOut, LogStdClamp, Net};
 /// ReLU as an activation of slope 0.
 const RELU: Option<f32> = Some(0.0);
 
-/// Offsets of every layer's weight and bias in the flat parameter vector.
-fn layer_offsets(net: &Net) -> Vec<(usize, usize)> {
-    let mut off = 0;
-    net.shapes
-        .iter()
-        .map(|&(i, o)| {
-            let at = (off, off + i * o);
-            off += i * o + o;
-            at
-        })
-        .collect()
-}
-
 /// Mutable `(weight, bias)` gradient slices of layer `l` in a flat gradient vector.
 fn layer_grads<'g>(net: &Net, grads: &'g mut [f32], l: usize) -> (&'g mut [f32], &'g mut [f32]) {
-    let (w_off, b_off) = layer_offsets(net)[l];
     let (i, o) = net.shapes[l];
-    let (w, rest) = grads[w_off..].split_at_mut(i * o);
-    debug_assert_eq!(w_off + i * o, b_off);
+    let (w, rest) = grads[net.layer_offset(l)..].split_at_mut(i * o);
     (w, &mut rest[..o])
 }
 

@@ -141,6 +141,17 @@ pub fn soft_clamp_log_var<const D: usize>(raw: Tensor<D>) -> Tensor<D> {
     softplus(upper.sub_scalar(LOG_VAR_MIN), 1.0).add_scalar(LOG_VAR_MIN)
 }
 
+/// SPEC T3: raw log-variances and their soft-clamped values (both implementations test it).
+#[cfg(test)]
+pub(crate) const T3_CLAMP: [(f32, f32); 6] = [
+    (-10.0, -4.993287),
+    (-5.0, -4.330851),
+    (-3.5, -3.460102),
+    (-2.0, -2.598224),
+    (0.0, -2.071943),
+    (5.0, -1.952281),
+];
+
 /// LeakyReLU with slope [`LEAKY_SLOPE`].
 ///
 /// Without autodiff (rollouts, predictions) this is burn-flex's own one-pass kernel. Under
@@ -1008,15 +1019,8 @@ mod tests {
     /// T3: the soft clamp at the spec's test points.
     #[test]
     fn clamp_matches_t3() {
-        let raw = [-10.0f32, -5.0, -3.5, -2.0, 0.0, 5.0];
-        let expected = [
-            -4.993287f32,
-            -4.330851,
-            -3.460102,
-            -2.598224,
-            -2.071943,
-            -1.952281,
-        ];
+        let raw = T3_CLAMP.map(|(r, _)| r);
+        let expected = T3_CLAMP.map(|(_, c)| c);
         let t = Tensor::<1>::from_floats(raw, &Device::flex());
         let got = host(soft_clamp_log_var(t)).unwrap();
         for (g, e) in got.iter().zip(expected) {

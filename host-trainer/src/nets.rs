@@ -83,12 +83,17 @@ impl Net {
 
     /// `(weight, bias)` of layer `l`; the weight is `[in][out]` row-major.
     pub fn layer(&self, l: usize) -> (&[f32], &[f32]) {
-        let off: usize = self.shapes[..l].iter().map(|&(i, o)| i * o + o).sum();
+        let off = self.layer_offset(l);
         let (i, o) = self.shapes[l];
         (
             &self.params[off..off + i * o],
             &self.params[off + i * o..off + i * o + o],
         )
+    }
+
+    /// Where layer `l`'s weight starts in [`Net::params`] (its bias follows the weight).
+    pub fn layer_offset(&self, l: usize) -> usize {
+        self.shapes[..l].iter().map(|&(i, o)| i * o + o).sum()
     }
 
     /// Polyak averaging `θ' ← (1−τ)θ' + τθ` towards `online`.
