@@ -693,6 +693,24 @@ impl ModelHook for Mambpo {
         }
         out
     }
+
+    fn final_checkpoint_metrics(
+        &mut self,
+        masac: &Masac,
+        cx: &Compute,
+        episode: u64,
+    ) -> Result<Vec<(String, f64)>, String> {
+        if self.settings.r2_episodes == 0 || !episode.is_multiple_of(self.settings.checkpoint_every)
+        {
+            return Ok(Vec::new());
+        }
+        // The same measurement (streams from seed and episode) that the first learner call of
+        // episode `episode` would make, were the run extended.
+        let q = self
+            .measure_quality(masac, cx, episode)
+            .map_err(|e| e.to_string())?;
+        Ok(q.metrics())
+    }
 }
 
 impl Mambpo {

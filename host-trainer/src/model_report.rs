@@ -12,7 +12,9 @@
 //! (before that call's model training, so the model is the one of the checkpoint) and logs, in
 //! that episode's metrics line: `model/r2_reward`, `model/r2_obs_mean`, `model/r2_obs_<d>` per
 //! dimension, and the Table 3 inputs `model/reward_true_mean`, `model/reward_true_std`,
-//! `model/reward_pred_mean`, `model/reward_pred_std`, `model/r2_samples`.
+//! `model/reward_pred_mean`, `model/reward_pred_std`, `model/r2_samples`. The run's last
+//! checkpoint has no next learner call: the run measures it when it finishes and writes the
+//! values in a line of their own with `"episode"` = that checkpoint.
 //!
 //! **Report.** `host-trainer model-report RUN` reads `RUN/metrics.jsonl` and writes
 //! `RUN/model_report.svg` (Fig. 5), `RUN/model_report.md` and `RUN/model_report.json`.

@@ -4,7 +4,8 @@
 //! Run directory layout:
 //! ```text
 //! RUN/config.toml            resolved configuration (written first)
-//! RUN/metrics.jsonl          one line per episode (see `metrics`)
+//! RUN/metrics.jsonl          one line per episode (see `metrics`); a MAMBPO run that ends on a
+//!                            checkpoint adds one line with that checkpoint's R² only
 //! RUN/checkpoints/ep_NNNNNN.ckpt   weights after NNNNNN episodes (every `checkpoint_every`,
 //!                            plus the final or interrupted episode count)
 //! RUN/resume.state           full state at the latest checkpoint (for --resume)
@@ -105,6 +106,31 @@ fn write_checkpoints(run: &Path, t: &Trainer, wall: f64) -> Result<(), RunError>
         .map_err(|e| RunError::Runtime(e.to_string()))
 }
 
+/// The last checkpoint's measurements (MAMBPO's R², when the run ends on a checkpoint) as a
+/// metrics line of their own, `episode` = the episodes trained, the line the next episode would carry them in. A resumed run drops
+/// this line with the rest of the lines from `episode` on and measures again (same value: the
+/// measurement's streams depend on seed and episode only).
+fn write_final_checkpoint_metrics(
+    trainer: &mut Trainer,
+    metrics: &mut MetricsWriter,
+    episode: u64,
+) -> Result<(), RunError> {
+    let measured = trainer
+        .final_checkpoint_metrics()
+        .map_err(|e| RunError::Runtime(format!("checkpoint {episode}: {e}")))?;
+    if measured.is_empty() {
+        return Ok(());
+    }
+    let mut line = serde_json::Map::new();
+    line.insert("episode".into(), episode.into());
+    for (tag, v) in measured {
+        line.insert(tag, v.into());
+    }
+    metrics
+        .write(&serde_json::Value::Object(line))
+        .map_err(|err| RunError::Runtime(format!("metrics.jsonl: {err}")))
+}
+
 /// Writes `RUN/curve.svg` from `RUN/metrics.jsonl`.
 pub fn write_plot(run: &Path) -> Result<PathBuf, RunError> {
     let metrics = run.join("metrics.jsonl");
@@ -191,6 +217,7 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
             if e % trainer.cfg.checkpoint_every != 0 {
                 write_checkpoints(run, &trainer, wall(&started))?;
             }
+            write_final_checkpoint_metrics(&mut trainer, &mut metrics, e)?;
             break RunEnd::Finished { episodes: e };
         }
         if opts.stop.load(Ordering::SeqCst) {

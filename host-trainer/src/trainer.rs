@@ -88,6 +88,17 @@ pub trait ModelHook: Send {
     fn take_metrics(&mut self) -> Vec<(String, f64)> {
         Vec::new()
     }
+    /// Checkpoint measurements (MAMBPO's R², SPEC §8) of the checkpoint after `episode`
+    /// episodes, for the run's last checkpoint: the hook measures every other checkpoint at the
+    /// first learner call after it, which the last one never gets.
+    fn final_checkpoint_metrics(
+        &mut self,
+        _masac: &Masac,
+        _cx: &Compute,
+        _episode: u64,
+    ) -> Result<Vec<(String, f64)>, String> {
+        Ok(Vec::new())
+    }
 }
 
 /// The resumable state of a run: everything that influences what happens next.
@@ -400,6 +411,17 @@ impl Trainer {
         self.old_act.copy_from_slice(&self.joint_act);
         self.k += 1;
         Ok(())
+    }
+
+    /// The checkpoint measurements of the model hook (if any) for the current state, as the
+    /// run's last checkpoint ([`ModelHook::final_checkpoint_metrics`]).
+    pub fn final_checkpoint_metrics(&mut self) -> Result<Vec<(String, f64)>, TrainError> {
+        match self.model.as_mut() {
+            Some(m) => m
+                .final_checkpoint_metrics(&self.masac, &self.cx, self.episode)
+                .map_err(TrainError::Model),
+            None => Ok(Vec::new()),
+        }
     }
 
     /// Runs one training episode (SPEC §4).

@@ -73,6 +73,37 @@ fn sweep_then_report_on_real_runs() {
         "model R² logged at checkpoint 0"
     );
     assert!(mambpo.model_quality[&0].bias.is_some());
+    // The last checkpoint has no learner call after it: the finished run measured it itself,
+    // in a line of its own that adds no episode to the learning curve.
+    assert!(
+        mambpo.model_quality.contains_key(&2),
+        "model R² of the final checkpoint: {:?}",
+        mambpo.model_quality.keys()
+    );
+    assert!(mambpo.returns_gap_at.is_none());
+    // Resuming the finished run measures that checkpoint again, replacing its line: one line
+    // with "episode": 2, byte for byte the same (the timing-free measurement is deterministic).
+    let metrics = mambpo.dir.join("metrics.jsonl");
+    let final_line = |text: &str| -> Vec<String> {
+        text.lines()
+            .filter(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v["episode"] == 2
+            })
+            .map(str::to_owned)
+            .collect()
+    };
+    let before = std::fs::read_to_string(&metrics).unwrap();
+    let status = Command::new(exe)
+        .args(["train", "--resume", "--out"])
+        .arg(&mambpo.dir)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let after = std::fs::read_to_string(&metrics).unwrap();
+    assert_eq!(final_line(&before).len(), 1, "{before}");
+    assert_eq!(final_line(&before), final_line(&after));
+    assert_eq!(before.lines().count(), after.lines().count());
 
     let report_dir = root.join("report");
     let status = Command::new(exe)
