@@ -6,8 +6,9 @@
 //! forward `Fa` and critic forward `Fc` per row:
 //! - critic phase: 3 target-actor forwards + 2 target-critic forwards + 2 critic updates
 //!   (forward + backward) = `B(3Fa + 2Fc + 6Fc)`;
-//! - actor phase: actor forward + backward, two critic forwards and their input-gradient
-//!   backward (no weight gradients) = `B(3Fa + 4Fc)`;
+//! - actor phase: actor forward + backward, two critic forwards and the input-gradient
+//!   backward (no weight gradients, about one forward) of the critic that is each row's
+//!   minimum, one per row = `B(3Fa + 3Fc)`;
 //! - α phase: one actor forward = `B·Fa`.
 //!
 //! Each configuration is measured `repeats` times on a fresh trainer (same seed) and the median
@@ -77,7 +78,7 @@ pub fn flops_per_grad_step(t: &Trainer) -> f64 {
     let fa = forward_flops_per_row(&a.actor);
     let fc = forward_flops_per_row(&a.critics[0]);
     let b = t.cfg.batch_size as f64;
-    N_AGENTS as f64 * b * (7.0 * fa + 12.0 * fc)
+    N_AGENTS as f64 * b * (7.0 * fa + 11.0 * fc)
 }
 
 use firmware_sim::bench::median;

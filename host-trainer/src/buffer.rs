@@ -32,6 +32,21 @@ pub trait TransitionSource {
     }
     /// Copies row `idx` (< `len()`) into row `row` of `batch`.
     fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize);
+    /// Copies the observation and action of row `idx` into row `row` of `batch`; the rest of
+    /// that batch row is unspecified. For batches whose consumer reads `(o, a)` only.
+    fn copy_obs_act(&self, idx: usize, batch: &mut Batch, row: usize) {
+        self.copy_row(idx, batch, row);
+    }
+}
+
+/// What the consumer of a batch reads: the critic regression needs whole transitions; the actor
+/// and α updates read only the observations and actions (SPEC §5 steps 2–3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Needs {
+    /// `(o, a, r, o', done)`.
+    Transition,
+    /// `(o, a)`; the batch's `rew`, `next_obs` and `done` of AC rows are left unspecified.
+    ObsAct,
 }
 
 /// Fixed-capacity FIFO of joint transitions.
@@ -170,7 +185,8 @@ impl Batch {
 }
 
 /// Fills `out` with `out.rows − real_rows` rows from `ac` followed by `real_rows` rows from
-/// `real`, all uniform with replacement, drawing indices from `rng` in that order.
+/// `real`, all uniform with replacement, drawing indices from `rng` in that order. `needs` says
+/// what of the AC rows is read (the draws are the same either way).
 ///
 /// Both sources must be non-empty (the schedule only samples once B_env holds a batch).
 pub fn sample_batch<R: RngCore + ?Sized>(
@@ -179,12 +195,17 @@ pub fn sample_batch<R: RngCore + ?Sized>(
     real_rows: usize,
     rng: &mut R,
     out: &mut Batch,
+    needs: Needs,
 ) {
     let ac_rows = out.rows - real_rows;
     let (n_ac, n_real) = (ac.len(), real.len());
     assert!(n_ac > 0 && n_real > 0, "sample_batch from an empty buffer");
     for row in 0..ac_rows {
-        ac.copy_row(index(rng, n_ac), out, row);
+        let idx = index(rng, n_ac);
+        match needs {
+            Needs::Transition => ac.copy_row(idx, out, row),
+            Needs::ObsAct => ac.copy_obs_act(idx, out, row),
+        }
     }
     for row in ac_rows..out.rows {
         real.copy_row(index(rng, n_real), out, row);
@@ -231,7 +252,7 @@ mod tests {
         }
         let mut batch = Batch::new(DIMS, 256);
         let mut rng = stream_rng(0, Stream::Replay);
-        sample_batch(&model, &real, 25, &mut rng, &mut batch);
+        sample_batch(&model, &real, 25, &mut rng, &mut batch, Needs::Transition);
         assert!(batch.rew[..231].iter().all(|&r| r >= 100.0));
         assert!(batch.rew[231..].iter().all(|&r| r < 100.0));
         // Whole rows are copied together.
@@ -255,7 +276,7 @@ mod tests {
         }
         let mut batch = Batch::new(DIMS, 16);
         let mut rng = stream_rng(1, Stream::Replay);
-        sample_batch(&real, &real, 5, &mut rng, &mut batch);
+        sample_batch(&real, &real, 5, &mut rng, &mut batch, Needs::Transition);
         assert!(batch.rew.iter().all(|&r| (0.0..4.0).contains(&r)));
     }
 }

@@ -13,7 +13,8 @@
 //!   `∂ log π/∂u = 2 − 4σ(−2u)` and `∂ log π/∂ log σ = −1` (ε is the fixed noise);
 //! * actor loss `mean(α log π − min(Q₁, Q₂))`: the gradient reaches the actor through the
 //!   chosen critic's action input, `∂q/∂a = (relu' ⊙ (relu' ⊙ ∂q/∂h₂)·W₁ᵀ)·W₀[a rows]ᵀ`, of
-//!   which only the agent's two action columns are computed.
+//!   which only the agent's two action columns are computed, and each critic's only on the rows
+//!   where it is the minimum.
 //!
 //! `nets.rs` tests these against the burn path and against plain f64 computations.
 
@@ -221,26 +222,51 @@ pub fn actor_loss_grad(
         sum_logp += f64::from(logp[r]);
     }
 
-    // ∂loss/∂a through each critic's two action columns.
+    // ∂loss/∂a through each critic's two action columns. A row's gradient flows through the
+    // critic that is its minimum only (the other's ∂loss/∂q is 0, and so is everything behind
+    // it), so each critic runs its backward pass on its own rows alone: one critic backward per
+    // row instead of two, the same values.
     let mut d_act = vec![0.0f32; rows * 2];
-    for ((c, t), d_q) in [c1, c2].iter().zip(&trunks).zip(d_q) {
+    for (which, (c, t)) in [c1, c2].iter().zip(&trunks).enumerate() {
+        let own: Vec<usize> = (0..rows).filter(|&r| d_q[which][r] != 0.0).collect();
+        let n = own.len();
+        if n == 0 {
+            continue;
+        }
+        let gather = |h: &[f32]| -> Vec<f32> {
+            let w = h.len() / rows;
+            own.iter()
+                .flat_map(|&r| h[r * w..(r + 1) * w].iter().copied())
+                .collect()
+        };
+        let compact = Trunk {
+            h1: gather(&t.h1),
+            h2: gather(&t.h2),
+        };
+        let d_q_own: Vec<f32> = own.iter().map(|&r| d_q[which][r]).collect();
         let s2 = c.shapes[2];
-        let mut d_h2 = vec![0.0; rows * s2.0];
-        linear_input_grad(&mut d_h2, &d_q, c.layer(2).0, rows, s2);
-        let d_z1 = t.backward(c, &x, rows, d_h2, None);
+        let mut d_h2 = vec![0.0; n * s2.0];
+        linear_input_grad(&mut d_h2, &d_q_own, c.layer(2).0, n, s2);
+        // No parameter gradients, so the trunk's input is not read.
+        let d_z1 = compact.backward(c, &[], n, d_h2, None);
         let (fan_in, fan_out) = c.shapes[0];
         debug_assert_eq!(fan_in, width);
-        // Rows left_cols, left_cols+1 of W₀ ([in][out]) are the action's: d_act += d_z1·W₀[a]ᵀ.
+        // Rows left_cols, left_cols+1 of W₀ ([in][out]) are the action's: d_a = d_z1·W₀[a]ᵀ.
         let w_act = &c.layer(0).0[inp.left_cols * fan_out..][..2 * fan_out];
+        let mut d_act_own = vec![0.0f32; n * 2];
         matmul(
-            &mut d_act,
+            &mut d_act_own,
             &d_z1,
             Stored::AsIs,
             w_act,
             Stored::Transposed,
-            (rows, fan_out, 2),
-            true,
+            (n, fan_out, 2),
+            false,
         );
+        for (k, &r) in own.iter().enumerate() {
+            d_act[2 * r] += d_act_own[2 * k];
+            d_act[2 * r + 1] += d_act_own[2 * k + 1];
+        }
     }
 
     // Back through the squashing to the heads.

@@ -540,7 +540,7 @@ fn validate_in_firmware(export_dir: &std::path::Path) -> Result<(), Failure> {
     }
 }
 
-/// `bench --algo mambpo`: every shortcut combination, the reference (both off) first (or the
+/// `bench --algo mambpo`: every shortcut combination, the reference (all off) first (or the
 /// default path alone).
 fn bench_mambpo(
     cfg: &TrainConfig,
@@ -561,8 +561,15 @@ fn bench_mambpo(
         cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
         cfg.model_ensemble, cfg.threads, kernels.as_str(), env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
     );
-    let all = [(false, false), (true, false), (false, true), (true, true)];
-    let combos: &[(bool, bool)] = if default_path_only { &all[3..] } else { &all };
+    // (chosen member only, drawn rows only, critic rows only); the third needs the second.
+    let all = [
+        (false, false, false),
+        (true, false, false),
+        (false, true, false),
+        (true, true, false),
+        (true, true, true),
+    ];
+    let combos: &[(bool, bool, bool)] = if default_path_only { &all[4..] } else { &all };
     let results = host_trainer::mambpo_bench::bench_mambpo(
         cfg,
         combos,
@@ -577,7 +584,7 @@ fn bench_mambpo(
         error: anyhow!("bench: {e}"),
     })?;
     for r in &results {
-        // The reference (both shortcuts off) is measured first unless only the default ran.
+        // The reference (all shortcuts off) is measured first unless only the default ran.
         let vs_reference = if default_path_only {
             String::new()
         } else {
@@ -587,8 +594,8 @@ fn bench_mambpo(
             )
         };
         println!(
-            "chosen-member-only {} drawn-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x){vs_reference}; CPU {:.1} ms/env step ({:.2} cores obtained)",
-            r.chosen_member_only, r.drawn_rows_only, r.ms_per_env_step, r.ms_gradient_steps, r.ms_rollouts, r.rows_generated,
+            "chosen-member-only {} drawn-rows-only {} critic-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x){vs_reference}; CPU {:.1} ms/env step ({:.2} cores obtained)",
+            r.chosen_member_only, r.drawn_rows_only, r.critic_rows_only, r.ms_per_env_step, r.ms_gradient_steps, r.ms_rollouts, r.rows_generated,
             r.ms_model_training, r.gflop_gradient_steps, r.gflop_rollouts, r.gflop_model_training, r.achieved_gflops,
             r.floor_ms_per_env_step, r.ratio_to_floor, r.cpu_ms_per_env_step, r.cores_used
         );

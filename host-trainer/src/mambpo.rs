@@ -21,6 +21,11 @@
 //!   draws ([`drawn_model_indices`]) names the rows that will be used — about half of M for
 //!   G = 10 — and only those are generated. B_model still has M logical rows, so the batches'
 //!   index draws, and hence every other random stream, are unchanged.
+//! * **critic rows only** ([`MambpoSettings::critic_rows_only`], with the previous one): the
+//!   actor and α updates read a row's `(o, a)` alone, and `o` comes from B_env and `a` from the
+//!   actors, so a row that only actor batches draw (about 4,100 of the 10,000 drawn for G = 10)
+//!   skips the model and its Gaussian sample. Such a row is marked, and a critic batch that asks
+//!   for it is an error, like a row that was not generated.
 //!
 //! Every row's randomness (start row, member, action noise, observation and reward noise) comes
 //! from its own generator seeded by `(rollout key, row index)`, with the key drawn once per call
@@ -66,6 +71,10 @@ pub struct MambpoSettings {
     pub chosen_member_only: bool,
     /// Shortcut 2: generate only the rows the gradient steps will draw.
     pub drawn_rows_only: bool,
+    /// Shortcut 3 (with shortcut 2): a drawn row that no critic batch draws gets its start
+    /// observation and actions only, without the model. Not a run-configuration field (the
+    /// checkpoint format stays as it is); on by default, off for the bench's comparison.
+    pub critic_rows_only: bool,
     /// Episodes between checkpoints, where the one-step R² is measured (250).
     pub checkpoint_every: u64,
     /// Evaluation episodes of each R² measurement (250; 0 = off).
@@ -100,6 +109,7 @@ impl MambpoSettings {
             real_rows: cfg.real_rows,
             chosen_member_only: cfg.model_chosen_member_only,
             drawn_rows_only: cfg.model_drawn_rows_only,
+            critic_rows_only: true,
             checkpoint_every: cfg.checkpoint_every,
             r2_episodes: cfg.model_r2_episodes,
             env: crate::trainer::env_config(cfg),
@@ -140,6 +150,12 @@ pub fn drawn_model_indices(
     out
 }
 
+/// Whether draw number `position` of [`drawn_model_indices`] belongs to a critic batch (the
+/// first `N` of each gradient step's `2·N` batches) rather than an actor batch.
+pub fn is_critic_draw(position: usize, ac_rows: usize) -> bool {
+    (position / ac_rows) % (2 * N_AGENTS) < N_AGENTS
+}
+
 /// B_model: M logical rows, of which the generated ones are stored in `rows`.
 ///
 /// `slot[i]` is where logical row `i` is stored, or [`NOT_GENERATED`]. Asking for a row that was
@@ -149,6 +165,8 @@ pub fn drawn_model_indices(
 pub struct ModelBuffer {
     rows: ReplayBuffer,
     slot: Vec<u32>,
+    /// Per stored row: generated without the model (shortcut 3), so only `(o, a)` are valid.
+    obs_act_only: Vec<bool>,
     logical_len: usize,
     misses: AtomicUsize,
 }
@@ -161,6 +179,7 @@ impl ModelBuffer {
         Self {
             rows: ReplayBuffer::new(dims, capacity),
             slot: vec![NOT_GENERATED; capacity],
+            obs_act_only: Vec::with_capacity(capacity),
             logical_len: 0,
             misses: AtomicUsize::new(0),
         }
@@ -183,6 +202,17 @@ impl ModelBuffer {
     pub fn storage(&self) -> &ReplayBuffer {
         &self.rows
     }
+
+    /// Whether stored row `s` holds `(o, a)` only (its reward and successor were not generated).
+    pub fn is_obs_act_only(&self, s: usize) -> bool {
+        self.obs_act_only[s]
+    }
+
+    fn miss(&self, batch: &mut Batch, row: usize) {
+        self.misses.fetch_add(1, Ordering::Relaxed);
+        // Keep the batch well-formed; the run stops at the next learner call.
+        self.rows.copy_row(0, batch, row);
+    }
 }
 
 impl TransitionSource for ModelBuffer {
@@ -192,12 +222,15 @@ impl TransitionSource for ModelBuffer {
 
     fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {
         match self.stored(idx) {
+            Some(s) if !self.obs_act_only[s] => self.rows.copy_row(s, batch, row),
+            _ => self.miss(batch, row),
+        }
+    }
+
+    fn copy_obs_act(&self, idx: usize, batch: &mut Batch, row: usize) {
+        match self.stored(idx) {
             Some(s) => self.rows.copy_row(s, batch, row),
-            None => {
-                self.misses.fetch_add(1, Ordering::Relaxed);
-                // Keep the batch well-formed; the run stops at the next learner call.
-                self.rows.copy_row(0, batch, row);
-            }
+            None => self.miss(batch, row),
         }
     }
 }
@@ -419,22 +452,34 @@ impl Mambpo {
             let dims = real.dims();
             self.buffer = ModelBuffer::new(dims, m_rows);
         }
-        // Which logical rows to generate, each once, in ascending order.
-        let wanted: Vec<usize> = if s.drawn_rows_only {
-            let mut seen = vec![false; m_rows];
-            for i in drawn_model_indices(
+        // Which logical rows to generate, each once, in ascending order, and which of them a
+        // critic batch draws (those need the model's successor and reward).
+        let (wanted, full): (Vec<usize>, Vec<bool>) = if s.drawn_rows_only {
+            // 0 = not drawn, 1 = drawn by actor batches only, 2 = drawn by a critic batch.
+            let mut drawn = vec![0u8; m_rows];
+            let ac_rows = s.ac_batch - s.real_rows;
+            let draws = drawn_model_indices(
                 replay,
                 grad_steps,
                 s.ac_batch,
                 s.real_rows,
                 m_rows,
                 real.len(),
-            ) {
-                seen[i] = true;
+            );
+            for (p, &i) in draws.iter().enumerate() {
+                let need = if !s.critic_rows_only || is_critic_draw(p, ac_rows) {
+                    2
+                } else {
+                    1
+                };
+                drawn[i] = drawn[i].max(need);
             }
-            (0..m_rows).filter(|&i| seen[i]).collect()
+            (0..m_rows)
+                .filter(|&i| drawn[i] > 0)
+                .map(|i| (i, drawn[i] == 2))
+                .unzip()
         } else {
-            (0..m_rows).collect()
+            ((0..m_rows).collect(), vec![true; m_rows])
         };
         let n = wanted.len();
         let dims = real.dims();
@@ -442,14 +487,20 @@ impl Mambpo {
         let noise_len = a_dim + o_dim + 1;
         let members = self.model.members();
         // Each row's draws come from its own counter-based stream, so they can be drawn on any
-        // thread in any order with the same result.
-        let mut slots: Vec<(usize, Option<RowDraws>)> = wanted.iter().map(|&i| (i, None)).collect();
-        for_each_parallel(&mut slots, s.threads, |(i, out)| {
-            *out = Some(draw_row(key, *i, real.len(), members, noise_len));
+        // thread in any order with the same result. A row without the model draws its action
+        // noise only: the same values, the first pairs of the same stream.
+        let mut slots: Vec<(usize, bool, Option<RowDraws>)> = wanted
+            .iter()
+            .zip(&full)
+            .map(|(&i, &f)| (i, f, None))
+            .collect();
+        for_each_parallel(&mut slots, s.threads, |(i, full, out)| {
+            let len = if *full { noise_len } else { a_dim };
+            *out = Some(draw_row(key, *i, real.len(), members, len));
         });
         let draws: Vec<RowDraws> = slots
             .into_iter()
-            .map(|(_, d)| d.expect("for_each_parallel visits every row"))
+            .map(|(_, _, d)| d.expect("for_each_parallel visits every row"))
             .collect();
 
         // Start observations and the online actors' stochastic actions.
@@ -494,74 +545,92 @@ impl Mambpo {
                     .copy_from_slice(&agent_act[r * ACT_DIM..][..ACT_DIM]);
             }
         }
+        self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
 
-        // Model inputs [o | a] and the chosen member's Gaussian per row.
+        // The model's part, on the rows that need it: inputs [o | a] and the chosen member's
+        // Gaussian per row (`m` indexes these rows, `modelled[m]` is the row among the n).
+        let modelled: Vec<usize> = (0..n).filter(|&r| full[r]).collect();
+        let nm = modelled.len();
         let w = o_dim + a_dim;
-        let mut x = vec![0.0f32; n * w];
-        for r in 0..n {
-            x[r * w..r * w + o_dim].copy_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
-            x[r * w + o_dim..(r + 1) * w].copy_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
+        let mut x = vec![0.0f32; nm * w];
+        for (m, &r) in modelled.iter().enumerate() {
+            x[m * w..m * w + o_dim].copy_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
+            x[m * w + o_dim..(m + 1) * w].copy_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
         }
         let d = o_dim + 1;
-        let mut mean = vec![0.0f32; n * d];
-        let mut log_var = vec![0.0f32; n * d];
+        let mut mean = vec![0.0f32; nm * d];
+        let mut log_var = vec![0.0f32; nm * d];
         let row_flops = self.model.forward_flops_per_row() as f64;
         if s.chosen_member_only {
             // Rows grouped by their member; each member runs once, on its own rows only.
             let groups: Vec<Vec<usize>> = (0..members)
-                .map(|m| (0..n).filter(|&r| draws[r].member == m).collect())
+                .map(|k| {
+                    (0..nm)
+                        .filter(|&m| draws[modelled[m]].member == k)
+                        .collect()
+                })
                 .collect();
             let inputs: Vec<Vec<f32>> = groups
                 .iter()
                 .map(|rows| {
                     rows.iter()
-                        .flat_map(|&r| x[r * w..(r + 1) * w].iter().copied())
+                        .flat_map(|&m| x[m * w..(m + 1) * w].iter().copied())
                         .collect()
                 })
                 .collect();
             let counts: Vec<usize> = groups.iter().map(Vec::len).collect();
             let predictions = self.model.predict_members(&inputs, &counts)?;
             for (rows, p) in groups.iter().zip(&predictions) {
-                for (g, &r) in rows.iter().enumerate() {
-                    mean[r * d..(r + 1) * d].copy_from_slice(&p.mean[g * d..(g + 1) * d]);
-                    log_var[r * d..(r + 1) * d].copy_from_slice(&p.log_var[g * d..(g + 1) * d]);
+                for (g, &m) in rows.iter().enumerate() {
+                    mean[m * d..(m + 1) * d].copy_from_slice(&p.mean[g * d..(g + 1) * d]);
+                    log_var[m * d..(m + 1) * d].copy_from_slice(&p.log_var[g * d..(g + 1) * d]);
                 }
             }
-            self.profile.rollout_flops += n as f64 * row_flops;
-        } else if n > 0 {
+            self.profile.rollout_flops += nm as f64 * row_flops;
+        } else if nm > 0 {
             let Prediction {
                 mean: all_mean,
                 log_var: all_lv,
                 ..
-            } = self.model.predict_all(&x, n)?;
-            for (r, dr) in draws.iter().enumerate() {
-                let src = (dr.member * n + r) * d;
-                mean[r * d..(r + 1) * d].copy_from_slice(&all_mean[src..src + d]);
-                log_var[r * d..(r + 1) * d].copy_from_slice(&all_lv[src..src + d]);
+            } = self.model.predict_all(&x, nm)?;
+            for (m, &r) in modelled.iter().enumerate() {
+                let src = (draws[r].member * nm + m) * d;
+                mean[m * d..(m + 1) * d].copy_from_slice(&all_mean[src..src + d]);
+                log_var[m * d..(m + 1) * d].copy_from_slice(&all_lv[src..src + d]);
             }
-            self.profile.rollout_flops += (n * members) as f64 * row_flops;
+            self.profile.rollout_flops += (nm * members) as f64 * row_flops;
         }
-        self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
 
-        // Sample `[ô' | r̂]` from each row's Gaussian (in parallel: rows are independent), then
-        // store (o, a, r̂, ô', done = 0).
-        let mut sampled = vec![0.0f32; n * d];
+        // Sample `[ô' | r̂]` from each modelled row's Gaussian (in parallel: rows are
+        // independent).
+        let mut sampled = vec![0.0f32; nm * d];
         {
             let mut rows: Vec<(usize, &mut [f32])> = sampled.chunks_mut(d).enumerate().collect();
-            for_each_parallel(&mut rows, s.threads, |(r, out)| {
-                let noise = &draws[*r].noise[a_dim..];
+            for_each_parallel(&mut rows, s.threads, |(m, out)| {
+                let noise = &draws[modelled[*m]].noise[a_dim..];
                 for (k, v) in out.iter_mut().enumerate() {
-                    *v = mean[*r * d + k] + (0.5 * log_var[*r * d + k]).exp() * noise[k];
+                    *v = mean[*m * d + k] + (0.5 * log_var[*m * d + k]).exp() * noise[k];
                 }
             });
         }
+        // Store (o, a, r̂, ô', done = 0); a row without the model holds NaN in place of r̂ and
+        // ô', which only `copy_obs_act` may hand out.
         let buffer = &mut self.buffer;
         buffer.rows.clear();
+        buffer.obs_act_only.clear();
         buffer.slot.iter_mut().for_each(|s| *s = NOT_GENERATED);
         buffer.logical_len = m_rows;
+        let no_target = vec![f32::NAN; d];
+        let mut m = 0;
         for r in 0..n {
-            let target = &sampled[r * d..(r + 1) * d];
+            let target = if full[r] {
+                m += 1;
+                &sampled[(m - 1) * d..m * d]
+            } else {
+                &no_target[..]
+            };
             buffer.slot[wanted[r]] = buffer.rows.len() as u32;
+            buffer.obs_act_only.push(!full[r]);
             buffer.rows.push(
                 &obs[r * o_dim..(r + 1) * o_dim],
                 &act[r * a_dim..(r + 1) * a_dim],
@@ -602,8 +671,9 @@ impl ModelHook for Mambpo {
         let misses = self.buffer.misses.swap(0, Ordering::Relaxed);
         if misses > 0 {
             return Err(format!(
-                "{misses} B_model rows were drawn that the drawn-rows shortcut did not generate \
-                 (its replay of the batch sampling is out of date; set model_drawn_rows_only = false)"
+                "{misses} B_model rows were drawn that the drawn-rows shortcut did not generate, \
+                 or critic batches drew rows generated for actor batches only (its replay of the \
+                 batch sampling is out of date; set model_drawn_rows_only = false)"
             ));
         }
         let episode_start = ctx.k.is_multiple_of(EPISODE_LEN as u64);
@@ -745,7 +815,7 @@ impl Mambpo {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::buffer::sample_batch;
+    use crate::buffer::{sample_batch, Needs};
     use crate::config::ScenarioName;
     use crate::rng::{stream_rng, Stream};
     use std::cell::RefCell;
@@ -850,10 +920,10 @@ mod tests {
         assert_eq!(*source.asked.borrow(), predicted);
     }
 
-    fn rollout(
+    /// A rollout with shortcut 1 (`chosen`), 2 (`drawn`) and 3 (`critic_only`) on or off.
+    fn rollout_with(
         cfg: &TrainConfig,
-        chosen: bool,
-        drawn: bool,
+        (chosen, drawn, critic_only): (bool, bool, bool),
         key: u64,
     ) -> (Mambpo, Rng, ReplayBuffer) {
         let cfg = TrainConfig {
@@ -864,11 +934,22 @@ mod tests {
             ..cfg.clone()
         };
         let (mut hook, masac, cx) = setup(&cfg);
+        hook.settings.critic_rows_only = critic_only;
         let real = real_buffer(50);
         let replay = stream_rng(4, Stream::Replay);
         hook.generate_rollouts(&cx, &masac, &real, key, &replay, cfg.grad_steps)
             .unwrap();
         (hook, replay, real)
+    }
+
+    /// Shortcuts 1 and 2 as given, shortcut 3 off.
+    fn rollout(
+        cfg: &TrainConfig,
+        chosen: bool,
+        drawn: bool,
+        key: u64,
+    ) -> (Mambpo, Rng, ReplayBuffer) {
+        rollout_with(cfg, (chosen, drawn, false), key)
     }
 
     fn assert_rows_close(a: &ModelBuffer, b: &ModelBuffer, logical: usize) {
@@ -925,8 +1006,22 @@ mod tests {
         let mut b1 = Batch::new(dims(), cfg.batch_size);
         let mut b2 = Batch::new(dims(), cfg.batch_size);
         for _ in 0..cfg.grad_steps as usize * 2 * N_AGENTS {
-            sample_batch(full.model_buffer(), &real, cfg.real_rows, &mut r1, &mut b1);
-            sample_batch(short.model_buffer(), &real, cfg.real_rows, &mut r2, &mut b2);
+            sample_batch(
+                full.model_buffer(),
+                &real,
+                cfg.real_rows,
+                &mut r1,
+                &mut b1,
+                Needs::Transition,
+            );
+            sample_batch(
+                short.model_buffer(),
+                &real,
+                cfg.real_rows,
+                &mut r2,
+                &mut b2,
+                Needs::Transition,
+            );
             assert_eq!(b1.obs, b2.obs);
             assert_eq!(b1.act, b2.act);
             for (x, y) in b1
@@ -944,6 +1039,87 @@ mod tests {
             .find(|&i| short.model_buffer().stored(i).is_none())
             .unwrap();
         short.model_buffer().copy_row(missing, &mut b2, 0);
+        assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 1);
+    }
+
+    /// Shortcut 3: rows that only actor batches draw get (o, a) without the model; every
+    /// critic batch is the same as with the model run on all drawn rows, every actor batch has
+    /// the same (o, a), and a critic batch asking for an (o, a)-only row is an error.
+    #[test]
+    fn critic_rows_only_gives_the_reference_batches() {
+        let cfg = small_config();
+        let (drawn, replay, real) = rollout_with(&cfg, (true, true, false), 93);
+        let (short, replay2, _) = rollout_with(&cfg, (true, true, true), 93);
+        assert_eq!(replay, replay2);
+        let (gd, gs) = (
+            drawn.model_buffer().generated(),
+            short.model_buffer().generated(),
+        );
+        assert_eq!(gd, gs, "the same rows are generated");
+        let obs_act_only = (0..gs)
+            .filter(|&s| short.model_buffer().is_obs_act_only(s))
+            .count();
+        assert!(
+            obs_act_only > 0,
+            "some rows are drawn by actor batches only"
+        );
+        // The model ran on the other rows only.
+        let row = short.model().forward_flops_per_row() as f64;
+        let (fd, fs) = (drawn.profile.rollout_flops, short.profile.rollout_flops);
+        assert_eq!(fd - fs, obs_act_only as f64 * row);
+        let (mut r1, mut r2) = (replay.clone(), replay);
+        let mut b1 = Batch::new(dims(), cfg.batch_size);
+        let mut b2 = Batch::new(dims(), cfg.batch_size);
+        for b in 0..cfg.grad_steps as usize * 2 * N_AGENTS {
+            let needs = if b % (2 * N_AGENTS) < N_AGENTS {
+                Needs::Transition
+            } else {
+                Needs::ObsAct
+            };
+            sample_batch(
+                drawn.model_buffer(),
+                &real,
+                cfg.real_rows,
+                &mut r1,
+                &mut b1,
+                needs,
+            );
+            sample_batch(
+                short.model_buffer(),
+                &real,
+                cfg.real_rows,
+                &mut r2,
+                &mut b2,
+                needs,
+            );
+            assert_eq!(b1.obs, b2.obs, "batch {b}");
+            assert_eq!(b1.act, b2.act, "batch {b}");
+            if needs == Needs::Transition {
+                for (x, y) in b1
+                    .next_obs
+                    .iter()
+                    .zip(&b2.next_obs)
+                    .chain(b1.rew.iter().zip(&b2.rew))
+                {
+                    assert!((x - y).abs() < 1e-5, "batch {b}: {x} vs {y}");
+                }
+            }
+        }
+        assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 0);
+        // An (o, a)-only row: its (o, a) are those of the reference row; a whole-transition
+        // copy of it is refused and counted.
+        let s = (0..gs)
+            .find(|&s| short.model_buffer().is_obs_act_only(s))
+            .unwrap();
+        let logical = (0..short.model_buffer().len())
+            .find(|&i| short.model_buffer().stored(i) == Some(s))
+            .unwrap();
+        let (mut a, mut c) = (Batch::new(dims(), 1), Batch::new(dims(), 1));
+        short.model_buffer().copy_obs_act(logical, &mut a, 0);
+        drawn.model_buffer().copy_row(logical, &mut c, 0);
+        assert_eq!((a.obs, a.act), (c.obs, c.act));
+        assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 0);
+        short.model_buffer().copy_row(logical, &mut b2, 0);
         assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 1);
     }
 
@@ -966,8 +1142,13 @@ mod tests {
             assert!(starts.contains(&row.obs), "start row {s} comes from B_env");
             assert!(row.act.iter().all(|a| a.abs() < 1.0));
             assert_eq!(row.done[0], 0.0);
-            // The model's prediction, not the stored successor (+0.05) or reward (row index).
-            assert!(row.next_obs.iter().all(|x| x.is_finite()));
+            // The model's prediction, not the stored successor (+0.05) or reward (row index);
+            // a row for actor batches only has none.
+            if hook.model_buffer().is_obs_act_only(s) {
+                assert!(row.next_obs.iter().all(|x| x.is_nan()) && row.rew[0].is_nan());
+            } else {
+                assert!(row.next_obs.iter().all(|x| x.is_finite()));
+            }
         }
         let first: Vec<f32> = stored.obs_row(0).to_vec();
         let mut batch = Batch::new(d, cfg.batch_size);
@@ -978,6 +1159,7 @@ mod tests {
             cfg.real_rows,
             &mut r,
             &mut batch,
+            Needs::Transition,
         );
         for i in 0..cfg.batch_size {
             let is_real = (0..50).any(|j| {

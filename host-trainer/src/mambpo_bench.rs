@@ -1,6 +1,6 @@
 //! `host-trainer bench --algo mambpo`: milliseconds per env step of MAMBPO after warm-up, split
 //! into gradient steps, rollouts and amortised model training, with achieved GFLOP/s and the
-//! FLOP floor, for each combination of the two exact rollout shortcuts.
+//! FLOP floor, for each combination of the three exact rollout shortcuts.
 //!
 //! One measured env step is what a learner call does once learning runs: regenerate B_model
 //! (`generate_rollouts`) and take G gradient steps drawing 231 rows of every batch from it and 25
@@ -9,8 +9,9 @@
 //!
 //! FLOPs (matrix products only, `2·in·out` per row and layer; backward ≈ 2 × forward):
 //! - gradient steps: [`crate::bench::flops_per_grad_step`] × G;
-//! - rollouts: the model forwards actually evaluated (E per row without shortcut 1, 1 with it)
-//!   plus the 3 actor forwards per generated row;
+//! - rollouts: the model forwards actually evaluated (E per row without shortcut 1, 1 with it;
+//!   none for the rows shortcut 3 leaves without the model) plus the 3 actor forwards per
+//!   generated row;
 //! - model training: `3 · 512 · E · F_model` per Adam step, × 500 / 250 per env step.
 //!
 //! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::bench::CORE_PEAK_GFLOPS`]).
@@ -34,6 +35,8 @@ pub struct MambpoBenchResult {
     pub chosen_member_only: bool,
     /// Shortcut 2 on.
     pub drawn_rows_only: bool,
+    /// Shortcut 3 on.
+    pub critic_rows_only: bool,
     /// Median ms per env step, all three parts.
     pub ms_per_env_step: f64,
     /// Median ms per env step in the G gradient steps.
@@ -79,11 +82,11 @@ struct Repeat {
 use firmware_sim::bench::median;
 
 /// Measures `env_steps` env steps, `repeats` times, for each `(chosen_member_only,
-/// drawn_rows_only)` combination, on a trainer built from `base` (whose `algo` is ignored), and
+/// drawn_rows_only, critic_rows_only)` combination, on a trainer built from `base` (whose `algo` is ignored), and
 /// model training on `train_steps` Adam steps per repeat. `cores` sets the floor.
 pub fn bench_mambpo(
     base: &TrainConfig,
-    combos: &[(bool, bool)],
+    combos: &[(bool, bool, bool)],
     env_steps: usize,
     repeats: usize,
     train_steps: u32,
@@ -102,10 +105,11 @@ pub fn bench_mambpo(
     let g = cfg.grad_steps;
     let grad_flops = flops_per_grad_step(&t) * g as f64;
     let mut out = Vec::new();
-    for &(chosen, drawn) in combos {
+    for &(chosen, drawn, critic_only) in combos {
         let settings = MambpoSettings {
             chosen_member_only: chosen,
             drawn_rows_only: drawn,
+            critic_rows_only: critic_only,
             train_steps,
             ..MambpoSettings::from_config(&cfg)
         };
@@ -177,6 +181,7 @@ pub fn bench_mambpo(
         out.push(MambpoBenchResult {
             chosen_member_only: chosen,
             drawn_rows_only: drawn,
+            critic_rows_only: critic_only,
             ms_per_env_step: total_ms,
             ms_gradient_steps: ms_grad,
             ms_rollouts: ms_roll,

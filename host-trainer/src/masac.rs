@@ -9,7 +9,7 @@
 //! and each task only writes its own agent's state.
 
 use crate::adam::{AdamConfig, AdamState};
-use crate::buffer::{sample_batch, Batch, ReplayBuffer, RowDims, TransitionSource};
+use crate::buffer::{sample_batch, Batch, Needs, ReplayBuffer, RowDims, TransitionSource};
 use crate::config::TrainConfig;
 use crate::nets::{
     actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, Compute,
@@ -356,11 +356,26 @@ impl Masac {
         // order) with their target-actor noise, then actor batches with their noise, then the
         // α noise.
         for s in self.scratch.iter_mut() {
-            sample_batch(ac, real, h.real_rows, replay_rng, &mut s.critic_batch);
+            sample_batch(
+                ac,
+                real,
+                h.real_rows,
+                replay_rng,
+                &mut s.critic_batch,
+                Needs::Transition,
+            );
             fill_normal(learner_rng, &mut s.target_eps);
         }
         for s in self.scratch.iter_mut() {
-            sample_batch(ac, real, h.real_rows, replay_rng, &mut s.actor_batch);
+            // The actor and α updates read (o, a) only.
+            sample_batch(
+                ac,
+                real,
+                h.real_rows,
+                replay_rng,
+                &mut s.actor_batch,
+                Needs::ObsAct,
+            );
             fill_normal(learner_rng, &mut s.actor_eps);
         }
         for s in self.scratch.iter_mut() {
@@ -886,12 +901,47 @@ mod tests {
         total / rows as f64
     }
 
+    /// `Q₁ − Q₂` of agent i on each row of its actor batch, with the policy's own action.
+    fn critic_gaps(m: &Masac, i: usize) -> Vec<f64> {
+        let s = &m.scratch[i];
+        let b = &s.actor_batch;
+        (0..b.rows)
+            .map(|r| {
+                let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9]
+                    .iter()
+                    .map(|&v| v as f64)
+                    .collect();
+                let eps = [s.actor_eps[2 * r] as f64, s.actor_eps[2 * r + 1] as f64];
+                let (a_i, _) = plain_policy(&m.agents[i].actor, &obs[i * 3..i * 3 + 3], eps);
+                let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6]
+                    .iter()
+                    .map(|&v| v as f64)
+                    .collect();
+                act[2 * i..2 * i + 2].copy_from_slice(&a_i);
+                let x: Vec<f64> = obs.into_iter().chain(act).collect();
+                forward(&m.agents[i].critics[0], &[0, 1, 2], &x)[0]
+                    - forward(&m.agents[i].critics[1], &[0, 1, 2], &x)[0]
+            })
+            .collect()
+    }
+
     #[test]
     fn actor_loss_and_gradient_match_plain_computation() {
         let (mut m, _) = filled_learner();
         let cx = Compute::flex();
         let h = m.hyper;
         for i in 0..N_AGENTS {
+            // Each critic's backward pass runs on the rows where it is the minimum: both kinds
+            // of row must be present for the test to check that split.
+            // Shift critic 1's output bias to the middle of the two gaps around the median,
+            // so that it is the minimum on half of the rows and critic 2 on the others.
+            let mut gaps = critic_gaps(&m, i);
+            gaps.sort_by(f64::total_cmp);
+            let mid = (gaps[h.batch / 2 - 1] + gaps[h.batch / 2]) / 2.0;
+            let last = m.agents[i].critics[0].params.len() - 1;
+            m.agents[i].critics[0].params[last] -= mid as f32;
+            let first = critic_gaps(&m, i).iter().filter(|&&g| g <= 0.0).count();
+            assert_eq!(first, h.batch / 2, "agent {i}");
             let before = m.agents[i].actor.clone();
             let want = plain_actor_loss(&m, i, &before);
             let agent = m.agents[i].clone();
@@ -903,8 +953,9 @@ mod tests {
             let got = s.actor_out.0 as f64;
             assert!((got - want).abs() < 1e-4, "agent {i}: loss {got} vs {want}");
             let grads = s.actor_grads.clone();
-            // The whole-batch gradient against central differences of the plain loss.
-            for &k in &[0usize, 4, 17, before.len() - 3, before.len() - 1] {
+            // The whole-batch gradient against central differences of the plain loss, for
+            // every parameter.
+            for (k, &grad) in grads.iter().enumerate() {
                 let step = 1e-3f32;
                 let mut plus = before.clone();
                 plus.params[k] += step;
@@ -913,9 +964,8 @@ mod tests {
                 let fd = (plain_actor_loss(&m, i, &plus) - plain_actor_loss(&m, i, &minus))
                     / (2.0 * step as f64);
                 assert!(
-                    (grads[k] as f64 - fd).abs() < 2e-3 * (1.0 + fd.abs()),
-                    "agent {i} param {k}: {} vs {fd}",
-                    grads[k]
+                    (grad as f64 - fd).abs() < 2e-3 * (1.0 + fd.abs()),
+                    "agent {i} param {k}: {grad} vs {fd}"
                 );
             }
         }
