@@ -305,8 +305,9 @@ fn fill_normal_pairs(rng: &mut Rng, out: &mut [f32]) {
     }
 }
 
-/// One agent's share of the rollout actions: (agent, its obs rows, its noise, its actions).
-type ActorTask = (usize, Vec<f32>, Vec<f32>, Vec<f32>);
+/// One agent's share of the rollout actions on a range of rows: (agent, rows, its obs rows, its
+/// noise, its actions).
+type ActorTask = (usize, std::ops::Range<usize>, Vec<f32>, Vec<f32>, Vec<f32>);
 
 /// The random draws of one rollout row, in the order they are drawn from its generator.
 struct RowDraws {
@@ -510,39 +511,50 @@ impl Mambpo {
         }
         let mut act = vec![0.0f32; n * a_dim];
         let od = self.obs_dim;
-        // One task per agent: (agent, its obs rows, its noise, its actions).
+        // Two tasks per agent, one per half of the rows (2·N equal tasks balance on two cores;
+        // rows are independent, so the split changes no value): (agent, rows, obs, noise, act).
+        let halves = [0..n / 2, n / 2..n];
         let mut tasks: Vec<ActorTask> = (0..N_AGENTS)
-            .map(|j| {
-                let mut agent_obs = vec![0.0f32; n * od];
-                let mut eps = vec![0.0f32; n * ACT_DIM];
-                for (r, d) in draws.iter().enumerate() {
-                    agent_obs[r * od..(r + 1) * od]
+            .flat_map(|j| halves.clone().map(|h| (j, h)))
+            .map(|(j, rows)| {
+                let k = rows.len();
+                let mut agent_obs = vec![0.0f32; k * od];
+                let mut eps = vec![0.0f32; k * ACT_DIM];
+                for (t, d) in draws[rows.clone()].iter().enumerate() {
+                    let r = rows.start + t;
+                    agent_obs[t * od..(t + 1) * od]
                         .copy_from_slice(&obs[r * o_dim + j * od..][..od]);
-                    eps[r * ACT_DIM..(r + 1) * ACT_DIM]
+                    eps[t * ACT_DIM..(t + 1) * ACT_DIM]
                         .copy_from_slice(&d.noise[j * ACT_DIM..][..ACT_DIM]);
                 }
-                (j, agent_obs, eps, vec![0.0f32; n * ACT_DIM])
+                (j, rows, agent_obs, eps, vec![0.0f32; k * ACT_DIM])
             })
             .collect();
-        if n > 0 {
-            for_each_parallel(&mut tasks, s.threads, |(j, agent_obs, eps, agent_act)| {
-                let mut logp = vec![0.0f32; n];
+        for_each_parallel(
+            &mut tasks,
+            s.threads,
+            |(j, rows, agent_obs, eps, agent_act)| {
+                let k = rows.len();
+                if k == 0 {
+                    return;
+                }
+                let mut logp = vec![0.0f32; k];
                 actor_sample(
                     cx,
                     &masac.agents[*j].actor,
                     masac.clamp(),
                     agent_obs,
-                    n,
+                    k,
                     eps,
                     agent_act,
                     &mut logp,
                 );
-            });
-        }
-        for (j, _, _, agent_act) in &tasks {
-            for r in 0..n {
+            },
+        );
+        for (j, rows, _, _, agent_act) in &tasks {
+            for (t, r) in rows.clone().enumerate() {
                 act[r * a_dim + j * ACT_DIM..][..ACT_DIM]
-                    .copy_from_slice(&agent_act[r * ACT_DIM..][..ACT_DIM]);
+                    .copy_from_slice(&agent_act[t * ACT_DIM..][..ACT_DIM]);
             }
         }
         self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
