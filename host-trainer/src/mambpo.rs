@@ -330,6 +330,67 @@ fn draw_row(key: u64, row: usize, real_len: usize, members: usize, noise_len: us
     }
 }
 
+/// The online actors' stochastic actions for the rollout rows (`obs` joint, row-major; each
+/// row's action noise from its draws), joint and row-major. Each agent's rows run in two halves:
+/// 2·N equal tasks balance on two cores, and rows are independent, so the split changes no value.
+fn rollout_actions(
+    cx: &Compute,
+    masac: &Masac,
+    obs_dim: usize,
+    obs: &[f32],
+    draws: &[RowDraws],
+    threads: usize,
+) -> Vec<f32> {
+    let n = draws.len();
+    let (o_dim, a_dim) = (obs_dim * N_AGENTS, ACT_DIM * N_AGENTS);
+    let halves = [0..n / 2, n / 2..n];
+    let mut tasks: Vec<ActorTask> = (0..N_AGENTS)
+        .flat_map(|j| halves.clone().map(|h| (j, h)))
+        .map(|(j, rows)| {
+            let k = rows.len();
+            let mut agent_obs = vec![0.0f32; k * obs_dim];
+            let mut eps = vec![0.0f32; k * ACT_DIM];
+            for (t, d) in draws[rows.clone()].iter().enumerate() {
+                let r = rows.start + t;
+                agent_obs[t * obs_dim..(t + 1) * obs_dim]
+                    .copy_from_slice(&obs[r * o_dim + j * obs_dim..][..obs_dim]);
+                eps[t * ACT_DIM..(t + 1) * ACT_DIM]
+                    .copy_from_slice(&d.noise[j * ACT_DIM..][..ACT_DIM]);
+            }
+            (j, rows, agent_obs, eps, vec![0.0f32; k * ACT_DIM])
+        })
+        .collect();
+    for_each_parallel(
+        &mut tasks,
+        threads,
+        |(j, rows, agent_obs, eps, agent_act)| {
+            let k = rows.len();
+            if k == 0 {
+                return;
+            }
+            let mut logp = vec![0.0f32; k];
+            actor_sample(
+                cx,
+                &masac.agents[*j].actor,
+                masac.clamp(),
+                agent_obs,
+                k,
+                eps,
+                agent_act,
+                &mut logp,
+            );
+        },
+    );
+    let mut act = vec![0.0f32; n * a_dim];
+    for (j, rows, _, _, agent_act) in &tasks {
+        for (t, r) in rows.clone().enumerate() {
+            act[r * a_dim + j * ACT_DIM..][..ACT_DIM]
+                .copy_from_slice(&agent_act[t * ACT_DIM..][..ACT_DIM]);
+        }
+    }
+    act
+}
+
 impl Mambpo {
     /// A fresh hook for per-agent observations of `obs_dim`; the ensemble is initialised from
     /// `init_rng`.
@@ -447,41 +508,11 @@ impl Mambpo {
         grad_steps: u32,
     ) -> Result<(), ModelError> {
         let t0 = Instant::now();
-        let s = &self.settings;
-        let m_rows = s.rollouts_per_grad_step * grad_steps as usize;
+        let m_rows = self.settings.rollouts_per_grad_step * grad_steps as usize;
         if self.buffer.slot.len() < m_rows {
-            let dims = real.dims();
-            self.buffer = ModelBuffer::new(dims, m_rows);
+            self.buffer = ModelBuffer::new(real.dims(), m_rows);
         }
-        // Which logical rows to generate, each once, in ascending order, and which of them a
-        // critic batch draws (those need the model's successor and reward).
-        let (wanted, full): (Vec<usize>, Vec<bool>) = if s.drawn_rows_only {
-            // 0 = not drawn, 1 = drawn by actor batches only, 2 = drawn by a critic batch.
-            let mut drawn = vec![0u8; m_rows];
-            let ac_rows = s.ac_batch - s.real_rows;
-            let draws = drawn_model_indices(
-                replay,
-                grad_steps,
-                s.ac_batch,
-                s.real_rows,
-                m_rows,
-                real.len(),
-            );
-            for (p, &i) in draws.iter().enumerate() {
-                let need = if !s.critic_rows_only || is_critic_draw(p, ac_rows) {
-                    2
-                } else {
-                    1
-                };
-                drawn[i] = drawn[i].max(need);
-            }
-            (0..m_rows)
-                .filter(|&i| drawn[i] > 0)
-                .map(|i| (i, drawn[i] == 2))
-                .unzip()
-        } else {
-            ((0..m_rows).collect(), vec![true; m_rows])
-        };
+        let (wanted, modelled) = self.rows_to_generate(replay, grad_steps, m_rows, real.len());
         let n = wanted.len();
         let dims = real.dims();
         let (o_dim, a_dim) = (dims.obs, dims.act);
@@ -492,11 +523,11 @@ impl Mambpo {
         // noise only: the same values, the first pairs of the same stream.
         let mut slots: Vec<(usize, bool, Option<RowDraws>)> = wanted
             .iter()
-            .zip(&full)
-            .map(|(&i, &f)| (i, f, None))
+            .zip(&modelled)
+            .map(|(&i, &m)| (i, m, None))
             .collect();
-        for_each_parallel(&mut slots, s.threads, |(i, full, out)| {
-            let len = if *full { noise_len } else { a_dim };
+        for_each_parallel(&mut slots, self.settings.threads, |(i, m, out)| {
+            let len = if *m { noise_len } else { a_dim };
             *out = Some(draw_row(key, *i, real.len(), members, len));
         });
         let draws: Vec<RowDraws> = slots
@@ -504,129 +535,20 @@ impl Mambpo {
             .map(|(_, _, d)| d.expect("for_each_parallel visits every row"))
             .collect();
 
-        // Start observations and the online actors' stochastic actions.
+        // Start observations from B_env, the online actors' stochastic actions, and for the
+        // modelled rows a sample `[ô' | r̂]` of their chosen member.
         let mut obs = vec![0.0f32; n * o_dim];
         for (r, d) in draws.iter().enumerate() {
             obs[r * o_dim..(r + 1) * o_dim].copy_from_slice(real.obs_row(d.start));
         }
-        let mut act = vec![0.0f32; n * a_dim];
-        let od = self.obs_dim;
-        // Two tasks per agent, one per half of the rows (2·N equal tasks balance on two cores;
-        // rows are independent, so the split changes no value): (agent, rows, obs, noise, act).
-        let halves = [0..n / 2, n / 2..n];
-        let mut tasks: Vec<ActorTask> = (0..N_AGENTS)
-            .flat_map(|j| halves.clone().map(|h| (j, h)))
-            .map(|(j, rows)| {
-                let k = rows.len();
-                let mut agent_obs = vec![0.0f32; k * od];
-                let mut eps = vec![0.0f32; k * ACT_DIM];
-                for (t, d) in draws[rows.clone()].iter().enumerate() {
-                    let r = rows.start + t;
-                    agent_obs[t * od..(t + 1) * od]
-                        .copy_from_slice(&obs[r * o_dim + j * od..][..od]);
-                    eps[t * ACT_DIM..(t + 1) * ACT_DIM]
-                        .copy_from_slice(&d.noise[j * ACT_DIM..][..ACT_DIM]);
-                }
-                (j, rows, agent_obs, eps, vec![0.0f32; k * ACT_DIM])
-            })
-            .collect();
-        for_each_parallel(
-            &mut tasks,
-            s.threads,
-            |(j, rows, agent_obs, eps, agent_act)| {
-                let k = rows.len();
-                if k == 0 {
-                    return;
-                }
-                let mut logp = vec![0.0f32; k];
-                actor_sample(
-                    cx,
-                    &masac.agents[*j].actor,
-                    masac.clamp(),
-                    agent_obs,
-                    k,
-                    eps,
-                    agent_act,
-                    &mut logp,
-                );
-            },
-        );
-        for (j, rows, _, _, agent_act) in &tasks {
-            for (t, r) in rows.clone().enumerate() {
-                act[r * a_dim + j * ACT_DIM..][..ACT_DIM]
-                    .copy_from_slice(&agent_act[t * ACT_DIM..][..ACT_DIM]);
-            }
-        }
+        let act = rollout_actions(cx, masac, self.obs_dim, &obs, &draws, self.settings.threads);
         self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
+        let rows: Vec<usize> = (0..n).filter(|&r| modelled[r]).collect();
+        let sampled = self.model_samples(&rows, &obs, &act, &draws, dims)?;
 
-        // The model's part, on the rows that need it: inputs [o | a] and the chosen member's
-        // Gaussian per row (`m` indexes these rows, `modelled[m]` is the row among the n).
-        let modelled: Vec<usize> = (0..n).filter(|&r| full[r]).collect();
-        let nm = modelled.len();
-        let w = o_dim + a_dim;
-        let mut x = vec![0.0f32; nm * w];
-        for (m, &r) in modelled.iter().enumerate() {
-            x[m * w..m * w + o_dim].copy_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
-            x[m * w + o_dim..(m + 1) * w].copy_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
-        }
-        let d = o_dim + 1;
-        let mut mean = vec![0.0f32; nm * d];
-        let mut log_var = vec![0.0f32; nm * d];
-        let row_flops = self.model.forward_flops_per_row() as f64;
-        if s.chosen_member_only {
-            // Rows grouped by their member; each member runs once, on its own rows only.
-            let groups: Vec<Vec<usize>> = (0..members)
-                .map(|k| {
-                    (0..nm)
-                        .filter(|&m| draws[modelled[m]].member == k)
-                        .collect()
-                })
-                .collect();
-            let inputs: Vec<Vec<f32>> = groups
-                .iter()
-                .map(|rows| {
-                    rows.iter()
-                        .flat_map(|&m| x[m * w..(m + 1) * w].iter().copied())
-                        .collect()
-                })
-                .collect();
-            let counts: Vec<usize> = groups.iter().map(Vec::len).collect();
-            let predictions = self.model.predict_members(&inputs, &counts)?;
-            for (rows, p) in groups.iter().zip(&predictions) {
-                for (g, &m) in rows.iter().enumerate() {
-                    mean[m * d..(m + 1) * d].copy_from_slice(&p.mean[g * d..(g + 1) * d]);
-                    log_var[m * d..(m + 1) * d].copy_from_slice(&p.log_var[g * d..(g + 1) * d]);
-                }
-            }
-            self.profile.rollout_flops += nm as f64 * row_flops;
-        } else if nm > 0 {
-            let Prediction {
-                mean: all_mean,
-                log_var: all_lv,
-                ..
-            } = self.model.predict_all(&x, nm)?;
-            for (m, &r) in modelled.iter().enumerate() {
-                let src = (draws[r].member * nm + m) * d;
-                mean[m * d..(m + 1) * d].copy_from_slice(&all_mean[src..src + d]);
-                log_var[m * d..(m + 1) * d].copy_from_slice(&all_lv[src..src + d]);
-            }
-            self.profile.rollout_flops += (nm * members) as f64 * row_flops;
-        }
-
-        // Sample `[ô' | r̂]` from each modelled row's Gaussian (in parallel: rows are
-        // independent).
-        let mut sampled = vec![0.0f32; nm * d];
-        {
-            let mut rows: Vec<(usize, &mut [f32])> = sampled.chunks_mut(d).enumerate().collect();
-            for_each_parallel(&mut rows, s.threads, |(m, out)| {
-                let noise = &draws[modelled[*m]].noise[a_dim..];
-                for (k, v) in out.iter_mut().enumerate() {
-                    *v = mean[*m * d + k] + (0.5 * log_var[*m * d + k]).exp() * noise[k];
-                }
-            });
-        }
         // Store (o, a, r̂, ô', done = 0); a row without the model holds NaN in place of r̂ and
         // ô', which only `copy_obs_act` may hand out.
+        let d = o_dim + 1;
         let buffer = &mut self.buffer;
         buffer.rows.clear();
         buffer.obs_act_only.clear();
@@ -635,14 +557,14 @@ impl Mambpo {
         let no_target = vec![f32::NAN; d];
         let mut m = 0;
         for r in 0..n {
-            let target = if full[r] {
+            let target = if modelled[r] {
                 m += 1;
                 &sampled[(m - 1) * d..m * d]
             } else {
                 &no_target[..]
             };
             buffer.slot[wanted[r]] = buffer.rows.len() as u32;
-            buffer.obs_act_only.push(!full[r]);
+            buffer.obs_act_only.push(!modelled[r]);
             buffer.rows.push(
                 &obs[r * o_dim..(r + 1) * o_dim],
                 &act[r * a_dim..(r + 1) * a_dim],
@@ -655,6 +577,112 @@ impl Mambpo {
         self.profile.rollouts += 1;
         self.profile.rows_generated += n as u64;
         Ok(())
+    }
+
+    /// The logical B_model rows to generate, each once, in ascending order, and for each
+    /// whether it needs the model (a critic batch draws it); every row without shortcut 2.
+    fn rows_to_generate(
+        &self,
+        replay: &Rng,
+        grad_steps: u32,
+        m_rows: usize,
+        real_len: usize,
+    ) -> (Vec<usize>, Vec<bool>) {
+        let s = &self.settings;
+        if !s.drawn_rows_only {
+            return ((0..m_rows).collect(), vec![true; m_rows]);
+        }
+        // 0 = not drawn, 1 = drawn by actor batches only, 2 = drawn by a critic batch.
+        let mut drawn = vec![0u8; m_rows];
+        let ac_rows = s.ac_batch - s.real_rows;
+        let draws = drawn_model_indices(
+            replay,
+            grad_steps,
+            s.ac_batch,
+            s.real_rows,
+            m_rows,
+            real_len,
+        );
+        for (p, &i) in draws.iter().enumerate() {
+            let need = if !s.critic_rows_only || is_critic_draw(p, ac_rows) {
+                2
+            } else {
+                1
+            };
+            drawn[i] = drawn[i].max(need);
+        }
+        (0..m_rows)
+            .filter(|&i| drawn[i] > 0)
+            .map(|i| (i, drawn[i] == 2))
+            .unzip()
+    }
+
+    /// `[ô' | r̂]` for rows `rows` of `obs`/`act`: each row's chosen member's Gaussian, sampled
+    /// with the row's observation and reward noise.
+    fn model_samples(
+        &mut self,
+        rows: &[usize],
+        obs: &[f32],
+        act: &[f32],
+        draws: &[RowDraws],
+        dims: RowDims,
+    ) -> Result<Vec<f32>, ModelError> {
+        let (o_dim, a_dim) = (dims.obs, dims.act);
+        let (nm, w, d) = (rows.len(), o_dim + a_dim, o_dim + 1);
+        let members = self.model.members();
+        let mut x = vec![0.0f32; nm * w];
+        for (m, &r) in rows.iter().enumerate() {
+            x[m * w..m * w + o_dim].copy_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
+            x[m * w + o_dim..(m + 1) * w].copy_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
+        }
+        let mut mean = vec![0.0f32; nm * d];
+        let mut log_var = vec![0.0f32; nm * d];
+        let row_flops = self.model.forward_flops_per_row() as f64;
+        if self.settings.chosen_member_only {
+            // Rows grouped by their member; each member runs once, on its own rows only.
+            let groups: Vec<Vec<usize>> = (0..members)
+                .map(|k| (0..nm).filter(|&m| draws[rows[m]].member == k).collect())
+                .collect();
+            let inputs: Vec<Vec<f32>> = groups
+                .iter()
+                .map(|g| {
+                    g.iter()
+                        .flat_map(|&m| x[m * w..(m + 1) * w].iter().copied())
+                        .collect()
+                })
+                .collect();
+            let counts: Vec<usize> = groups.iter().map(Vec::len).collect();
+            let predictions = self.model.predict_members(&inputs, &counts)?;
+            for (g, p) in groups.iter().zip(&predictions) {
+                for (j, &m) in g.iter().enumerate() {
+                    mean[m * d..(m + 1) * d].copy_from_slice(&p.mean[j * d..(j + 1) * d]);
+                    log_var[m * d..(m + 1) * d].copy_from_slice(&p.log_var[j * d..(j + 1) * d]);
+                }
+            }
+            self.profile.rollout_flops += nm as f64 * row_flops;
+        } else if nm > 0 {
+            let Prediction {
+                mean: all_mean,
+                log_var: all_lv,
+                ..
+            } = self.model.predict_all(&x, nm)?;
+            for (m, &r) in rows.iter().enumerate() {
+                let src = (draws[r].member * nm + m) * d;
+                mean[m * d..(m + 1) * d].copy_from_slice(&all_mean[src..src + d]);
+                log_var[m * d..(m + 1) * d].copy_from_slice(&all_lv[src..src + d]);
+            }
+            self.profile.rollout_flops += (nm * members) as f64 * row_flops;
+        }
+        // Rows are independent, so the sampling runs in parallel.
+        let mut sampled = vec![0.0f32; nm * d];
+        let mut out_rows: Vec<(usize, &mut [f32])> = sampled.chunks_mut(d).enumerate().collect();
+        for_each_parallel(&mut out_rows, self.settings.threads, |(m, out)| {
+            let noise = &draws[rows[*m]].noise[a_dim..];
+            for (k, v) in out.iter_mut().enumerate() {
+                *v = mean[*m * d + k] + (0.5 * log_var[*m * d + k]).exp() * noise[k];
+            }
+        });
+        Ok(sampled)
     }
 }
 
