@@ -9,6 +9,8 @@ fn main() {
     let shapes: &[(&str, usize, usize, usize, Stored, Stored)] = &[
         ("critic fwd L0 x·W0", 256, 54, 256, N, N),
         ("critic fwd L1 h1·W1", 256, 256, 256, N, N),
+        ("critic fwd L1, half batch", 128, 256, 256, N, N),
+        ("critic dh1, half batch", 128, 256, 256, N, T),
         ("critic fwd head h2·W2", 256, 256, 1, N, N),
         ("critic dW2 h2ᵀ·dq", 256, 256, 1, T, N),
         ("critic dh2 dq·W2ᵀ", 256, 1, 256, N, T),
