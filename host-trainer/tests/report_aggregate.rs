@@ -133,6 +133,31 @@ fn shorter_candidate_reads_the_baseline_at_the_last_common_episode() {
 }
 
 #[test]
+fn shorter_candidate_is_also_searched_for_the_baselines_final_value() {
+    // Paper length 4: baseline [1,2,3,4] is complete, candidate [1.5, 2.5, 4.5] is not. Main
+    // comparison at the last common episode 3: target 3.0, reached after 3 episodes (4.5 ≥ 3).
+    // The paper's own: baseline after 4 episodes = 4.0, first reached by 4.5 after 3 episodes;
+    // ratio 4/3.
+    let r = sample_efficiency(&[1.5, 2.5, 4.5], &[1.0, 2.0, 3.0, 4.0], 4, 1).unwrap();
+    assert_eq!(r.reference_episodes, 3);
+    let f = r
+        .at_baseline_final
+        .expect("baseline is complete, candidate short");
+    assert!(close(f.target_value, 4.0));
+    assert_eq!(f.crossing_episodes, Some(3));
+    assert!(close(f.ratio.unwrap(), 4.0 / 3.0));
+    // A candidate that stays below the final value: not reached, no ratio.
+    let r = sample_efficiency(&[1.5, 2.5, 3.5], &[1.0, 2.0, 3.0, 4.0], 4, 1).unwrap();
+    let f = r.at_baseline_final.unwrap();
+    assert_eq!((f.crossing_episodes, f.ratio), (None, None));
+    // Not computed when the baseline itself is short, or both are complete.
+    let r = sample_efficiency(&[1.5, 2.5], &[1.0, 2.0, 3.0], 4, 1).unwrap();
+    assert!(r.at_baseline_final.is_none());
+    let r = sample_efficiency(&[1.0, 2.0, 3.0, 4.0], &[1.0, 2.0, 3.0, 4.0], 4, 1).unwrap();
+    assert!(r.at_paper_length && r.at_baseline_final.is_none());
+}
+
+#[test]
 fn crossings_before_the_first_full_window_do_not_count() {
     // Window 3: the candidate's first two values are means over 1 and 2 episodes. Value 9.0 at
     // index 0 (one lucky warm-up episode) must not count; the first full-window value that

@@ -162,6 +162,22 @@ pub struct SampleEfficiency {
     pub ratio: Option<f64>,
     /// Number of episodes of the candidate curve (searched from episode `full_window` on).
     pub candidate_episodes: usize,
+    /// The paper's own comparison when the baseline has its full `paper_final` episodes but the
+    /// candidate is shorter (so the fields above use the last common episode): where the
+    /// candidate reaches the baseline's `paper_final`-episode value, if within its length.
+    /// `None` when the fields above already are that comparison, or the baseline is short.
+    pub at_baseline_final: Option<FinalTarget>,
+}
+
+/// Where a shorter candidate reaches the baseline's value after the paper's episode count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FinalTarget {
+    /// The baseline's averaged curve after `paper_final` episodes.
+    pub target_value: f64,
+    /// Episodes after which the candidate first reaches it, or `None` within its length.
+    pub crossing_episodes: Option<usize>,
+    /// `paper_final / crossing_episodes` (the paper's ratio: 5000/1340 on predator-prey).
+    pub ratio: Option<f64>,
 }
 
 /// Where the candidate's averaged curve first reaches the baseline's final value.
@@ -172,6 +188,10 @@ pub struct SampleEfficiency {
 /// candidate curve is searched from episode `full_window` on: before that its trailing mean
 /// covers fewer than `full_window` episodes, and a handful of lucky warm-up episodes would count
 /// as "reaching" a learnt policy's return (pass 1 to search the whole curve).
+///
+/// When the baseline is `paper_final` episodes long and the candidate shorter, the candidate is
+/// also searched for the baseline's `paper_final`-episode value ([`FinalTarget`]): the paper's
+/// own measurement, which a short candidate can meet or not.
 pub fn sample_efficiency(
     candidate: &[f64],
     baseline: &[f64],
@@ -189,7 +209,18 @@ pub fn sample_efficiency(
     let reference_episodes = paper_final.min(baseline.len()).min(candidate.len());
     let target_value = baseline[reference_episodes - 1];
     let skip = full_window.saturating_sub(1).min(candidate.len());
-    let crossing_episodes = first_crossing(&candidate[skip..], target_value).map(|i| skip + i + 1);
+    let crossing = |target: f64| first_crossing(&candidate[skip..], target).map(|i| skip + i + 1);
+    let crossing_episodes = crossing(target_value);
+    let at_baseline_final = (reference_episodes < paper_final && baseline.len() >= paper_final)
+        .then(|| {
+            let target_value = baseline[paper_final - 1];
+            let crossing_episodes = crossing(target_value);
+            FinalTarget {
+                target_value,
+                crossing_episodes,
+                ratio: crossing_episodes.map(|c| paper_final as f64 / c as f64),
+            }
+        });
     Ok(SampleEfficiency {
         reference_episodes,
         at_paper_length: reference_episodes == paper_final,
@@ -197,6 +228,7 @@ pub fn sample_efficiency(
         crossing_episodes,
         ratio: crossing_episodes.map(|c| reference_episodes as f64 / c as f64),
         candidate_episodes: candidate.len(),
+        at_baseline_final,
     })
 }
 

@@ -658,6 +658,26 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             "| — | no scenario has both MAMBPO and MASAC (1 step) runs | | | | |"
         );
     }
+    // The paper's own measurement where MASAC (1 step) has its 5000 episodes and MAMBPO fewer.
+    for row in &report.efficiency {
+        if let Some(f) = &row.result.at_baseline_final {
+            let reached = match (f.crossing_episodes, f.ratio) {
+                (Some(c), Some(x)) => {
+                    format!("reaches it after **{c}** episodes, ratio **{x:.2}x**")
+                }
+                _ => "does not reach it".to_string(),
+            };
+            let _ = writeln!(
+                s,
+                "\n{}: MASAC (1 step)'s {PAPER_FINAL_EPISODES}-episode value is {:.2}; MAMBPO's curve, {} episodes long, {reached} (paper: after {} episodes, {:.1}x).",
+                scenario_stem(row.scenario),
+                f.target_value,
+                row.result.candidate_episodes,
+                paper::crossing_episodes(row.scenario),
+                paper::efficiency_ratio(row.scenario)
+            );
+        }
+    }
 
     let _ = writeln!(
         s,
@@ -873,6 +893,11 @@ pub fn report_json(report: &Report) -> serde_json::Value {
             "target_value": e.result.target_value,
             "crossing_episodes": e.result.crossing_episodes,
             "ratio": e.result.ratio,
+            "at_baseline_final": e.result.at_baseline_final.as_ref().map(|f| json!({
+                "target_value": f.target_value,
+                "crossing_episodes": f.crossing_episodes,
+                "ratio": f.ratio,
+            })),
             "paper_crossing_episodes": paper::crossing_episodes(e.scenario),
             "paper_ratio": paper::efficiency_ratio(e.scenario),
         })).collect::<Vec<_>>(),
