@@ -718,15 +718,11 @@ impl ModelHook for Mambpo {
         }
         let episode_start = ctx.k.is_multiple_of(EPISODE_LEN as u64);
         let episode = ctx.k / EPISODE_LEN as u64;
-        if episode_start
-            && episode.is_multiple_of(self.settings.checkpoint_every)
-            && self.settings.r2_episodes > 0
-        {
+        if episode_start {
             // Before this call's training: the measured model is the checkpoint's.
-            self.quality = Some(
-                self.measure_quality(ctx.masac, ctx.cx, episode)
-                    .map_err(|e| e.to_string())?,
-            );
+            if let Some(q) = self.checkpoint_quality(ctx.masac, ctx.cx, episode)? {
+                self.quality = Some(q);
+            }
         }
         if self.training_due(ctx.k, ctx.real.len()) {
             self.train_model(ctx.real, ctx.rng)
@@ -805,27 +801,40 @@ impl ModelHook for Mambpo {
     }
 
     fn final_checkpoint_metrics(
-        &mut self,
+        &self,
         masac: &Masac,
         cx: &Compute,
         episode: u64,
     ) -> Result<Vec<(String, f64)>, String> {
-        if self.settings.r2_episodes == 0 || !episode.is_multiple_of(self.settings.checkpoint_every)
-        {
-            return Ok(Vec::new());
-        }
         // The same measurement (streams from seed and episode) that the first learner call of
         // episode `episode` would make, were the run extended.
-        let q = self
-            .measure_quality(masac, cx, episode)
-            .map_err(|e| e.to_string())?;
-        Ok(q.metrics())
+        Ok(self
+            .checkpoint_quality(masac, cx, episode)?
+            .map(|q| q.metrics())
+            .unwrap_or_default())
     }
 }
 
 impl Mambpo {
     fn model_device(&self) -> burn::tensor::Device {
         self.model.device().clone()
+    }
+
+    /// The R² measurement of the checkpoint after `episode` episodes, if that is a checkpoint
+    /// and measurements are on (`r2_episodes > 0`).
+    fn checkpoint_quality(
+        &self,
+        masac: &Masac,
+        cx: &Compute,
+        episode: u64,
+    ) -> Result<Option<ModelQualityReport>, String> {
+        if self.settings.r2_episodes == 0 || !episode.is_multiple_of(self.settings.checkpoint_every)
+        {
+            return Ok(None);
+        }
+        self.measure_quality(masac, cx, episode)
+            .map(Some)
+            .map_err(|e| e.to_string())
     }
 
     /// The SPEC §8 one-step R² of the current model and actors, at the checkpoint after
@@ -1010,6 +1019,53 @@ mod tests {
         }
     }
 
+    /// Draws every batch of the coming gradient steps from both hooks' B_model with the same
+    /// replay stream, batch `b` read as `needs(b)`: the observations and actions must be equal,
+    /// and for whole transitions the successors and rewards within 1e-5.
+    fn assert_same_batches(
+        reference: &Mambpo,
+        short: &Mambpo,
+        real: &ReplayBuffer,
+        cfg: &TrainConfig,
+        replay: Rng,
+        needs: impl Fn(usize) -> Needs,
+    ) {
+        let (mut r1, mut r2) = (replay.clone(), replay);
+        let mut b1 = Batch::new(dims(), cfg.batch_size);
+        let mut b2 = Batch::new(dims(), cfg.batch_size);
+        for b in 0..cfg.grad_steps as usize * 2 * N_AGENTS {
+            let needs = needs(b);
+            sample_batch(
+                reference.model_buffer(),
+                real,
+                cfg.real_rows,
+                &mut r1,
+                &mut b1,
+                needs,
+            );
+            sample_batch(
+                short.model_buffer(),
+                real,
+                cfg.real_rows,
+                &mut r2,
+                &mut b2,
+                needs,
+            );
+            assert_eq!(b1.obs, b2.obs, "batch {b}");
+            assert_eq!(b1.act, b2.act, "batch {b}");
+            if needs == Needs::Transition {
+                for (x, y) in b1
+                    .next_obs
+                    .iter()
+                    .zip(&b2.next_obs)
+                    .chain(b1.rew.iter().zip(&b2.rew))
+                {
+                    assert!((x - y).abs() < 1e-5, "batch {b}: {x} vs {y}");
+                }
+            }
+        }
+    }
+
     /// Shortcut 1: evaluating only the chosen member gives the same rows as evaluating all
     /// members and keeping one (same key, so same draws).
     #[test]
@@ -1041,44 +1097,16 @@ mod tests {
             "only drawn rows are generated ({generated})"
         );
         assert_eq!(full.model_buffer().len(), short.model_buffer().len());
-        // Every batch of the coming gradient steps is identical.
-        let (mut r1, mut r2) = (replay.clone(), replay);
-        let mut b1 = Batch::new(dims(), cfg.batch_size);
-        let mut b2 = Batch::new(dims(), cfg.batch_size);
-        for _ in 0..cfg.grad_steps as usize * 2 * N_AGENTS {
-            sample_batch(
-                full.model_buffer(),
-                &real,
-                cfg.real_rows,
-                &mut r1,
-                &mut b1,
-                Needs::Transition,
-            );
-            sample_batch(
-                short.model_buffer(),
-                &real,
-                cfg.real_rows,
-                &mut r2,
-                &mut b2,
-                Needs::Transition,
-            );
-            assert_eq!(b1.obs, b2.obs);
-            assert_eq!(b1.act, b2.act);
-            for (x, y) in b1
-                .next_obs
-                .iter()
-                .zip(&b2.next_obs)
-                .chain(b1.rew.iter().zip(&b2.rew))
-            {
-                assert!((x - y).abs() < 1e-5);
-            }
-        }
+        // Every batch of the coming gradient steps is identical, whole transitions included.
+        assert_same_batches(&full, &short, &real, &cfg, replay, |_| Needs::Transition);
         assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 0);
         // The rows not drawn are absent, and asking for one is recorded as an error.
         let missing = (0..80)
             .find(|&i| short.model_buffer().stored(i).is_none())
             .unwrap();
-        short.model_buffer().copy_row(missing, &mut b2, 0);
+        short
+            .model_buffer()
+            .copy_row(missing, &mut Batch::new(dims(), 1), 0);
         assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 1);
     }
 
@@ -1107,44 +1135,14 @@ mod tests {
         let row = short.model().forward_flops_per_row() as f64;
         let (fd, fs) = (drawn.profile.rollout_flops, short.profile.rollout_flops);
         assert_eq!(fd - fs, obs_act_only as f64 * row);
-        let (mut r1, mut r2) = (replay.clone(), replay);
-        let mut b1 = Batch::new(dims(), cfg.batch_size);
-        let mut b2 = Batch::new(dims(), cfg.batch_size);
-        for b in 0..cfg.grad_steps as usize * 2 * N_AGENTS {
-            let needs = if b % (2 * N_AGENTS) < N_AGENTS {
+        // Critic batches are identical whole; actor batches in their (o, a).
+        assert_same_batches(&drawn, &short, &real, &cfg, replay, |b| {
+            if is_critic_draw(b, 1) {
                 Needs::Transition
             } else {
                 Needs::ObsAct
-            };
-            sample_batch(
-                drawn.model_buffer(),
-                &real,
-                cfg.real_rows,
-                &mut r1,
-                &mut b1,
-                needs,
-            );
-            sample_batch(
-                short.model_buffer(),
-                &real,
-                cfg.real_rows,
-                &mut r2,
-                &mut b2,
-                needs,
-            );
-            assert_eq!(b1.obs, b2.obs, "batch {b}");
-            assert_eq!(b1.act, b2.act, "batch {b}");
-            if needs == Needs::Transition {
-                for (x, y) in b1
-                    .next_obs
-                    .iter()
-                    .zip(&b2.next_obs)
-                    .chain(b1.rew.iter().zip(&b2.rew))
-                {
-                    assert!((x - y).abs() < 1e-5, "batch {b}: {x} vs {y}");
-                }
             }
-        }
+        });
         assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 0);
         // An (o, a)-only row: its (o, a) are those of the reference row; a whole-transition
         // copy of it is refused and counted.
@@ -1159,7 +1157,9 @@ mod tests {
         drawn.model_buffer().copy_row(logical, &mut c, 0);
         assert_eq!((a.obs, a.act), (c.obs, c.act));
         assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 0);
-        short.model_buffer().copy_row(logical, &mut b2, 0);
+        short
+            .model_buffer()
+            .copy_row(logical, &mut Batch::new(dims(), 1), 0);
         assert_eq!(short.model_buffer().misses.load(Ordering::Relaxed), 1);
     }
 

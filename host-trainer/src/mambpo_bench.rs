@@ -82,8 +82,9 @@ struct Repeat {
 use firmware_sim::bench::median;
 
 /// Measures `env_steps` env steps, `repeats` times, for each `(chosen_member_only,
-/// drawn_rows_only, critic_rows_only)` combination, on a trainer built from `base` (whose `algo` is ignored), and
-/// model training on `train_steps` Adam steps per repeat. `cores` sets the floor.
+/// drawn_rows_only, critic_rows_only)` combination, on a trainer built from `base` (whose `algo`
+/// is ignored), and model training on `train_steps` Adam steps per repeat. `cores` sets the
+/// floor.
 pub fn bench_mambpo(
     base: &TrainConfig,
     combos: &[(bool, bool, bool)],

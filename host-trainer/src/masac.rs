@@ -875,52 +875,46 @@ mod tests {
     }
 
     /// The actor loss of agent i with its own action resampled and the others from the batch.
-    fn plain_actor_loss(m: &Masac, i: usize, actor: &Net) -> f64 {
+    /// Row r of agent i's actor batch in f64: `(Q₁, Q₂, log π)` with `actor` sampling the
+    /// agent's own action (its noise from the batch's), the other actions from the batch.
+    fn plain_actor_row(m: &Masac, i: usize, actor: &Net, r: usize) -> (f64, f64, f64) {
         let s = &m.scratch[i];
         let b = &s.actor_batch;
-        let rows = b.rows;
+        let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9]
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        let eps = [s.actor_eps[2 * r] as f64, s.actor_eps[2 * r + 1] as f64];
+        let (a_i, logp) = plain_policy(actor, &obs[i * 3..i * 3 + 3], eps);
+        let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6]
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        act[2 * i..2 * i + 2].copy_from_slice(&a_i);
+        let x: Vec<f64> = obs.into_iter().chain(act).collect();
+        let q1 = forward(&m.agents[i].critics[0], &[0, 1, 2], &x)[0];
+        let q2 = forward(&m.agents[i].critics[1], &[0, 1, 2], &x)[0];
+        (q1, q2, logp)
+    }
+
+    fn plain_actor_loss(m: &Masac, i: usize, actor: &Net) -> f64 {
+        let rows = m.scratch[i].actor_batch.rows;
         let alpha = (m.agents[i].log_alpha as f64).exp();
-        let mut total = 0.0;
-        for r in 0..rows {
-            let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9]
-                .iter()
-                .map(|&v| v as f64)
-                .collect();
-            let eps = [s.actor_eps[2 * r] as f64, s.actor_eps[2 * r + 1] as f64];
-            let (a_i, logp) = plain_policy(actor, &obs[i * 3..i * 3 + 3], eps);
-            let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6]
-                .iter()
-                .map(|&v| v as f64)
-                .collect();
-            act[2 * i..2 * i + 2].copy_from_slice(&a_i);
-            let x: Vec<f64> = obs.iter().copied().chain(act).collect();
-            let q1 = forward(&m.agents[i].critics[0], &[0, 1, 2], &x)[0];
-            let q2 = forward(&m.agents[i].critics[1], &[0, 1, 2], &x)[0];
-            total += alpha * logp - q1.min(q2);
-        }
+        let total: f64 = (0..rows)
+            .map(|r| {
+                let (q1, q2, logp) = plain_actor_row(m, i, actor, r);
+                alpha * logp - q1.min(q2)
+            })
+            .sum();
         total / rows as f64
     }
 
     /// `Q₁ − Q₂` of agent i on each row of its actor batch, with the policy's own action.
     fn critic_gaps(m: &Masac, i: usize) -> Vec<f64> {
-        let s = &m.scratch[i];
-        let b = &s.actor_batch;
-        (0..b.rows)
+        (0..m.scratch[i].actor_batch.rows)
             .map(|r| {
-                let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9]
-                    .iter()
-                    .map(|&v| v as f64)
-                    .collect();
-                let eps = [s.actor_eps[2 * r] as f64, s.actor_eps[2 * r + 1] as f64];
-                let (a_i, _) = plain_policy(&m.agents[i].actor, &obs[i * 3..i * 3 + 3], eps);
-                let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6]
-                    .iter()
-                    .map(|&v| v as f64)
-                    .collect();
-                act[2 * i..2 * i + 2].copy_from_slice(&a_i);
-                let x: Vec<f64> = obs.into_iter().chain(act).collect();
-                forward(&m.agents[i].critics[0], &[0, 1, 2], &x)[0]
-                    - forward(&m.agents[i].critics[1], &[0, 1, 2], &x)[0]
+                let (q1, q2, _) = plain_actor_row(m, i, &m.agents[i].actor, r);
+                q1 - q2
             })
             .collect()
     }

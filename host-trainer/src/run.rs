@@ -107,11 +107,11 @@ fn write_checkpoints(run: &Path, t: &Trainer, wall: f64) -> Result<(), RunError>
 }
 
 /// The last checkpoint's measurements (MAMBPO's R², when the run ends on a checkpoint) as a
-/// metrics line of their own, `episode` = the episodes trained, the line the next episode would carry them in. A resumed run drops
-/// this line with the rest of the lines from `episode` on and measures again (same value: the
-/// measurement's streams depend on seed and episode only).
+/// metrics line of their own, `episode` = the episodes trained: the line the next episode would
+/// carry them in. A resumed run drops this line with the rest of the lines from `episode` on and
+/// measures again (same value: the measurement's streams depend on seed and episode only).
 fn write_final_checkpoint_metrics(
-    trainer: &mut Trainer,
+    trainer: &Trainer,
     metrics: &mut MetricsWriter,
     episode: u64,
 ) -> Result<(), RunError> {
@@ -217,7 +217,7 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
             if e % trainer.cfg.checkpoint_every != 0 {
                 write_checkpoints(run, &trainer, wall(&started))?;
             }
-            write_final_checkpoint_metrics(&mut trainer, &mut metrics, e)?;
+            write_final_checkpoint_metrics(&trainer, &mut metrics, e)?;
             break RunEnd::Finished { episodes: e };
         }
         if opts.stop.load(Ordering::SeqCst) {

@@ -92,7 +92,7 @@ pub trait ModelHook: Send {
     /// episodes, for the run's last checkpoint: the hook measures every other checkpoint at the
     /// first learner call after it, which the last one never gets.
     fn final_checkpoint_metrics(
-        &mut self,
+        &self,
         _masac: &Masac,
         _cx: &Compute,
         _episode: u64,
@@ -415,8 +415,8 @@ impl Trainer {
 
     /// The checkpoint measurements of the model hook (if any) for the current state, as the
     /// run's last checkpoint ([`ModelHook::final_checkpoint_metrics`]).
-    pub fn final_checkpoint_metrics(&mut self) -> Result<Vec<(String, f64)>, TrainError> {
-        match self.model.as_mut() {
+    pub fn final_checkpoint_metrics(&self) -> Result<Vec<(String, f64)>, TrainError> {
+        match self.model.as_ref() {
             Some(m) => m
                 .final_checkpoint_metrics(&self.masac, &self.cx, self.episode)
                 .map_err(TrainError::Model),
