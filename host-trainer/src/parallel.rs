@@ -1,9 +1,14 @@
-//! Agent-level parallelism: run independent tasks on a few scoped threads.
+//! Agent-level parallelism: run independent tasks on a few threads of the process's worker pool.
 //!
-//! Tasks are split into contiguous chunks, one per thread; the calling thread runs the first
-//! chunk. Each task owns disjoint state and draws no random numbers, so the result does not depend
-//! on thread timing or on the thread count. Workers get the caller's floating-point environment
-//! ([`crate::fpenv`]) for the same reason.
+//! Tasks are split into contiguous chunks, one per thread, and each chunk runs as one job on the
+//! rayon pool (the one burn-flex also uses). Each task owns disjoint state and draws no random
+//! numbers, so the result does not depend on thread timing, on the thread count, or on which
+//! worker ran a chunk. Every job runs under the caller's floating-point environment
+//! ([`crate::fpenv`]) for the same reason, and gives the worker its own back afterwards.
+//!
+//! Why a pool and not a scoped thread per chunk: a gradient step has five parallel phases, so
+//! starting fresh threads cost a spawn and a cold start per phase; on the project's 2-core
+//! machine the 2-thread trainer left a quarter of its two cores idle that way.
 
 /// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller).
 pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads: usize, f: F) {
@@ -14,18 +19,15 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
     }
     let chunk = items.len().div_ceil(threads);
     let fp = crate::fpenv::current();
-    std::thread::scope(|scope| {
-        let mut chunks = items.chunks_mut(chunk);
-        let first = chunks.next();
-        for c in chunks {
+    rayon::scope(|scope| {
+        for c in items.chunks_mut(chunk) {
             let f = &f;
-            scope.spawn(move || {
+            scope.spawn(move |_| {
+                let worker = crate::fpenv::current();
                 crate::fpenv::apply(fp);
-                c.iter_mut().for_each(f)
+                c.iter_mut().for_each(f);
+                crate::fpenv::apply(worker);
             });
-        }
-        if let Some(c) = first {
-            c.iter_mut().for_each(&f);
         }
     });
 }
@@ -44,5 +46,35 @@ mod tests {
                 vec![1, 2, 3, 4, 5, 6, 7]
             );
         }
+    }
+
+    /// Every task runs under its caller's floating-point environment, whichever pool worker
+    /// runs it, and a caller with the IEEE default after one that flushed still gets the default.
+    #[test]
+    fn tasks_run_under_the_callers_fp_environment() {
+        let seen = |threads| {
+            let mut items = vec![false; 8];
+            for_each_parallel(&mut items, threads, |f| {
+                // Enough work that both workers take part.
+                let mut x = 1.0f32;
+                for _ in 0..100_000 {
+                    x = std::hint::black_box(x * 1.000_001);
+                }
+                *f = crate::fpenv::flushes_subnormals() && x > 0.0;
+            });
+            items
+        };
+        std::thread::spawn(move || {
+            crate::fpenv::flush_subnormals();
+            assert_eq!(seen(2), vec![true; 8]);
+        })
+        .join()
+        .unwrap();
+        std::thread::spawn(move || {
+            assert!(!crate::fpenv::flushes_subnormals());
+            assert_eq!(seen(2), vec![false; 8]);
+        })
+        .join()
+        .unwrap();
     }
 }
