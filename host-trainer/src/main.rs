@@ -783,6 +783,14 @@ fn init_pool(single: bool) {
 }
 
 fn main() -> ExitCode {
+    // A closed stdout (`host-trainer eval RUN | head -1`) ends the process quietly, as it does
+    // other Unix tools, instead of a panic at the next print. Results are files written
+    // atomically, so each is either complete or absent.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: restores the default disposition of one signal, before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     // Before any computation: subnormals flushed to zero on this thread, and from it on every
     // thread the trainer starts (see `host_trainer::fpenv` for why).

@@ -289,3 +289,21 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Output into a pipe whose reader is gone ends the process by SIGPIPE, as for other Unix
+/// tools, not by a panic.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = bin()
+        .args(["peak", "--iters", "1000", "--threads-list", "1"])
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(!stderr(&out).contains("panicked"), "{}", stderr(&out));
+    assert_eq!(out.status.signal(), Some(13), "{:?}", out.status);
+}
