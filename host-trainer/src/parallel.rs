@@ -6,9 +6,10 @@
 //! worker ran a chunk. Every job runs under the caller's floating-point environment
 //! ([`crate::fpenv`]) for the same reason, and gives the worker its own back afterwards.
 //!
-//! Why a pool and not a scoped thread per chunk: a gradient step has five parallel phases, so
-//! starting fresh threads cost a spawn and a cold start per phase; on the project's 2-core
-//! machine the 2-thread trainer left a quarter of its two cores idle that way.
+//! Why a pool and not a scoped thread per chunk: a gradient step has five parallel phases, and
+//! a fresh thread per phase costs a spawn each time. The measured gain is small (2-thread tag
+//! MAMBPO bench, five alternations: median 324.9 against 337.0 ms per env step, inside the
+//! machine's noise); the pool is kept because it is no slower and does less per phase.
 
 /// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller).
 pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads: usize, f: F) {
