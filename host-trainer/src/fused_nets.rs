@@ -22,6 +22,7 @@ use crate::dense::{
     linear, linear_input_grad, linear_param_grads, matmul, scale_by_activation_slope, Stored,
 };
 use crate::nets::{ActorLossInputs, ActorLossOut, LogStdClamp, Net};
+use crate::scratch::Buf;
 
 /// ReLU as an activation of slope 0.
 const RELU: Option<f32> = Some(0.0);
@@ -35,16 +36,16 @@ fn layer_grads<'g>(net: &Net, grads: &'g mut [f32], l: usize) -> (&'g mut [f32],
 
 /// The two ReLU hidden layers both networks start with, on `rows` rows of `x`.
 struct Trunk {
-    h1: Vec<f32>,
-    h2: Vec<f32>,
+    h1: Buf,
+    h2: Buf,
 }
 
 impl Trunk {
     fn forward(net: &Net, x: &[f32], rows: usize) -> Self {
         let (s0, s1) = (net.shapes[0], net.shapes[1]);
-        let mut h1 = vec![0.0; rows * s0.1];
+        let mut h1 = Buf::uninit(rows * s0.1);
         linear(&mut h1, x, rows, net.layer(0), s0, RELU);
-        let mut h2 = vec![0.0; rows * s1.1];
+        let mut h2 = Buf::uninit(rows * s1.1);
         linear(&mut h2, &h1, rows, net.layer(1), s1, RELU);
         Self { h1, h2 }
     }
@@ -57,15 +58,15 @@ impl Trunk {
         net: &Net,
         x: &[f32],
         rows: usize,
-        mut d_h2: Vec<f32>,
+        mut d_h2: Buf,
         mut grads: Option<&mut [f32]>,
-    ) -> Vec<f32> {
+    ) -> Buf {
         let (s0, s1) = (net.shapes[0], net.shapes[1]);
         scale_by_activation_slope(&mut d_h2, &self.h2, 0.0);
         if let Some(g) = grads.as_deref_mut() {
             linear_param_grads(layer_grads(net, g, 1), &self.h1, &d_h2, rows, s1);
         }
-        let mut d_z1 = vec![0.0; rows * s1.0];
+        let mut d_z1 = Buf::uninit(rows * s1.0);
         linear_input_grad(&mut d_z1, &d_h2, net.layer(1).0, rows, s1);
         scale_by_activation_slope(&mut d_z1, &self.h1, 0.0);
         if let Some(g) = grads {
@@ -115,7 +116,7 @@ pub fn critic_value(critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
 /// Critic regression loss `mean((Q(x) − y)²)` and its gradient.
 pub fn critic_loss_grad(critic: &Net, x: &[f32], y: &[f32], rows: usize, grads: &mut [f32]) -> f32 {
     let trunk = Trunk::forward(critic, x, rows);
-    let mut q = vec![0.0; rows];
+    let mut q = Buf::uninit(rows);
     linear(
         &mut q,
         &trunk.h2,
@@ -133,7 +134,7 @@ pub fn critic_loss_grad(critic: &Net, x: &[f32], y: &[f32], rows: usize, grads: 
     }
     let s2 = critic.shapes[2];
     linear_param_grads(layer_grads(critic, grads, 2), &trunk.h2, &q, rows, s2);
-    let mut d_h2 = vec![0.0; rows * s2.0];
+    let mut d_h2 = Buf::uninit(rows * s2.0);
     linear_input_grad(&mut d_h2, &q, critic.layer(2).0, rows, s2);
     trunk.backward(critic, x, rows, d_h2, Some(grads));
     (loss / rows as f64) as f32
@@ -161,7 +162,7 @@ pub fn actor_loss_grad(
 ) -> ActorLossOut {
     let rows = inp.rows;
     let trunk = Trunk::forward(actor, inp.obs, rows);
-    let (mut mu, mut raw_ls) = (vec![0.0; rows * 2], vec![0.0; rows * 2]);
+    let (mut mu, mut raw_ls) = (Buf::uninit(rows * 2), Buf::uninit(rows * 2));
     linear(
         &mut mu,
         &trunk.h2,
@@ -181,9 +182,9 @@ pub fn actor_loss_grad(
 
     // The squashed sample, its log-probability, and the critics' input [left | a | right].
     let width = inp.left_cols + 2 + inp.right_cols;
-    let mut x = vec![0.0; rows * width];
-    let (mut u, mut act) = (vec![0.0; rows * 2], vec![0.0; rows * 2]);
-    let mut logp = vec![0.0f32; rows];
+    let mut x = Buf::uninit(rows * width);
+    let (mut u, mut act) = (Buf::uninit(rows * 2), Buf::uninit(rows * 2));
+    let mut logp = Buf::zeroed(rows);
     for r in 0..rows {
         let row = &mut x[r * width..][..width];
         row[..inp.left_cols].copy_from_slice(&inp.left[r * inp.left_cols..][..inp.left_cols]);
@@ -206,14 +207,14 @@ pub fn actor_loss_grad(
     // Both critics forward; the loss picks the smaller value per row.
     let [c1, c2] = critics;
     let trunks = [Trunk::forward(c1, &x, rows), Trunk::forward(c2, &x, rows)];
-    let mut q = [vec![0.0; rows], vec![0.0; rows]];
+    let mut q = [Buf::uninit(rows), Buf::uninit(rows)];
     for ((c, t), q) in [c1, c2].iter().zip(&trunks).zip(q.iter_mut()) {
         linear(q, &t.h2, rows, c.layer(2), c.shapes[2], None);
     }
     let inv_rows = 1.0 / rows as f32;
     let (mut loss, mut sum_logp) = (0.0f64, 0.0f64);
     // Gradient of the loss at each critic's output: −1/rows where that critic is the minimum.
-    let mut d_q = [vec![0.0f32; rows], vec![0.0f32; rows]];
+    let mut d_q = [Buf::zeroed(rows), Buf::zeroed(rows)];
     for r in 0..rows {
         let first = q[0][r] <= q[1][r];
         let min_q = if first { q[0][r] } else { q[1][r] };
@@ -226,26 +227,33 @@ pub fn actor_loss_grad(
     // critic that is its minimum only (the other's ∂loss/∂q is 0, and so is everything behind
     // it), so each critic runs its backward pass on its own rows alone: one critic backward per
     // row instead of two, the same values.
-    let mut d_act = vec![0.0f32; rows * 2];
+    let mut d_act = Buf::zeroed(rows * 2);
+    let mut own = Vec::with_capacity(rows);
     for (which, (c, t)) in [c1, c2].iter().zip(&trunks).enumerate() {
-        let own: Vec<usize> = (0..rows).filter(|&r| d_q[which][r] != 0.0).collect();
+        own.clear();
+        own.extend((0..rows).filter(|&r| d_q[which][r] != 0.0));
         let n = own.len();
         if n == 0 {
             continue;
         }
-        let gather = |h: &[f32]| -> Vec<f32> {
+        let gather = |h: &[f32]| -> Buf {
             let w = h.len() / rows;
-            own.iter()
-                .flat_map(|&r| h[r * w..(r + 1) * w].iter().copied())
-                .collect()
+            let mut out = Buf::uninit(n * w);
+            for (dst, &r) in out.chunks_exact_mut(w).zip(&own) {
+                dst.copy_from_slice(&h[r * w..(r + 1) * w]);
+            }
+            out
         };
         let compact = Trunk {
             h1: gather(&t.h1),
             h2: gather(&t.h2),
         };
-        let d_q_own: Vec<f32> = own.iter().map(|&r| d_q[which][r]).collect();
+        let mut d_q_own = Buf::uninit(n);
+        for (d, &r) in d_q_own.iter_mut().zip(&own) {
+            *d = d_q[which][r];
+        }
         let s2 = c.shapes[2];
-        let mut d_h2 = vec![0.0; n * s2.0];
+        let mut d_h2 = Buf::uninit(n * s2.0);
         linear_input_grad(&mut d_h2, &d_q_own, c.layer(2).0, n, s2);
         // No parameter gradients, so the trunk's input is not read.
         let d_z1 = compact.backward(c, &[], n, d_h2, None);
@@ -253,7 +261,7 @@ pub fn actor_loss_grad(
         debug_assert_eq!(fan_in, width);
         // Rows left_cols, left_cols+1 of W₀ ([in][out]) are the action's: d_a = d_z1·W₀[a]ᵀ.
         let w_act = &c.layer(0).0[inp.left_cols * fan_out..][..2 * fan_out];
-        let mut d_act_own = vec![0.0f32; n * 2];
+        let mut d_act_own = Buf::uninit(n * 2);
         matmul(
             &mut d_act_own,
             &d_z1,
@@ -271,7 +279,7 @@ pub fn actor_loss_grad(
 
     // Back through the squashing to the heads.
     let d_logp = inp.alpha * inv_rows;
-    let (mut d_mu, mut d_ls) = (vec![0.0f32; rows * 2], vec![0.0f32; rows * 2]);
+    let (mut d_mu, mut d_ls) = (Buf::uninit(rows * 2), Buf::uninit(rows * 2));
     for k in 0..rows * 2 {
         let d_u = d_act[k] * (1.0 - act[k] * act[k]) + d_logp * (2.0 - 4.0 * sigmoid(-2.0 * u[k]));
         d_mu[k] = d_u;
@@ -287,7 +295,7 @@ pub fn actor_loss_grad(
     let (s2, s3) = (actor.shapes[2], actor.shapes[3]);
     linear_param_grads(layer_grads(actor, grads, 2), &trunk.h2, &d_mu, rows, s2);
     linear_param_grads(layer_grads(actor, grads, 3), &trunk.h2, &d_ls, rows, s3);
-    let mut d_h2 = vec![0.0; rows * s2.0];
+    let mut d_h2 = Buf::uninit(rows * s2.0);
     linear_input_grad(&mut d_h2, &d_mu, actor.layer(2).0, rows, s2);
     matmul(
         &mut d_h2,

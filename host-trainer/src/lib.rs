@@ -5,7 +5,7 @@
 //! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
 //! - [`adam`]: PyTorch Adam with coupled L2 and global-norm clipping; [`nets`]: flat parameters and
 //!   the kernel functions, computed by [`fused_nets`] (hand-fused host kernels on [`dense`]) or by
-//!   burn; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
+//!   burn, their temporaries reused through [`scratch`]; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
 //!   tensor memory kept for reuse;
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
@@ -41,4 +41,5 @@ pub mod peak;
 pub mod plot;
 pub mod rng;
 pub mod run;
+pub mod scratch;
 pub mod trainer;

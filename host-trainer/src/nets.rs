@@ -314,8 +314,8 @@ pub fn actor_sample(
     act: &mut [f32],
     logp: &mut [f32],
 ) {
-    let mut mu = vec![0.0; rows * 2];
-    let mut ls = vec![0.0; rows * 2];
+    let mut mu = crate::scratch::Buf::uninit(rows * 2);
+    let mut ls = crate::scratch::Buf::uninit(rows * 2);
     actor_heads(cx, actor, clamp, obs, rows, &mut mu, &mut ls);
     for (r, lp) in logp.iter_mut().enumerate().take(rows) {
         *lp = 0.0;
