@@ -330,9 +330,15 @@ fn draw_row(key: u64, row: usize, real_len: usize, members: usize, noise_len: us
     }
 }
 
+/// Rows per task of [`rollout_actions`]: an actor's two hidden activations for this many rows
+/// (2 × 256 KiB) stay in a core's L2 cache, where those of a whole half of the ~10,000 rollout
+/// rows (2 × 2.5 MiB) did not.
+const ROLLOUT_ACTOR_ROWS: usize = 512;
+
 /// The online actors' stochastic actions for the rollout rows (`obs` joint, row-major; each
-/// row's action noise from its draws), joint and row-major. Each agent's rows run in two halves:
-/// 2·N equal tasks balance on two cores, and rows are independent, so the split changes no value.
+/// row's action noise from its draws), joint and row-major. Each agent's rows run in blocks of
+/// [`ROLLOUT_ACTOR_ROWS`], as tasks that balance over the threads; rows are independent, and
+/// the blocks do not depend on the thread count.
 fn rollout_actions(
     cx: &Compute,
     masac: &Masac,
@@ -343,9 +349,12 @@ fn rollout_actions(
 ) -> Vec<f32> {
     let n = draws.len();
     let (o_dim, a_dim) = (obs_dim * N_AGENTS, ACT_DIM * N_AGENTS);
-    let halves = [0..n / 2, n / 2..n];
+    let blocks: Vec<std::ops::Range<usize>> = (0..n)
+        .step_by(ROLLOUT_ACTOR_ROWS)
+        .map(|start| start..(start + ROLLOUT_ACTOR_ROWS).min(n))
+        .collect();
     let mut tasks: Vec<ActorTask> = (0..N_AGENTS)
-        .flat_map(|j| halves.clone().map(|h| (j, h)))
+        .flat_map(|j| blocks.iter().map(move |b| (j, b.clone())))
         .map(|(j, rows)| {
             let k = rows.len();
             let mut agent_obs = vec![0.0f32; k * obs_dim];
