@@ -49,15 +49,34 @@ pub struct AdamState {
     pub v: Vec<f32>,
 }
 
+/// `‖g‖₂`, summed in f64 over 8 independent partial sums: a single running sum is one chain of
+/// dependent additions (about 4 cycles per parameter on this CPU), the partial sums overlap and
+/// vectorise. The order of the additions differs from a running sum only by f64 rounding.
+pub fn l2_norm(grads: &[f32]) -> f32 {
+    const LANES: usize = 8;
+    let mut acc = [0.0f64; LANES];
+    let chunks = grads.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            acc[l] += f64::from(c[l]) * f64::from(c[l]);
+        }
+    }
+    let tail_sum: f64 = tail.iter().map(|&g| f64::from(g) * f64::from(g)).sum();
+    let pairs = [
+        acc[0] + acc[4],
+        acc[1] + acc[5],
+        acc[2] + acc[6],
+        acc[3] + acc[7],
+    ];
+    ((pairs[0] + pairs[2]) + (pairs[1] + pairs[3]) + tail_sum).sqrt() as f32
+}
+
 /// Scales `grads` so their global L2 norm is at most `max_norm`, as `clip_grad_norm_` does
 /// (`coef = max_norm / (norm + 1e-6)`, applied only when below 1). Returns the norm before
 /// clipping.
 pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
-    let norm = grads
-        .iter()
-        .map(|&g| g as f64 * g as f64)
-        .sum::<f64>()
-        .sqrt() as f32;
+    let norm = l2_norm(grads);
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
         for g in grads.iter_mut() {
@@ -83,11 +102,7 @@ impl AdamState {
         debug_assert!(params.len() == grads.len() && params.len() == self.m.len());
         let norm = match cfg.clip_norm {
             Some(max) => clip_grad_norm(grads, max),
-            None => grads
-                .iter()
-                .map(|&g| g as f64 * g as f64)
-                .sum::<f64>()
-                .sqrt() as f32,
+            None => l2_norm(grads),
         };
         self.step += 1;
         // Scalars in f64 as PyTorch computes them in Python floats.
@@ -116,6 +131,31 @@ impl AdamState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The lane-parallel norm against a running f64 sum on lengths with and without a tail, and
+    /// a non-finite gradient anywhere gives a non-finite norm (the divergence check reads it).
+    #[test]
+    fn l2_norm_matches_a_running_sum_and_propagates_non_finite_values() {
+        for n in [0usize, 1, 7, 8, 9, 1003] {
+            let g: Vec<f32> = (0..n)
+                .map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.013)
+                .collect();
+            let want = g.iter().map(|&x| f64::from(x).powi(2)).sum::<f64>().sqrt();
+            let got = f64::from(l2_norm(&g));
+            assert!(
+                (got - want).abs() <= 1e-6 * want.max(1e-30),
+                "n = {n}: {got} vs {want}"
+            );
+        }
+        let mut g = vec![0.5f32; 20];
+        g[13] = f32::NAN;
+        assert!(l2_norm(&g).is_nan());
+        g[13] = f32::INFINITY;
+        assert_eq!(l2_norm(&g), f32::INFINITY);
+        g[19] = f32::NAN; // in the tail
+        g[13] = 0.0;
+        assert!(l2_norm(&g).is_nan());
+    }
 
     #[test]
     fn clip_scales_to_the_global_norm() {

@@ -40,7 +40,7 @@ use crate::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
 use crate::model_report::{one_step_samples, ModelQualityReport};
 use crate::nets::{actor_sample, Compute};
 use crate::parallel::for_each_parallel;
-use crate::rng::{index, unit_f64, Rng};
+use crate::rng::{fill_normal_pairs, index, Rng};
 use crate::trainer::{HookContext, ModelHook};
 use firmware_sim::world::{EnvConfig, EPISODE_LEN};
 use rand_core::{RngCore, SeedableRng};
@@ -288,21 +288,6 @@ fn splitmix(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
-}
-
-/// Fills `out` with standard normals by Box–Muller, using both values of each pair.
-fn fill_normal_pairs(rng: &mut Rng, out: &mut [f32]) {
-    let mut chunks = out.chunks_mut(2);
-    for pair in &mut chunks {
-        let u1 = 1.0 - unit_f64(rng);
-        let u2 = unit_f64(rng);
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-        pair[0] = (r * c) as f32;
-        if pair.len() > 1 {
-            pair[1] = (r * s) as f32;
-        }
-    }
 }
 
 /// One agent's share of the rollout actions on a range of rows: (agent, rows, its obs rows, its

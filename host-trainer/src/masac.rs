@@ -16,7 +16,7 @@ use crate::nets::{
     LogStdClamp, Net,
 };
 use crate::parallel::for_each_parallel;
-use crate::rng::{fill_normal, Rng};
+use crate::rng::{fill_normal_pairs, Rng};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -364,7 +364,7 @@ impl Masac {
                 &mut s.critic_batch,
                 Needs::Transition,
             );
-            fill_normal(learner_rng, &mut s.target_eps);
+            fill_normal_pairs(learner_rng, &mut s.target_eps);
         }
         for s in self.scratch.iter_mut() {
             // The actor and α updates read (o, a) only.
@@ -376,10 +376,10 @@ impl Masac {
                 &mut s.actor_batch,
                 Needs::ObsAct,
             );
-            fill_normal(learner_rng, &mut s.actor_eps);
+            fill_normal_pairs(learner_rng, &mut s.actor_eps);
         }
         for s in self.scratch.iter_mut() {
-            fill_normal(learner_rng, &mut s.alpha_eps);
+            fill_normal_pairs(learner_rng, &mut s.alpha_eps);
         }
         let t1 = Instant::now();
 
@@ -726,7 +726,7 @@ fn apply_actor_step(h: &Hyper, agent: &mut AgentState, s: &mut Scratch) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::{stream_rng, Stream};
+    use crate::rng::{fill_normal, stream_rng, Stream};
 
     const OBS: usize = 3;
 

@@ -76,6 +76,24 @@ pub fn fill_normal<R: RngCore + ?Sized>(rng: &mut R, out: &mut [f32]) {
     }
 }
 
+/// Fills `out` with independent standard normals by Box–Muller, using both values of each
+/// pair (`r·cos θ` and `r·sin θ` are independent), so half the logarithms and square roots of
+/// [`fill_normal`]. A different sequence from [`fill_normal`] for the same generator: the
+/// trainer's exploration noise and blob export keep [`fill_normal`], which matches
+/// `policy_core::normal`; the learner's and the rollouts' noise use this.
+pub fn fill_normal_pairs<R: RngCore + ?Sized>(rng: &mut R, out: &mut [f32]) {
+    for pair in out.chunks_mut(2) {
+        let u1 = 1.0 - unit_f64(rng);
+        let u2 = unit_f64(rng);
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        pair[0] = (r * c) as f32;
+        if let Some(second) = pair.get_mut(1) {
+            *second = (r * s) as f32;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -102,6 +120,30 @@ mod tests {
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
         assert!(mean.abs() < 0.016, "mean {mean}");
         assert!((var - 1.0).abs() < 0.023, "var {var}");
+    }
+
+    /// The paired samples: moments, no correlation within a pair (ρ has SE 1/√n = 0.0045), and
+    /// the first value of each pair equal to [`standard_normal`] on the same draws.
+    #[test]
+    fn paired_normals_have_standard_moments_and_independent_halves() {
+        let n = 100_000;
+        let mut xs = vec![0.0f32; 2 * n];
+        fill_normal_pairs(&mut stream_rng(2, Stream::Learner), &mut xs);
+        let v: Vec<f64> = xs.iter().map(|&x| f64::from(x)).collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+        assert!(mean.abs() < 0.012, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.016, "var {var}");
+        let rho = v.chunks(2).map(|p| p[0] * p[1]).sum::<f64>() / n as f64;
+        assert!(rho.abs() < 0.023, "correlation within pairs {rho}");
+        let mut single = stream_rng(2, Stream::Learner);
+        for pair in xs.chunks(2).take(100) {
+            assert_eq!(pair[0], standard_normal(&mut single));
+        }
+        // An odd length fills its last value from a pair's first half.
+        let mut odd = [0.0f32; 3];
+        fill_normal_pairs(&mut stream_rng(2, Stream::Learner), &mut odd);
+        assert_eq!(odd, [xs[0], xs[1], xs[2]]);
     }
 
     #[test]
