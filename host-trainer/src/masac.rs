@@ -132,9 +132,6 @@ struct Scratch {
     target_eps: Vec<f32>,
     actor_eps: Vec<f32>,
     alpha_eps: Vec<f32>,
-    obs_slice: Vec<f32>,
-    logp: Vec<f32>,
-    act_tmp: Vec<f32>,
     /// Critic input `[o|a]`, rows × (obs + act).
     x: Vec<f32>,
     y: Vec<f32>,
@@ -152,10 +149,10 @@ struct Scratch {
 
 /// Scratch for one row range `start..start + rows` of an agent's batch.
 ///
-/// The critic targets and the actor loss are split into two fixed halves of the batch so that
-/// every phase has 2·N equal tasks (balanced on two cores). The split does not depend on the
-/// thread count, so results are identical for any number of threads; the actor gradient of the
-/// whole batch is the row-weighted mean of the two halves' gradients.
+/// The critic targets, the actor loss and the α step's log π are split into two fixed halves of
+/// the batch so that every phase has 2·N equal tasks (balanced on two cores). The split does not
+/// depend on the thread count, so results are identical for any number of threads; the actor
+/// gradient of the whole batch is the row-weighted mean of the two halves' gradients.
 struct Part {
     start: usize,
     rows: usize,
@@ -171,6 +168,9 @@ struct Part {
     grads: Vec<f32>,
     loss: f32,
     mean_logp: f32,
+    /// log π of the α step's fresh actions on this part's rows, and their sum.
+    alpha_logp: Vec<f32>,
+    alpha_logp_sum: f64,
 }
 
 impl Part {
@@ -191,6 +191,8 @@ impl Part {
             grads: vec![0.0; actor_len],
             loss: 0.0,
             mean_logp: 0.0,
+            alpha_logp: vec![0.0; rows],
+            alpha_logp_sum: 0.0,
         }
     }
 }
@@ -290,9 +292,6 @@ impl Masac {
                 target_eps: vec![0.0; N_AGENTS * rows * ACT_DIM],
                 actor_eps: vec![0.0; rows * ACT_DIM],
                 alpha_eps: vec![0.0; rows * ACT_DIM],
-                obs_slice: vec![0.0; rows * obs_dim],
-                logp: vec![0.0; rows],
-                act_tmp: vec![0.0; rows * ACT_DIM],
                 x: vec![0.0; rows * critic_in],
                 y: vec![0.0; rows],
                 q1_mean: 0.0,
@@ -504,18 +503,28 @@ impl Masac {
         self.alpha_obs
             .copy_from_slice(&self.scratch[N_AGENTS - 1].actor_batch.obs);
         {
+            // log π on the two row halves of every agent in parallel (2·N tasks), then each
+            // agent's one-parameter Adam step.
             let alpha_obs = &self.alpha_obs;
-            let mut tasks: Vec<_> = self
-                .agents
-                .iter_mut()
-                .zip(self.scratch.iter_mut())
-                .zip(self.stats.iter_mut())
-                .enumerate()
-                .map(|(i, ((agent, s), st))| (i, agent, s, st))
-                .collect();
-            for_each_parallel(&mut tasks, h.threads, |(i, agent, s, st)| {
-                alpha_step(cx, &h, *i, alpha_obs, agent, s, st);
+            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
+                let eps = &s.alpha_eps;
+                let [p0, p1] = &mut s.parts;
+                tasks.push((i, agent, eps, p0));
+                tasks.push((i, agent, eps, p1));
+            }
+            for_each_parallel(&mut tasks, h.threads, |(i, agent, eps, part)| {
+                alpha_logp_part(cx, &h, *i, alpha_obs, agent, eps, part);
             });
+        }
+        for ((agent, s), st) in self
+            .agents
+            .iter_mut()
+            .zip(self.scratch.iter())
+            .zip(self.stats.iter_mut())
+        {
+            let sum: f64 = s.parts.iter().map(|p| p.alpha_logp_sum).sum();
+            alpha_step(&h, sum / rows as f64, agent, st);
         }
         for (i, agent) in self.agents.iter().enumerate() {
             if !agent.log_alpha.is_finite() {
@@ -553,30 +562,40 @@ impl Masac {
     }
 }
 
-/// Agent i's α step: loss = −log α · mean(log π + H̄) on its own observations of `alpha_obs`
-/// with freshly sampled actions (noise `s.alpha_eps`), so d loss / d log α = −mean(log π + H̄).
-fn alpha_step(
+/// Agent i's log π of fresh actions (noise `eps`, whole batch) on the rows of `part` of its
+/// own observations in `alpha_obs`, summed into `part.alpha_logp_sum`.
+fn alpha_logp_part(
     cx: &Compute,
     h: &Hyper,
     i: usize,
     alpha_obs: &[f32],
-    agent: &mut AgentState,
-    s: &mut Scratch,
-    stats: &mut AgentStats,
+    agent: &AgentState,
+    eps: &[f32],
+    p: &mut Part,
 ) {
-    let rows = h.batch;
-    agent_obs(alpha_obs, h.obs_dim, i, rows, &mut s.obs_slice);
+    let (start, rows) = (p.start, p.rows);
+    p.alpha_logp_sum = 0.0;
+    if rows == 0 {
+        return;
+    }
+    let obs = &alpha_obs[start * h.dims.obs..(start + rows) * h.dims.obs];
+    agent_obs(obs, h.obs_dim, i, rows, &mut p.obs_slice);
     actor_sample(
         cx,
         &agent.actor,
         h.clamp,
-        &s.obs_slice,
+        &p.obs_slice,
         rows,
-        &s.alpha_eps,
-        &mut s.act_tmp,
-        &mut s.logp,
+        &eps[start * ACT_DIM..(start + rows) * ACT_DIM],
+        &mut p.act_tmp,
+        &mut p.alpha_logp,
     );
-    let mean_logp = s.logp.iter().map(|&l| l as f64).sum::<f64>() / rows as f64;
+    p.alpha_logp_sum = p.alpha_logp.iter().map(|&l| l as f64).sum();
+}
+
+/// Agent i's α step from the batch's mean log π: loss = −log α · (mean log π + H̄), so
+/// d loss / d log α = −(mean log π + H̄).
+fn alpha_step(h: &Hyper, mean_logp: f64, agent: &mut AgentState, stats: &mut AgentStats) {
     let shifted = (mean_logp + h.target_entropy as f64) as f32;
     stats.alpha_loss += (-agent.log_alpha * shifted) as f64;
     let mut grad = [-shifted];
@@ -917,6 +936,59 @@ mod tests {
                 q1 - q2
             })
             .collect()
+    }
+
+    /// The α step split into its two row halves: the mean log π against the plain policy on the
+    /// agent's own observations, and the first Adam step of log α, which for one parameter is
+    /// `−lr · g / (|g| + ε)` with `g = −(mean log π + H̄)`.
+    #[test]
+    fn alpha_step_matches_plain_computation() {
+        let (mut m, _) = filled_learner();
+        let cx = Compute::flex();
+        let h = m.hyper;
+        let mut data = stream_rng(13, Stream::Learner);
+        let alpha_obs: Vec<f32> = (0..h.batch * 9)
+            .map(|_| crate::rng::standard_normal(&mut data))
+            .collect();
+        for i in 0..N_AGENTS {
+            fill_normal(&mut data, &mut m.scratch[i].alpha_eps);
+            let eps = m.scratch[i].alpha_eps.clone();
+            let want_mean = (0..h.batch)
+                .map(|r| {
+                    let obs: Vec<f64> = alpha_obs[r * 9 + i * 3..r * 9 + i * 3 + 3]
+                        .iter()
+                        .map(|&v| v as f64)
+                        .collect();
+                    let e = [eps[2 * r] as f64, eps[2 * r + 1] as f64];
+                    plain_policy(&m.agents[i].actor, &obs, e).1
+                })
+                .sum::<f64>()
+                / h.batch as f64;
+            let agent = m.agents[i].clone();
+            let s = &mut m.scratch[i];
+            for part in s.parts.iter_mut() {
+                alpha_logp_part(&cx, &h, i, &alpha_obs, &agent, &eps, part);
+            }
+            let mean: f64 = s.parts.iter().map(|p| p.alpha_logp_sum).sum::<f64>() / h.batch as f64;
+            assert!(
+                (mean - want_mean).abs() < 1e-4,
+                "agent {i}: {mean} vs {want_mean}"
+            );
+            let before = m.agents[i].log_alpha as f64;
+            let mut stats = AgentStats::default();
+            alpha_step(&h, mean, &mut m.agents[i], &mut stats);
+            let g = -(want_mean + h.target_entropy as f64);
+            let want = before - h.alpha_opt.lr as f64 * g / (g.abs() + 1e-8);
+            let got = m.agents[i].log_alpha as f64;
+            assert!(
+                (got - want).abs() < 1e-6,
+                "agent {i}: log α {got} vs {want}"
+            );
+            assert!(
+                (stats.alpha_loss - before * g).abs() < 1e-4,
+                "agent {i}: α loss"
+            );
+        }
     }
 
     #[test]
