@@ -411,13 +411,17 @@ impl Masac {
             let b = &s.critic_batch;
             joint_input(&b.obs, &b.act, h.dims, rows, &mut s.x);
         }
-        // 1b. Six critic regressions.
+        // 1b. Six critic regressions, each followed by its target's soft update (step 4 of the
+        // spec for the critics): the target critics were last read in 1a and are not read again
+        // in this gradient step, so updating them here gives the same values as after the α
+        // step, while the online weights are still in cache and inside a balanced phase.
         {
             let mut tasks = Vec::with_capacity(2 * N_AGENTS);
             for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
                 let AgentState {
                     critics,
                     critic_opts,
+                    critic_targets,
                     ..
                 } = agent;
                 let Scratch {
@@ -428,22 +432,29 @@ impl Masac {
                     ..
                 } = s;
                 let [c1, c2] = critics;
+                let [t1, t2] = critic_targets;
                 let [o1, o2] = critic_opts;
                 let [g1, g2] = critic_grads;
                 let [l1, l2] = critic_loss;
                 let (x, y) = (&*x, &*y);
-                tasks.push((c1, o1, g1, l1, x, y));
-                tasks.push((c2, o2, g2, l2, x, y));
+                tasks.push((c1, t1, o1, g1, l1, x, y));
+                tasks.push((c2, t2, o2, g2, l2, x, y));
             }
-            for_each_parallel(&mut tasks, h.threads, |(net, opt, grads, loss, x, y)| {
-                **loss = critic_loss_grad(cx, net, x, y, rows, grads);
-                if loss.is_finite() {
-                    let norm = opt.step(&h.critic_opt, &mut net.params, grads);
-                    if !norm.is_finite() {
-                        **loss = f32::NAN;
+            for_each_parallel(
+                &mut tasks,
+                h.threads,
+                |(net, target, opt, grads, loss, x, y)| {
+                    **loss = critic_loss_grad(cx, net, x, y, rows, grads);
+                    if loss.is_finite() {
+                        let norm = opt.step(&h.critic_opt, &mut net.params, grads);
+                        if norm.is_finite() {
+                            target.soft_update_from(net, h.tau);
+                        } else {
+                            **loss = f32::NAN;
+                        }
                     }
-                }
-            });
+                },
+            );
         }
         for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter()).enumerate() {
             for c in 0..2 {
@@ -488,6 +499,11 @@ impl Masac {
         for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
             combine_actor_parts(s, rows);
             apply_actor_step(&h, agent, s);
+            // Step 4 for the target actor: it was last read in 1a, and the α step reads the
+            // online actor only, so this is the value the spec's step 4 gives.
+            if s.failure.is_none() {
+                agent.actor_target.soft_update_from(&agent.actor, h.tau);
+            }
         }
         for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
             if let Some(what) = s.failure.take() {
@@ -533,15 +549,8 @@ impl Masac {
         }
         let t4 = Instant::now();
 
-        // 4. Soft target updates: each agent's target actor, then its target critics (agents
-        // are independent, so their order does not matter).
-        for_each_parallel(&mut self.agents, h.threads, |a| {
-            a.actor_target.soft_update_from(&a.actor, h.tau);
-            for c in 0..2 {
-                let (online, target) = (&a.critics[c], &mut a.critic_targets[c]);
-                target.soft_update_from(online, h.tau);
-            }
-        });
+        // 4. The soft target updates ran with the critic regressions (1b) and the actor steps
+        // (2); the target networks are read in 1a only.
         let t5 = Instant::now();
 
         for (st, s) in self.stats.iter_mut().zip(&self.scratch) {
@@ -1032,6 +1041,64 @@ mod tests {
                 assert!(
                     (grad as f64 - fd).abs() < 2e-3 * (1.0 + fd.abs()),
                     "agent {i} param {k}: {grad} vs {fd}"
+                );
+            }
+        }
+    }
+
+    /// SPEC §5 step 4: after a gradient step every target network is `(1−τ)θ'_before + τθ_after`
+    /// of its online network (the soft updates run inside the step's phases, right after each
+    /// Adam step), and the online networks did change.
+    #[test]
+    fn targets_are_polyak_averages_of_the_updated_networks() {
+        let cfg = tiny_config();
+        let mut rng = stream_rng(5, Stream::Init);
+        let dims = RowDims { obs: 9, act: 6 };
+        let mut buf = ReplayBuffer::new(dims, 16);
+        for t in 0..8 {
+            let o = [t as f32 * 0.1 - 0.3; 9];
+            buf.push(&o, &[0.2; 6], t as f32 - 4.0, &o, 0.0);
+        }
+        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        for a in m.agents.iter_mut() {
+            // Targets unequal to their online networks, so the average is visible.
+            a.actor_target.params.iter_mut().for_each(|p| *p *= 0.5);
+            for c in a.critic_targets.iter_mut() {
+                c.params.iter_mut().for_each(|p| *p -= 0.1);
+            }
+        }
+        let before: Vec<AgentState> = m.agents.clone();
+        let (mut replay, mut noise) = (
+            stream_rng(5, Stream::Replay),
+            stream_rng(5, Stream::Learner),
+        );
+        m.gradient_step(&Compute::flex(), &buf, &buf, &mut replay, &mut noise)
+            .unwrap();
+        let tau = f64::from(cfg.tau);
+        let check =
+            |name: &str, old_target: &Net, online_before: &Net, online: &Net, target: &Net| {
+                assert_ne!(online.params, online_before.params, "{name}: no update");
+                for (k, &t) in target.params.iter().enumerate() {
+                    let want = (1.0 - tau) * f64::from(old_target.params[k])
+                        + tau * f64::from(online.params[k]);
+                    assert!((f64::from(t) - want).abs() < 1e-6, "{name} parameter {k}");
+                }
+            };
+        for (i, (a, b)) in m.agents.iter().zip(&before).enumerate() {
+            check(
+                &format!("actor {i}"),
+                &b.actor_target,
+                &b.actor,
+                &a.actor,
+                &a.actor_target,
+            );
+            for c in 0..2 {
+                check(
+                    &format!("critic {c} of {i}"),
+                    &b.critic_targets[c],
+                    &b.critics[c],
+                    &a.critics[c],
+                    &a.critic_targets[c],
                 );
             }
         }
