@@ -41,8 +41,6 @@ pub struct BenchResult {
     pub ms_actor: f64,
     /// α updates.
     pub ms_alpha: f64,
-    /// Soft target updates.
-    pub ms_target: f64,
     /// Everything else (env step, behaviour actions, buffer push).
     pub ms_other: f64,
     /// FLOPs per gradient step (all agents).
@@ -131,7 +129,6 @@ pub fn bench(
     let ms_critic = per(&|r| r.1.critic.as_secs_f64());
     let ms_actor = per(&|r| r.1.actor.as_secs_f64());
     let ms_alpha = per(&|r| r.1.alpha.as_secs_f64());
-    let ms_target = per(&|r| r.1.target.as_secs_f64());
     let learn_ms = ms_critic + ms_actor + ms_alpha;
     let g = cfg.grad_steps as f64;
     repeats_ms
@@ -145,8 +142,7 @@ pub fn bench(
         ms_critic,
         ms_actor,
         ms_alpha,
-        ms_target,
-        ms_other: ms_total - ms_sampling - learn_ms - ms_target,
+        ms_other: ms_total - ms_sampling - learn_ms,
         gflop_per_grad_step: flops / 1e9,
         achieved_gflops: flops * g / 1e9 / (learn_ms / 1e3),
         floor_ms_per_env_step: flops * g / 1e9 / (threads as f64 * CORE_PEAK_GFLOPS) * 1e3,

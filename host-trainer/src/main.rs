@@ -664,9 +664,9 @@ fn bench(
                 }
             })?;
         println!(
-            "threads {}: {:.2} ms/env step (repeats {:?}) = sampling {:.2} + critic {:.2} + actor {:.2} + alpha {:.2} + target {:.2} + env/other {:.2}; {:.3} GFLOP/grad step, {:.1} GFLOP/s achieved; floor {:.2} ms ({:.2}x)",
+            "threads {}: {:.2} ms/env step (repeats {:?}) = sampling {:.2} + critic {:.2} + actor {:.2} + alpha {:.2} + env/other {:.2}; {:.3} GFLOP/grad step, {:.1} GFLOP/s achieved; floor {:.2} ms ({:.2}x)",
             r.threads, r.ms_per_env_step, r.repeats_ms, r.ms_sampling, r.ms_critic, r.ms_actor, r.ms_alpha,
-            r.ms_target, r.ms_other, r.gflop_per_grad_step, r.achieved_gflops, r.floor_ms_per_env_step,
+            r.ms_other, r.gflop_per_grad_step, r.achieved_gflops, r.floor_ms_per_env_step,
             r.ms_per_env_step / r.floor_ms_per_env_step
         );
         println!(

@@ -362,7 +362,7 @@ fn rollout_actions(
             if k == 0 {
                 return;
             }
-            let mut logp = vec![0.0f32; k];
+            let mut logp = crate::scratch::Buf::uninit(k);
             actor_sample(
                 cx,
                 &masac.agents[*j].actor,

@@ -88,8 +88,6 @@ pub struct PhaseTimes {
     pub actor: Duration,
     /// α updates.
     pub alpha: Duration,
-    /// Soft target updates.
-    pub target: Duration,
 }
 
 /// The MASAC learner: all agents' networks and the reusable scratch of a gradient step.
@@ -551,7 +549,6 @@ impl Masac {
 
         // 4. The soft target updates ran with the critic regressions (1b) and the actor steps
         // (2); the target networks are read in 1a only.
-        let t5 = Instant::now();
 
         for (st, s) in self.stats.iter_mut().zip(&self.scratch) {
             st.qf1_loss += s.critic_loss[0] as f64;
@@ -565,7 +562,6 @@ impl Masac {
         self.times.critic += t2 - t1;
         self.times.actor += t3 - t2;
         self.times.alpha += t4 - t3;
-        self.times.target += t5 - t4;
         self.grad_steps += 1;
         Ok(())
     }
@@ -1046,6 +1042,18 @@ mod tests {
         }
     }
 
+    /// A replay buffer of 8 transitions `(o, a, r, o' = o, done = 0)` of the tests' three agents,
+    /// each row filled with the constants `(obs, act, reward)` that `row(t)` gives.
+    fn eight_transitions(row: impl Fn(usize) -> (f32, f32, f32)) -> ReplayBuffer {
+        let mut buf = ReplayBuffer::new(RowDims { obs: 9, act: 6 }, 16);
+        for t in 0..8 {
+            let (obs, act, rew) = row(t);
+            let o = [obs; 9];
+            buf.push(&o, &[act; 6], rew, &o, 0.0);
+        }
+        buf
+    }
+
     /// SPEC §5 step 4: after a gradient step every target network is `(1−τ)θ'_before + τθ_after`
     /// of its online network (the soft updates run inside the step's phases, right after each
     /// Adam step), and the online networks did change.
@@ -1053,12 +1061,7 @@ mod tests {
     fn targets_are_polyak_averages_of_the_updated_networks() {
         let cfg = tiny_config();
         let mut rng = stream_rng(5, Stream::Init);
-        let dims = RowDims { obs: 9, act: 6 };
-        let mut buf = ReplayBuffer::new(dims, 16);
-        for t in 0..8 {
-            let o = [t as f32 * 0.1 - 0.3; 9];
-            buf.push(&o, &[0.2; 6], t as f32 - 4.0, &o, 0.0);
-        }
+        let buf = eight_transitions(|t| (t as f32 * 0.1 - 0.3, 0.2, t as f32 - 4.0));
         let mut m = Masac::new(&cfg, OBS, &mut rng);
         for a in m.agents.iter_mut() {
             // Targets unequal to their online networks, so the average is visible.
@@ -1108,12 +1111,7 @@ mod tests {
     fn non_finite_weights_stop_the_step_naming_the_network() {
         let cfg = tiny_config();
         let mut rng = stream_rng(3, Stream::Init);
-        let dims = RowDims { obs: 9, act: 6 };
-        let mut buf = ReplayBuffer::new(dims, 16);
-        for t in 0..8 {
-            let o = [t as f32 * 0.1; 9];
-            buf.push(&o, &[0.1; 6], -1.0, &o, 0.0);
-        }
+        let buf = eight_transitions(|t| (t as f32 * 0.1, 0.1, -1.0));
         let cx = Compute::flex();
         let mut replay = stream_rng(3, Stream::Replay);
         let mut noise = stream_rng(3, Stream::Learner);

@@ -6,7 +6,7 @@
 //! worker ran a chunk. Every job runs under the caller's floating-point environment
 //! ([`crate::fpenv`]) for the same reason, and gives the worker its own back afterwards.
 //!
-//! Why a pool and not a scoped thread per chunk: a gradient step has five parallel phases, and
+//! Why a pool and not a scoped thread per chunk: a gradient step has four parallel phases, and
 //! a fresh thread per phase costs a spawn each time. The measured gain is small (2-thread tag
 //! MAMBPO bench, five alternations: median 324.9 against 337.0 ms per env step, inside the
 //! machine's noise); the pool is kept because it is no slower and does less per phase.
