@@ -49,27 +49,29 @@ pub struct AdamState {
     pub v: Vec<f32>,
 }
 
-/// `‖g‖₂`, summed in f64 over 8 independent partial sums: a single running sum is one chain of
-/// dependent additions (about 4 cycles per parameter on this CPU), the partial sums overlap and
-/// vectorise. The order of the additions differs from a running sum only by f64 rounding.
-pub fn l2_norm(grads: &[f32]) -> f32 {
-    const LANES: usize = 8;
-    let mut acc = [0.0f64; LANES];
-    let chunks = grads.chunks_exact(LANES);
-    let tail = chunks.remainder();
-    for c in chunks {
-        for l in 0..LANES {
-            acc[l] += f64::from(c[l]) * f64::from(c[l]);
+crate::wide_fn! {
+    /// `‖g‖₂`, summed in f64 over 8 independent partial sums: a single running sum is one chain of
+    /// dependent additions (about 4 cycles per parameter on this CPU), the partial sums overlap and
+    /// vectorise. The order of the additions differs from a running sum only by f64 rounding.
+    pub fn l2_norm(grads: &[f32]) -> f32 {
+        const LANES: usize = 8;
+        let mut acc = [0.0f64; LANES];
+        let chunks = grads.chunks_exact(LANES);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for l in 0..LANES {
+                acc[l] += f64::from(c[l]) * f64::from(c[l]);
+            }
         }
+        let tail_sum: f64 = tail.iter().map(|&g| f64::from(g) * f64::from(g)).sum();
+        let pairs = [
+            acc[0] + acc[4],
+            acc[1] + acc[5],
+            acc[2] + acc[6],
+            acc[3] + acc[7],
+        ];
+        ((pairs[0] + pairs[2]) + (pairs[1] + pairs[3]) + tail_sum).sqrt() as f32
     }
-    let tail_sum: f64 = tail.iter().map(|&g| f64::from(g) * f64::from(g)).sum();
-    let pairs = [
-        acc[0] + acc[4],
-        acc[1] + acc[5],
-        acc[2] + acc[6],
-        acc[3] + acc[7],
-    ];
-    ((pairs[0] + pairs[2]) + (pairs[1] + pairs[3]) + tail_sum).sqrt() as f32
 }
 
 /// Scales `grads` so their global L2 norm is at most `max_norm`, as `clip_grad_norm_` does
@@ -112,11 +114,22 @@ impl AdamState {
         let step_size = (cfg.lr as f64 / bias1) as f32;
         let bias2_sqrt = bias2_sqrt as f32;
         let (b1, b2, wd, eps) = (cfg.beta1, cfg.beta2, cfg.weight_decay, cfg.eps);
+        let coefs = [b1, b2, wd, eps, step_size, bias2_sqrt];
+        adam_update(params, grads, &mut self.m, &mut self.v, coefs);
+        norm
+    }
+}
+
+crate::wide_fn! {
+    /// The element-wise Adam update; `coefs` = `[β1, β2, weight decay, ε, step size,
+    /// √(1 − β2^t)]`.
+    fn adam_update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], coefs: [f32; 6]) {
+        let [b1, b2, wd, eps, step_size, bias2_sqrt] = coefs;
         for (((p, g), m), v) in params
             .iter_mut()
             .zip(grads.iter())
-            .zip(self.m.iter_mut())
-            .zip(self.v.iter_mut())
+            .zip(m.iter_mut())
+            .zip(v.iter_mut())
         {
             let g = if wd != 0.0 { *g + wd * *p } else { *g };
             *m = b1 * *m + (1.0 - b1) * g;
@@ -124,7 +137,6 @@ impl AdamState {
             let denom = v.sqrt() / bias2_sqrt + eps;
             *p -= step_size * *m / denom;
         }
-        norm
     }
 }
 

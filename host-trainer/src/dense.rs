@@ -85,6 +85,127 @@ pub fn matmul(
         }
         return;
     }
+    if k <= TINY_INNER {
+        tiny_inner_product(c, a, a_stored, b, b_stored, (m, k, n), accumulate);
+        return;
+    }
+    if n <= NARROW_OUTPUT && m > n {
+        narrow_product(c, a, a_stored, b, b_stored, (m, k, n), accumulate);
+        return;
+    }
+    gemm_row_major(c, a, a_stored, b, b_stored, (m, k, n), accumulate, false);
+}
+
+/// Inner dimensions up to this size run as plain loops: `gemm` packs and dispatches for them as
+/// for a long product, which costs several times the arithmetic (a 256 × 1 × 256 outer product
+/// took 16 µs through it).
+const TINY_INNER: usize = 4;
+
+/// Outputs up to this many columns are computed column-major and then transposed: for a
+/// row-major output `gemm` makes the output's columns its vector dimension, so 2 columns fill
+/// 2 of a register's 16 lanes (a 128 × 128 × 2 head ran at 7 GFLOP/s).
+const NARROW_OUTPUT: usize = 4;
+
+/// `c (+)= a·b` for `k ≤ TINY_INNER`: one pass over each output row, `c_i (+)= Σ_p a_ip·b_p`,
+/// with `b`'s rows made contiguous first.
+fn tiny_inner_product(
+    c: &mut [f32],
+    a: &[f32],
+    a_stored: Stored,
+    b: &[f32],
+    b_stored: Stored,
+    (m, k, n): (usize, usize, usize),
+    accumulate: bool,
+) {
+    let b_rows = match b_stored {
+        Stored::AsIs => None,
+        Stored::Transposed => {
+            let mut t = crate::scratch::Buf::uninit(k * n);
+            for p in 0..k {
+                for j in 0..n {
+                    t[p * n + j] = b[j * k + p];
+                }
+            }
+            Some(t)
+        }
+    };
+    let b_rows: &[f32] = b_rows.as_deref().unwrap_or(&b[..k * n]);
+    let a_transposed = a_stored == Stored::Transposed;
+    tiny_inner_rows(&mut c[..m * n], a, a_transposed, b_rows, m, k, accumulate);
+}
+
+crate::wide_fn! {
+    /// The rows of [`tiny_inner_product`]: `c` is `m × n`, `b_rows` is `k × n`.
+    fn tiny_inner_rows(
+        c: &mut [f32],
+        a: &[f32],
+        a_transposed: bool,
+        b_rows: &[f32],
+        m: usize,
+        k: usize,
+        accumulate: bool,
+    ) {
+        let n = c.len() / m;
+        for (i, row) in c.chunks_exact_mut(n).enumerate() {
+            for p in 0..k {
+                let x = if a_transposed { a[p * m + i] } else { a[i * k + p] };
+                let b_row = &b_rows[p * n..(p + 1) * n];
+                if p == 0 && !accumulate {
+                    for (v, &w) in row.iter_mut().zip(b_row) {
+                        *v = x * w;
+                    }
+                } else {
+                    for (v, &w) in row.iter_mut().zip(b_row) {
+                        *v += x * w;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `c (+)= a·b` for `n ≤ NARROW_OUTPUT`: `gemm` writes a column-major temporary, so that the
+/// `m` rows are its vector dimension, and the temporary is transposed into `c`. (Dot products
+/// of `a`'s rows with `b`'s columns in 512-bit registers were faster alone, about 4 against
+/// 7 µs on 128 × 128 × 2, but the gradient steps were 5–11 ms per env step slower with them at
+/// one thread, in three alternated pairs.)
+fn narrow_product(
+    c: &mut [f32],
+    a: &[f32],
+    a_stored: Stored,
+    b: &[f32],
+    b_stored: Stored,
+    (m, k, n): (usize, usize, usize),
+    accumulate: bool,
+) {
+    if n == 1 {
+        // One column: row-major and column-major are the same layout.
+        gemm_row_major(c, a, a_stored, b, b_stored, (m, k, n), accumulate, true);
+        return;
+    }
+    let mut t = crate::scratch::Buf::uninit(m * n);
+    gemm_row_major(&mut t, a, a_stored, b, b_stored, (m, k, n), false, true);
+    for (i, row) in c[..m * n].chunks_exact_mut(n).enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            let x = t[j * m + i];
+            *v = if accumulate { *v + x } else { x };
+        }
+    }
+}
+
+/// The `gemm` call: `c` row-major (`m × n`), or column-major (`c[i + j·m]`) when
+/// `column_major_out`.
+#[allow(clippy::too_many_arguments)]
+fn gemm_row_major(
+    c: &mut [f32],
+    a: &[f32],
+    a_stored: Stored,
+    b: &[f32],
+    b_stored: Stored,
+    (m, k, n): (usize, usize, usize),
+    accumulate: bool,
+    column_major_out: bool,
+) {
     // (row stride, column stride) of each operand, in elements.
     let (a_rs, a_cs) = match a_stored {
         Stored::AsIs => (k as isize, 1),
@@ -94,18 +215,24 @@ pub fn matmul(
         Stored::AsIs => (n as isize, 1),
         Stored::Transposed => (1, k as isize),
     };
-    // SAFETY: the asserts above guarantee that every element the strides address lies inside
+    let (c_rs, c_cs) = if column_major_out {
+        (1, m as isize)
+    } else {
+        (n as isize, 1)
+    };
+    // SAFETY: `matmul`'s asserts guarantee that every element the strides address lies inside
     // its slice: `a` is read at `i·a_rs + p·a_cs < m·k` for i < m, p < k (both layouts), `b` at
-    // `p·b_rs + j·b_cs < k·n`, and `c` is written at `i·n + j < m·n`. `c` is a unique borrow, so
-    // it aliases neither input.
+    // `p·b_rs + j·b_cs < k·n`, and `c` is written at `i·c_rs + j·c_cs < m·n` (both layouts; the
+    // temporaries of `narrow_product` hold `m·n` values). `c` is a unique borrow, so it aliases
+    // neither input.
     unsafe {
         gemm(
             m,
             n,
             k,
             c.as_mut_ptr(),
-            1,
-            n as isize,
+            c_cs,
+            c_rs,
             accumulate,
             a.as_ptr(),
             a_cs,
@@ -123,42 +250,50 @@ pub fn matmul(
     }
 }
 
-/// `out ← act(out + bias)` row by row (`bias` broadcast over the rows) in one pass, where
-/// `act(z) = z` for `z ≥ 0` and `slope·z` otherwise.
-pub fn add_bias_activation(out: &mut [f32], bias: &[f32], slope: f32) {
-    for row in out.chunks_exact_mut(bias.len()) {
-        for (v, &b) in row.iter_mut().zip(bias) {
-            let z = *v + b;
-            // A select, not a branch: the loop vectorises.
-            *v = if z < 0.0 { z * slope } else { z };
+crate::wide_fn! {
+    /// `out ← act(out + bias)` row by row (`bias` broadcast over the rows) in one pass, where
+    /// `act(z) = z` for `z ≥ 0` and `slope·z` otherwise.
+    pub fn add_bias_activation(out: &mut [f32], bias: &[f32], slope: f32) {
+        for row in out.chunks_exact_mut(bias.len()) {
+            for (v, &b) in row.iter_mut().zip(bias) {
+                let z = *v + b;
+                // A select, not a branch: the loop vectorises.
+                *v = if z < 0.0 { z * slope } else { z };
+            }
         }
     }
 }
 
-/// `out ← out + bias` row by row.
-pub fn add_bias(out: &mut [f32], bias: &[f32]) {
-    for row in out.chunks_exact_mut(bias.len()) {
-        for (v, &b) in row.iter_mut().zip(bias) {
-            *v += b;
+crate::wide_fn! {
+    /// `out ← out + bias` row by row.
+    pub fn add_bias(out: &mut [f32], bias: &[f32]) {
+        for row in out.chunks_exact_mut(bias.len()) {
+            for (v, &b) in row.iter_mut().zip(bias) {
+                *v += b;
+            }
         }
     }
 }
 
-/// Back through the activation of [`add_bias_activation`]: `grad ← grad · act'(z)`, with the
-/// derivative read from the activation's output `out` (1 where it is positive, `slope`
-/// elsewhere, as burn's `relu` backward gives 0 at 0).
-pub fn scale_by_activation_slope(grad: &mut [f32], out: &[f32], slope: f32) {
-    for (g, &a) in grad.iter_mut().zip(out) {
-        *g *= if a > 0.0 { 1.0 } else { slope };
+crate::wide_fn! {
+    /// Back through the activation of [`add_bias_activation`]: `grad ← grad · act'(z)`, with the
+    /// derivative read from the activation's output `out` (1 where it is positive, `slope`
+    /// elsewhere, as burn's `relu` backward gives 0 at 0).
+    pub fn scale_by_activation_slope(grad: &mut [f32], out: &[f32], slope: f32) {
+        for (g, &a) in grad.iter_mut().zip(out) {
+            *g *= if a > 0.0 { 1.0 } else { slope };
+        }
     }
 }
 
-/// `sums[j] = Σ_r m[r][j]`: the bias gradient of a layer from the gradient at its output.
-pub fn sum_rows(m: &[f32], sums: &mut [f32]) {
-    sums.fill(0.0);
-    for row in m.chunks_exact(sums.len()) {
-        for (s, &g) in sums.iter_mut().zip(row) {
-            *s += g;
+crate::wide_fn! {
+    /// `sums[j] = Σ_r m[r][j]`: the bias gradient of a layer from the gradient at its output.
+    pub fn sum_rows(m: &[f32], sums: &mut [f32]) {
+        sums.fill(0.0);
+        for row in m.chunks_exact(sums.len()) {
+            for (s, &g) in sums.iter_mut().zip(row) {
+                *s += g;
+            }
         }
     }
 }
@@ -233,34 +368,53 @@ pub fn linear_input_grad(
 mod tests {
     use super::*;
 
-    /// Every layout combination of the product against a plain triple loop, with accumulation.
+    /// Every layout combination of the product against a plain triple loop, with accumulation,
+    /// on shapes that take each path: `gemm` with a row-major output, a narrow output (one and
+    /// several columns) through the column-major temporary, and a tiny inner dimension.
     #[test]
     fn matmul_matches_triple_loop_in_every_layout() {
-        let (m, k, n) = (5, 7, 3);
-        let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
-        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.91).cos()).collect();
-        let at = |i: usize, p: usize, stored: Stored| match stored {
-            Stored::AsIs => a[i * k + p],
-            Stored::Transposed => a[p * m + i],
-        };
-        let bt = |p: usize, j: usize, stored: Stored| match stored {
-            Stored::AsIs => b[p * n + j],
-            Stored::Transposed => b[j * k + p],
-        };
-        for sa in [Stored::AsIs, Stored::Transposed] {
-            for sb in [Stored::AsIs, Stored::Transposed] {
-                for accumulate in [false, true] {
-                    let mut c = vec![1.5f32; m * n];
-                    matmul(&mut c, &a, sa, &b, sb, (m, k, n), accumulate);
-                    for i in 0..m {
-                        for j in 0..n {
-                            let mut want: f64 = if accumulate { 1.5 } else { 0.0 };
-                            for p in 0..k {
-                                want += at(i, p, sa) as f64 * bt(p, j, sb) as f64;
+        let shapes = [
+            (6, 7, 9),
+            (33, 20, 19),
+            (3, 7, 4),
+            (5, 7, 3),
+            (17, 6, 2),
+            (9, 7, 1),
+            (6, 3, 9),
+            (4, 1, 5),
+            (2, 4, 1),
+        ];
+        for (m, k, n) in shapes {
+            let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.91).cos()).collect();
+            let at = |i: usize, p: usize, stored: Stored| match stored {
+                Stored::AsIs => a[i * k + p],
+                Stored::Transposed => a[p * m + i],
+            };
+            let bt = |p: usize, j: usize, stored: Stored| match stored {
+                Stored::AsIs => b[p * n + j],
+                Stored::Transposed => b[j * k + p],
+            };
+            for sa in [Stored::AsIs, Stored::Transposed] {
+                for sb in [Stored::AsIs, Stored::Transposed] {
+                    for accumulate in [false, true] {
+                        // Values past `m·n` must stay as they were.
+                        let mut c = vec![1.5f32; m * n + 3];
+                        matmul(&mut c, &a, sa, &b, sb, (m, k, n), accumulate);
+                        for i in 0..m {
+                            for j in 0..n {
+                                let mut want: f64 = if accumulate { 1.5 } else { 0.0 };
+                                for p in 0..k {
+                                    want += at(i, p, sa) as f64 * bt(p, j, sb) as f64;
+                                }
+                                let got = c[i * n + j] as f64;
+                                assert!(
+                                    (got - want).abs() < 1e-5,
+                                    "{m}x{k}x{n} {sa:?} {sb:?} {accumulate}: {got} vs {want}"
+                                );
                             }
-                            let got = c[i * n + j] as f64;
-                            assert!((got - want).abs() < 1e-5, "{sa:?} {sb:?} {accumulate}");
                         }
+                        assert_eq!(c[m * n..], [1.5; 3], "{m}x{k}x{n} wrote past its output");
                     }
                 }
             }

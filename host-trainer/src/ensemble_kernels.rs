@@ -76,23 +76,37 @@ pub struct Workspace {
 }
 
 impl Workspace {
-    /// Sizes the forward buffers for `rows` rows (and, for training, the gradient buffers),
-    /// reallocating only when the row count changes.
+    /// Sizes the forward buffers for `rows` rows (and, for training, the gradient buffers). The
+    /// buffers only grow, so a workspace reused for row counts that vary from call to call (the
+    /// rollouts' per-member groups) allocates only when a call needs more than any before it.
     fn fit(&mut self, net: &Net, rows: usize, training: bool) {
-        if self.rows != rows || self.hidden.len() != net.hidden_layers() {
-            self.rows = rows;
-            self.hidden = net.shapes[..net.hidden_layers()]
-                .iter()
-                .map(|&(_, o)| vec![0.0; rows * o])
-                .collect();
-            self.head = vec![0.0; rows * net.shapes[net.hidden_layers()].1];
-            self.grad = [Vec::new(), Vec::new()];
+        self.rows = rows;
+        let layers = net.hidden_layers();
+        self.hidden.resize_with(layers, Vec::new);
+        for (h, &(_, o)) in self.hidden.iter_mut().zip(&net.shapes[..layers]) {
+            grow(h, rows * o);
         }
-        if training && self.grad[0].is_empty() {
+        grow(&mut self.head, rows * net.shapes[layers].1);
+        if training {
             let widest = net.shapes.iter().map(|s| s.1).max().unwrap_or(0);
-            self.grad = [vec![0.0; rows * widest], vec![0.0; rows * widest]];
+            for g in &mut self.grad {
+                grow(g, rows * widest);
+            }
         }
     }
+}
+
+/// Lengthens `v` to at least `len` values (new ones zero); never shortens it.
+fn grow(v: &mut Vec<f32>, len: usize) {
+    if v.len() < len {
+        v.resize(len, 0.0);
+    }
+}
+
+thread_local! {
+    /// The prediction workspace of this thread, reused from call to call.
+    static PREDICT_WORKSPACE: std::cell::RefCell<Workspace> =
+        std::cell::RefCell::new(Workspace::default());
 }
 
 /// Member `m`'s forward pass on `x` (`[rows, in]`): the hidden activations and the raw head
@@ -147,7 +161,7 @@ fn clamp(raw: f32) -> (f32, f32, f32) {
 fn read_prediction(net: &Net, head: &[f32], x: &[f32], mean: &mut [f32], log_var: &mut [f32]) {
     let t = net.target_dim();
     let d_in = net.input_dim();
-    for (r, out) in head.chunks_exact(2 * t).enumerate() {
+    for (r, out) in head.chunks_exact(2 * t).take(mean.len() / t).enumerate() {
         let obs = &x[r * d_in..][..net.obs_dim];
         for k in 0..t {
             let residual = if k < net.obs_dim { obs[k] } else { 0.0 };
@@ -158,7 +172,7 @@ fn read_prediction(net: &Net, head: &[f32], x: &[f32], mean: &mut [f32], log_var
 }
 
 /// Member `m`'s prediction on `rows` rows of `x`: means and clamped log-variances, `[rows, T]`
-/// each. Rollouts predict a different number of rows every time, so the buffers are the call's
+/// each. The activations go through this thread's reused workspace; the outputs are the call's
 /// own.
 pub fn predict(
     net: &Net,
@@ -170,10 +184,11 @@ pub fn predict(
     let t = net.target_dim();
     let (mut mean, mut log_var) = (vec![0.0; rows * t], vec![0.0; rows * t]);
     if rows > 0 {
-        let mut ws = Workspace::default();
-        ws.fit(net, rows, false);
-        forward(net, params, m, x, rows, &mut ws);
-        read_prediction(net, &ws.head, x, &mut mean, &mut log_var);
+        PREDICT_WORKSPACE.with_borrow_mut(|ws| {
+            ws.fit(net, rows, false);
+            forward(net, params, m, x, rows, ws);
+            read_prediction(net, &ws.head, x, &mut mean, &mut log_var);
+        });
     }
     (mean, log_var)
 }
@@ -200,7 +215,7 @@ pub fn loss_and_gradient(
 
     // The loss and its gradient with respect to the head output, over the output in place.
     let mut loss = 0.0f64;
-    for (r, out) in ws.head.chunks_exact_mut(2 * t).enumerate() {
+    for (r, out) in ws.head[..rows * 2 * t].chunks_exact_mut(2 * t).enumerate() {
         let obs = &x[r * d_in..][..net.obs_dim];
         let target = &y[r * t..][..t];
         for k in 0..t {
@@ -223,7 +238,7 @@ pub fn loss_and_gradient(
         let (w, _) = net.layer(params, l, m);
         let [upstream, below] = &mut ws.grad;
         let d_out: &mut [f32] = if l == layers {
-            &mut ws.head
+            &mut ws.head[..rows * fan_out]
         } else {
             // Through the LeakyReLU: its output has the sign of its input.
             let d = &mut upstream[..rows * fan_out];

@@ -42,4 +42,5 @@ pub mod plot;
 pub mod rng;
 pub mod run;
 pub mod scratch;
+pub mod simd;
 pub mod trainer;

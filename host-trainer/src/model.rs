@@ -266,16 +266,33 @@ impl AmsgradAdam {
                 &mut self.max_second_moment[i],
             );
             assert!(p.len() == m.len() && g.len() == m.len(), "tensor {i} size");
-            // Zipped iterators, no indexing: the loop compiles to vector instructions.
-            let moments = m.iter_mut().zip(v.iter_mut()).zip(v_max.iter_mut());
-            for ((pk, &gk), ((mk, vk), vmk)) in p.iter_mut().zip(g.iter()).zip(moments) {
-                let gk = gk + wd * *pk;
-                *mk = b1 * *mk + (1.0 - b1) * gk;
-                *vk = b2 * *vk + (1.0 - b2) * gk * gk;
-                *vmk = vmk.max(*vk);
-                let denom = vmk.sqrt() * inv_bias2_sqrt + eps;
-                *pk -= step_size * *mk / denom;
-            }
+            let coefs = [b1, b2, wd, eps, step_size, inv_bias2_sqrt];
+            amsgrad_update(p, g, m, v, v_max, coefs);
+        }
+    }
+}
+
+crate::wide_fn! {
+    /// The element-wise AMSGrad update of one tensor; `coefs` = `[β1, β2, weight decay, ε,
+    /// step size, 1/√(1 − β2^t)]`.
+    fn amsgrad_update(
+        p: &mut [f32],
+        g: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+        v_max: &mut [f32],
+        coefs: [f32; 6],
+    ) {
+        let [b1, b2, wd, eps, step_size, inv_bias2_sqrt] = coefs;
+        // Zipped iterators, no indexing: the loop compiles to vector instructions.
+        let moments = m.iter_mut().zip(v.iter_mut()).zip(v_max.iter_mut());
+        for ((pk, &gk), ((mk, vk), vmk)) in p.iter_mut().zip(g.iter()).zip(moments) {
+            let gk = gk + wd * *pk;
+            *mk = b1 * *mk + (1.0 - b1) * gk;
+            *vk = b2 * *vk + (1.0 - b2) * gk * gk;
+            *vmk = vmk.max(*vk);
+            let denom = vmk.sqrt() * inv_bias2_sqrt + eps;
+            *pk -= step_size * *mk / denom;
         }
     }
 }

@@ -98,9 +98,7 @@ impl Net {
 
     /// Polyak averaging `θ' ← (1−τ)θ' + τθ` towards `online`.
     pub fn soft_update_from(&mut self, online: &Net, tau: f32) {
-        for (t, &s) in self.params.iter_mut().zip(&online.params) {
-            *t = (1.0 - tau) * *t + tau * s;
-        }
+        polyak(&mut self.params, &online.params, tau);
     }
 
     /// Whether every parameter is finite.
@@ -466,6 +464,15 @@ pub fn actor_loss_grad(
 /// FLOPs of one forward pass of `net` on one row (2·in·out per layer).
 pub fn forward_flops_per_row(net: &Net) -> f64 {
     net.shapes.iter().map(|&(i, o)| 2.0 * (i * o) as f64).sum()
+}
+
+crate::wide_fn! {
+    /// `target ← (1 − τ)·target + τ·online`, element by element.
+    fn polyak(target: &mut [f32], online: &[f32], tau: f32) {
+        for (t, &s) in target.iter_mut().zip(online) {
+            *t = (1.0 - tau) * *t + tau * s;
+        }
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,110 @@
+//! Wide-vector builds of the element-wise loops, chosen at run time.
+//!
+//! The trainer is compiled for the baseline x86-64 target, so a plain loop over `f32`s compiles
+//! to 128-bit SSE2 instructions, while the matrix products (`gemm`) detect AVX-512 at run time
+//! and use 512-bit registers. The element-wise passes between the products (bias and
+//! activation, their backward passes, Adam, the soft target updates) then run at a quarter of
+//! the width the machine has. [`wide_fn!`] compiles a function body twice, once for the
+//! baseline and once with AVX-512F, AVX2 and FMA enabled, and calls the wide one where the CPU
+//! has those features (checked once per process).
+//!
+//! Both builds compute the same IEEE operations in the same order: Rust never contracts
+//! `a * b + c` into a fused multiply-add and never reassociates a sum, so enabling the features
+//! changes the instruction width, not the results (tested bit for bit in
+//! `wide_and_baseline_builds_agree_bit_for_bit`).
+
+use std::sync::OnceLock;
+
+/// Whether this CPU runs the wide builds (AVX-512F, AVX2 and FMA), detected once.
+pub fn wide() -> bool {
+    static WIDE: OnceLock<bool> = OnceLock::new();
+    *WIDE.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::is_x86_feature_detected!("avx512f")
+                && std::is_x86_feature_detected!("avx2")
+                && std::is_x86_feature_detected!("fma")
+                && std::env::var_os("HOST_TRAINER_NO_WIDE").is_none()
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    })
+}
+
+/// Defines `fn name(args) -> ret { body }` whose body is compiled for the baseline target and
+/// again with AVX-512F, AVX2 and FMA, the wide build running where [`wide`] says so.
+/// Arguments are plain `name: Type` pairs; the function may not be generic.
+#[macro_export]
+macro_rules! wide_fn {
+    (
+        $(#[$meta:meta])*
+        $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block
+    ) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[inline(always)]
+            fn body($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                unsafe fn wide_body($($arg: $ty),*) $(-> $ret)? {
+                    body($($arg),*)
+                }
+                if $crate::simd::wide() {
+                    // SAFETY: `wide()` checked at run time that this CPU has every feature
+                    // `wide_body` is compiled for.
+                    return unsafe { wide_body($($arg),*) };
+                }
+            }
+            body($($arg),*)
+        }
+    };
+}
+
+#[cfg(test)]
+mod tests {
+    wide_fn! {
+        /// A little of everything the wide builds run: products, sums, square roots, divisions,
+        /// selects.
+        fn mix(out: &mut [f32], a: &[f32], b: &[f32]) -> f32 {
+            let mut acc = [0.0f32; 16];
+            for (k, ((o, &x), &y)) in out.iter_mut().zip(a).zip(b).enumerate() {
+                let z = x * y + 0.25 * x;
+                let z = if z < 0.0 { 0.01 * z } else { z };
+                *o = z.abs().sqrt() / (1.0 + y * y) - 1e-8;
+                acc[k % 16] += z * z;
+            }
+            acc.iter().sum()
+        }
+    }
+
+    /// The wide build's results equal the baseline's bit for bit (when this CPU has it).
+    #[test]
+    fn wide_and_baseline_builds_agree_bit_for_bit() {
+        let n = 1037;
+        let a: Vec<f32> = (0..n)
+            .map(|i| ((i * 7919) % 1000) as f32 / 37.0 - 13.0)
+            .collect();
+        let b: Vec<f32> = (0..n)
+            .map(|i| ((i * 104_729) % 997) as f32 / 91.0 - 5.0)
+            .collect();
+        let mut wide_out = vec![0.0f32; n];
+        let wide_sum = mix(&mut wide_out, &a, &b);
+        // The baseline build, called directly.
+        let mut base_out = vec![0.0f32; n];
+        let mut acc = [0.0f32; 16];
+        for (k, ((o, &x), &y)) in base_out.iter_mut().zip(&a).zip(&b).enumerate() {
+            let z = x * y + 0.25 * x;
+            let z = if z < 0.0 { 0.01 * z } else { z };
+            *o = z.abs().sqrt() / (1.0 + y * y) - 1e-8;
+            acc[k % 16] += z * z;
+        }
+        let base_sum: f32 = acc.iter().sum();
+        assert_eq!(wide_sum.to_bits(), base_sum.to_bits());
+        for (w, b) in wide_out.iter().zip(&base_out) {
+            assert_eq!(w.to_bits(), b.to_bits());
+        }
+    }
+}
