@@ -27,6 +27,7 @@
 //! (T)]` with `T = D_o + 1`.
 
 use crate::dense::{linear, matmul, scale_by_activation_slope, sum_rows, Stored};
+use crate::fastmath;
 use crate::model::{LEAKY_SLOPE, LOG_VAR_MAX, LOG_VAR_MIN};
 
 /// The dimensions of one member's network.
@@ -136,11 +137,13 @@ fn forward(net: &Net, params: &[Vec<f32>], m: usize, x: &[f32], rows: usize, ws:
 /// `d lv / d raw = σ(c)·σ(a)`, where `σ(a) = e^a / (1 + e^a)` and `σ(c) = e^c / (1 + e^c)`.
 /// `e^a` is formed from `e^{−|a|} ≤ 1` so that nothing overflows; `e^c` always lies in
 /// `(0, K)`.
-#[inline]
+/// The exponential and the logarithm are [`crate::fastmath`]'s, so the loops over the head
+/// output vectorise.
+#[inline(always)]
 fn clamp(raw: f32) -> (f32, f32, f32) {
     let k = (LOG_VAR_MAX - LOG_VAR_MIN).exp();
     let a = LOG_VAR_MAX - raw;
-    let e = (-a.abs()).exp();
+    let e = fastmath::exp(-a.abs());
     let (exp_c, sigma_a) = if a >= 0.0 {
         // e^a = 1/e: K/(1 + 1/e) = K·e/(1 + e); σ(a) = 1/(1 + e).
         (k * e / (1.0 + e), 1.0 / (1.0 + e))
@@ -150,7 +153,7 @@ fn clamp(raw: f32) -> (f32, f32, f32) {
     // `ln(1 + e^c)` rather than `ln_1p(e^c)`: glibc's `log1pf` costs several times `logf`,
     // and here the sum is added to MIN = −5, so the rounding of `1 + e^c` (relative 2⁻²⁴) moves
     // `lv` by less than a quarter of its own last place.
-    let lv = LOG_VAR_MIN + (1.0 + exp_c).ln();
+    let lv = LOG_VAR_MIN + fastmath::ln(1.0 + exp_c);
     let precision = (-LOG_VAR_MIN).exp() / (1.0 + exp_c);
     let sigma_c = exp_c / (1.0 + exp_c);
     (lv, precision, sigma_c * sigma_a)
@@ -159,14 +162,32 @@ fn clamp(raw: f32) -> (f32, f32, f32) {
 /// Turns the raw head output `[rows, 2T]` into `(mean, clamped log-variance)` rows of `T`, with
 /// the residual `o` (the first D_o columns of `x`) added to the mean.
 fn read_prediction(net: &Net, head: &[f32], x: &[f32], mean: &mut [f32], log_var: &mut [f32]) {
-    let t = net.target_dim();
-    let d_in = net.input_dim();
-    for (r, out) in head.chunks_exact(2 * t).take(mean.len() / t).enumerate() {
-        let obs = &x[r * d_in..][..net.obs_dim];
-        for k in 0..t {
-            let residual = if k < net.obs_dim { obs[k] } else { 0.0 };
-            mean[r * t + k] = out[k] + residual;
-            log_var[r * t + k] = clamp(out[t + k]).0;
+    prediction_rows(head, x, mean, log_var, net.obs_dim, net.input_dim());
+}
+
+crate::wide_fn! {
+    /// The rows of [`read_prediction`]: `T = D_o + 1` values per row, the observation's first
+    /// (with its residual), the reward's last.
+    fn prediction_rows(
+        head: &[f32],
+        x: &[f32],
+        mean: &mut [f32],
+        log_var: &mut [f32],
+        obs_dim: usize,
+        d_in: usize,
+    ) {
+        let t = obs_dim + 1;
+        let rows = mean.chunks_exact_mut(t).zip(log_var.chunks_exact_mut(t));
+        for (r, (out, (mean, log_var))) in head.chunks_exact(2 * t).zip(rows).enumerate() {
+            let obs = &x[r * d_in..][..obs_dim];
+            let (delta, raw) = out.split_at(t);
+            for ((m, &d), &o) in mean[..obs_dim].iter_mut().zip(delta).zip(obs) {
+                *m = d + o;
+            }
+            mean[obs_dim] = delta[obs_dim] + 0.0;
+            for (lv, &z) in log_var.iter_mut().zip(raw) {
+                *lv = clamp(z).0;
+            }
         }
     }
 }
@@ -213,22 +234,12 @@ pub fn loss_and_gradient(
     let d_in = net.input_dim();
     let scale = 1.0 / (rows * t) as f32;
 
-    // The loss and its gradient with respect to the head output, over the output in place.
-    let mut loss = 0.0f64;
-    for (r, out) in ws.head[..rows * 2 * t].chunks_exact_mut(2 * t).enumerate() {
-        let obs = &x[r * d_in..][..net.obs_dim];
-        let target = &y[r * t..][..t];
-        for k in 0..t {
-            let residual = if k < net.obs_dim { obs[k] } else { 0.0 };
-            let diff = out[k] + residual - target[k];
-            let (lv, precision, slope) = clamp(out[t + k]);
-            let weighted = diff * diff * precision;
-            loss += f64::from(weighted + lv);
-            out[k] = 2.0 * diff * precision * scale;
-            out[t + k] = (1.0 - weighted) * scale * slope;
-        }
-    }
-    let loss = loss / (rows * t) as f64;
+    // The loss and its gradient with respect to the head output, over the output in place; the
+    // loss terms go to a temporary and are summed in f64 after the (vectorised) pass.
+    let mut terms = crate::scratch::Buf::uninit(rows * t);
+    let head = &mut ws.head[..rows * 2 * t];
+    loss_rows(head, x, y, &mut terms, net.obs_dim, d_in, scale);
+    let loss = terms.iter().map(|&v| f64::from(v)).sum::<f64>() / (rows * t) as f64;
 
     // Backward, head first. `grad[0]` holds the gradient with respect to the current layer's
     // output (after the activation), `grad[1]` receives the one below.
@@ -273,6 +284,53 @@ pub fn loss_and_gradient(
         }
     }
     loss
+}
+
+crate::wide_fn! {
+    /// The §6 loss pass over the head output `[rows, 2T]`: each value's loss term
+    /// `(μ − y)²·e^{−lv} + lv` into `terms` (`[rows, T]`), and over the output, the gradient
+    /// of the mean loss (`scale` = 1/(rows·T)) with respect to it.
+    fn loss_rows(
+        head: &mut [f32],
+        x: &[f32],
+        y: &[f32],
+        terms: &mut [f32],
+        obs_dim: usize,
+        d_in: usize,
+        scale: f32,
+    ) {
+        let t = obs_dim + 1;
+        let rows = head.chunks_exact_mut(2 * t).zip(terms.chunks_exact_mut(t));
+        for (r, (out, terms)) in rows.enumerate() {
+            let obs = &x[r * d_in..][..obs_dim];
+            let target = &y[r * t..][..t];
+            let (mean, raw) = out.split_at_mut(t);
+            let (mean, mean_reward) = mean.split_at_mut(obs_dim);
+            let (raw, raw_reward) = raw.split_at_mut(obs_dim);
+            let (terms, term_reward) = terms.split_at_mut(obs_dim);
+            // Equal-length slices and an index: the form LLVM vectorises (a chain of five
+            // zipped iterators stayed scalar).
+            let n = obs_dim;
+            let (mean, raw, obs) = (&mut mean[..n], &mut raw[..n], &obs[..n]);
+            let (target_obs, terms) = (&target[..n], &mut terms[..n]);
+            for k in 0..n {
+                terms[k] = loss_term(&mut mean[k], &mut raw[k], obs[k], target_obs[k], scale);
+            }
+            term_reward[0] = loss_term(&mut mean_reward[0], &mut raw_reward[0], 0.0, target[obs_dim], scale);
+        }
+    }
+}
+
+/// One value's loss term `(μ − y)²·e^{−lv} + lv`, with μ = `m + residual`, lv the clamp of `z`;
+/// `m` and `z` are overwritten with the gradient of `scale`·term with respect to them.
+#[inline(always)]
+fn loss_term(m: &mut f32, z: &mut f32, residual: f32, y: f32, scale: f32) -> f32 {
+    let diff = *m + residual - y;
+    let (lv, precision, slope) = clamp(*z);
+    let weighted = diff * diff * precision;
+    *m = 2.0 * diff * precision * scale;
+    *z = (1.0 - weighted) * scale * slope;
+    weighted + lv
 }
 
 #[cfg(test)]

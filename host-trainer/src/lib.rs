@@ -26,6 +26,7 @@ pub mod ensemble_kernels;
 pub mod eval;
 pub mod experiments;
 pub mod export;
+pub mod fastmath;
 pub mod fpenv;
 pub mod fused_nets;
 pub mod heap;

@@ -672,11 +672,19 @@ impl Mambpo {
         let mut out_rows: Vec<(usize, &mut [f32])> = sampled.chunks_mut(d).enumerate().collect();
         for_each_parallel(&mut out_rows, self.settings.threads, |(m, out)| {
             let noise = &draws[rows[*m]].noise[a_dim..];
-            for (k, v) in out.iter_mut().enumerate() {
-                *v = mean[*m * d + k] + (0.5 * log_var[*m * d + k]).exp() * noise[k];
-            }
+            let row = *m * d..(*m + 1) * d;
+            gaussian_sample(out, &mean[row.clone()], &log_var[row], noise);
         });
         Ok(sampled)
+    }
+}
+
+crate::wide_fn! {
+    /// `out = mean + e^{log_var/2}·noise`, element by element.
+    fn gaussian_sample(out: &mut [f32], mean: &[f32], log_var: &[f32], noise: &[f32]) {
+        for (((v, &mu), &lv), &z) in out.iter_mut().zip(mean).zip(log_var).zip(noise) {
+            *v = mu + crate::fastmath::exp(0.5 * lv) * z;
+        }
     }
 }
 
