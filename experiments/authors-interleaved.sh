@@ -8,7 +8,8 @@
 #   experiments/authors-interleaved.sh AUTHORS_DIR [OUT_DIR] [ROUNDS]
 #
 # PYTHON_TORCH names a Python with torch (default: python3); HT the trainer binary (default:
-# target/release/host-trainer, built first). Stop training runs first (kill -STOP PID).
+# target/release/host-trainer, built first); THREADS the thread counts of each round (default:
+# "2 1"). Stop training runs first (kill -STOP PID).
 set -euo pipefail
 authors=${1:?usage: experiments/authors-interleaved.sh AUTHORS_DIR [OUT_DIR] [ROUNDS]}
 out=${2:-results/authors-baseline/interleaved}
@@ -19,8 +20,9 @@ if [ -z "${HT:-}" ]; then
   HT=target/release/host-trainer
 fi
 mkdir -p "$out"
+threads=${THREADS:-2 1}
 for r in $(seq 1 "$rounds"); do
-  for t in 2 1; do
+  for t in $threads; do
     cat /proc/loadavg > "$out/loadavg_r${r}_t${t}.txt"
     OMP_WAIT_POLICY=PASSIVE "$py" experiments/pytorch-reference/authors_bench.py \
       --authors-dir "$authors" --threads "$t" --steps 5 --repeats 3 --warmup 2 \
@@ -32,10 +34,10 @@ for r in $(seq 1 "$rounds"); do
   done
 done
 # The ratio of each pair, and the medians over rounds.
-"$py" - "$out" "$rounds" <<'PY'
+"$py" - "$out" "$rounds" $threads <<'PY'
 import json, statistics, sys
 out, rounds = sys.argv[1], int(sys.argv[2])
-for t in (2, 1):
+for t in map(int, sys.argv[3:]):
     ratios = []
     for r in range(1, rounds + 1):
         a = json.load(open(f"{out}/authors_r{r}_t{t}.json"))["ms_per_env_step"]
