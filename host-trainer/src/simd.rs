@@ -4,7 +4,7 @@
 //! to 128-bit SSE2 instructions, while the matrix products (`gemm`) detect AVX-512 at run time
 //! and use 512-bit registers. The element-wise passes between the products (bias and
 //! activation, their backward passes, Adam, the soft target updates) then run at a quarter of
-//! the width the machine has. [`wide_fn!`] compiles a function body twice, once for the
+//! the width the machine has. [`crate::wide_fn!`] compiles a function body twice, once for the
 //! baseline and once with AVX-512F, AVX2 and FMA enabled, and calls the wide one where the CPU
 //! has those features (checked once per process).
 //!
