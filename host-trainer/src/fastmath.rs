@@ -40,8 +40,8 @@ pub fn exp(x: f32) -> f32 {
 pub fn ln(y: f32) -> f32 {
     let bits = y.to_bits();
     let e = ((bits >> 23) & 0xff) as i32 - 127;
-    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // in [1, 2)
-                                                                // m in [√½, √2) so that s below is at most 0.1716.
+    // The mantissa as m in [1, 2), then moved to [√½, √2) so that s below is at most 0.1716.
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
     let big = m > std::f32::consts::SQRT_2;
     let m = if big { 0.5 * m } else { m };
     let e = (if big { e + 1 } else { e }) as f32;
