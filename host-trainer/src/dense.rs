@@ -93,7 +93,7 @@ pub fn matmul(
         narrow_product(c, a, a_stored, b, b_stored, (m, k, n), accumulate);
         return;
     }
-    gemm_row_major(c, a, a_stored, b, b_stored, (m, k, n), accumulate, false);
+    gemm_product(c, a, a_stored, b, b_stored, (m, k, n), accumulate, false);
 }
 
 /// Inner dimensions up to this size run as plain loops: `gemm` packs and dispatches for them as
@@ -180,11 +180,11 @@ fn narrow_product(
 ) {
     if n == 1 {
         // One column: row-major and column-major are the same layout.
-        gemm_row_major(c, a, a_stored, b, b_stored, (m, k, n), accumulate, true);
+        gemm_product(c, a, a_stored, b, b_stored, (m, k, n), accumulate, true);
         return;
     }
     let mut t = crate::scratch::Buf::uninit(m * n);
-    gemm_row_major(&mut t, a, a_stored, b, b_stored, (m, k, n), false, true);
+    gemm_product(&mut t, a, a_stored, b, b_stored, (m, k, n), false, true);
     for (i, row) in c[..m * n].chunks_exact_mut(n).enumerate() {
         for (j, v) in row.iter_mut().enumerate() {
             let x = t[j * m + i];
@@ -196,7 +196,7 @@ fn narrow_product(
 /// The `gemm` call: `c` row-major (`m × n`), or column-major (`c[i + j·m]`) when
 /// `column_major_out`.
 #[allow(clippy::too_many_arguments)]
-fn gemm_row_major(
+fn gemm_product(
     c: &mut [f32],
     a: &[f32],
     a_stored: Stored,

@@ -63,11 +63,10 @@ impl Net {
     }
 }
 
-/// Buffers of one member's forward and backward pass, sized for a number of rows and reused
-/// from step to step.
+/// Buffers of one member's forward and backward pass, reused from step to step. They hold at
+/// least the current call's rows; only their first `rows × width` values are read.
 #[derive(Debug, Clone, Default)]
 pub struct Workspace {
-    rows: usize,
     /// Post-activation output of every hidden layer, `[rows, fan_out]`.
     hidden: Vec<Vec<f32>>,
     /// Head output, then (in training) the loss gradient with respect to it, `[rows, 2T]`.
@@ -81,7 +80,6 @@ impl Workspace {
     /// buffers only grow, so a workspace reused for row counts that vary from call to call (the
     /// rollouts' per-member groups) allocates only when a call needs more than any before it.
     fn fit(&mut self, net: &Net, rows: usize, training: bool) {
-        self.rows = rows;
         let layers = net.hidden_layers();
         self.hidden.resize_with(layers, Vec::new);
         for (h, &(_, o)) in self.hidden.iter_mut().zip(&net.shapes[..layers]) {

@@ -65,18 +65,24 @@ macro_rules! wide_fn {
 
 #[cfg(test)]
 mod tests {
+    /// A little of everything the wide builds run: products, sums, square roots, divisions,
+    /// selects. Called directly from the test, it is the baseline build.
+    #[inline(always)]
+    fn mix_body(out: &mut [f32], a: &[f32], b: &[f32]) -> f32 {
+        let mut acc = [0.0f32; 16];
+        for (k, ((o, &x), &y)) in out.iter_mut().zip(a).zip(b).enumerate() {
+            let z = x * y + 0.25 * x;
+            let z = if z < 0.0 { 0.01 * z } else { z };
+            *o = z.abs().sqrt() / (1.0 + y * y) - 1e-8;
+            acc[k % 16] += z * z;
+        }
+        acc.iter().sum()
+    }
+
     wide_fn! {
-        /// A little of everything the wide builds run: products, sums, square roots, divisions,
-        /// selects.
+        /// [`mix_body`] in the wide build (where this CPU has it).
         fn mix(out: &mut [f32], a: &[f32], b: &[f32]) -> f32 {
-            let mut acc = [0.0f32; 16];
-            for (k, ((o, &x), &y)) in out.iter_mut().zip(a).zip(b).enumerate() {
-                let z = x * y + 0.25 * x;
-                let z = if z < 0.0 { 0.01 * z } else { z };
-                *o = z.abs().sqrt() / (1.0 + y * y) - 1e-8;
-                acc[k % 16] += z * z;
-            }
-            acc.iter().sum()
+            mix_body(out, a, b)
         }
     }
 
@@ -90,18 +96,9 @@ mod tests {
         let b: Vec<f32> = (0..n)
             .map(|i| ((i * 104_729) % 997) as f32 / 91.0 - 5.0)
             .collect();
-        let mut wide_out = vec![0.0f32; n];
+        let (mut wide_out, mut base_out) = (vec![0.0f32; n], vec![0.0f32; n]);
         let wide_sum = mix(&mut wide_out, &a, &b);
-        // The baseline build, called directly.
-        let mut base_out = vec![0.0f32; n];
-        let mut acc = [0.0f32; 16];
-        for (k, ((o, &x), &y)) in base_out.iter_mut().zip(&a).zip(&b).enumerate() {
-            let z = x * y + 0.25 * x;
-            let z = if z < 0.0 { 0.01 * z } else { z };
-            *o = z.abs().sqrt() / (1.0 + y * y) - 1e-8;
-            acc[k % 16] += z * z;
-        }
-        let base_sum: f32 = acc.iter().sum();
+        let base_sum = mix_body(&mut base_out, &a, &b);
         assert_eq!(wide_sum.to_bits(), base_sum.to_bits());
         for (w, b) in wide_out.iter().zip(&base_out) {
             assert_eq!(w.to_bits(), b.to_bits());
