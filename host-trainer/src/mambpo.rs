@@ -290,30 +290,42 @@ fn splitmix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// One agent's share of the rollout actions on a range of rows: (agent, rows, its obs rows, its
-/// noise, its actions).
-type ActorTask = (usize, std::ops::Range<usize>, Vec<f32>, Vec<f32>, Vec<f32>);
-
-/// The random draws of one rollout row, in the order they are drawn from its generator.
-struct RowDraws {
-    start: usize,
-    member: usize,
-    /// Action noise (N·2), observation noise (D_o), reward noise (1).
+/// The random draws of the rollout rows, drawn from each row's own generator in this order:
+/// the start row in B_env, the member, then the noise: action noise (N·2), observation noise
+/// (D_o), reward noise (1). A row without the model draws its action noise only: the same
+/// values, the first pairs of the same stream.
+struct Draws {
+    start: Vec<usize>,
+    member: Vec<usize>,
+    /// `rows × noise_len`, row-major; a row without the model fills its first N·2 values.
     noise: Vec<f32>,
+    noise_len: usize,
 }
 
-fn draw_row(key: u64, row: usize, real_len: usize, members: usize, noise_len: usize) -> RowDraws {
+impl Draws {
+    fn noise(&self, r: usize) -> &[f32] {
+        &self.noise[r * self.noise_len..(r + 1) * self.noise_len]
+    }
+}
+
+/// Draws row `row` of the rollout keyed `key` (see [`Draws`]) and returns its start row and
+/// member; `noise` is filled with as many normals as it holds.
+fn draw_row(
+    key: u64,
+    row: usize,
+    real_len: usize,
+    members: usize,
+    noise: &mut [f32],
+) -> (usize, usize) {
     let mut rng = row_rng(key, row);
     let start = index(&mut rng, real_len);
     let member = index(&mut rng, members);
-    let mut noise = vec![0.0; noise_len];
-    fill_normal_pairs(&mut rng, &mut noise);
-    RowDraws {
-        start,
-        member,
-        noise,
-    }
+    fill_normal_pairs(&mut rng, noise);
+    (start, member)
 }
+
+/// Rows per parallel task of the rollout draws.
+const DRAW_ROWS: usize = 256;
 
 /// Rows per task of [`rollout_actions`]: an actor's two hidden activations for this many rows
 /// (2 × 256 KiB) stay in a core's L2 cache, where those of a whole half of the ~10,000 rollout
@@ -322,61 +334,51 @@ const ROLLOUT_ACTOR_ROWS: usize = 512;
 
 /// The online actors' stochastic actions for the rollout rows (`obs` joint, row-major; each
 /// row's action noise from its draws), joint and row-major. Each agent's rows run in blocks of
-/// [`ROLLOUT_ACTOR_ROWS`], as tasks that balance over the threads; rows are independent, and
-/// the blocks do not depend on the thread count.
+/// [`ROLLOUT_ACTOR_ROWS`], as tasks that balance over the threads and gather their own inputs;
+/// rows are independent, and the blocks do not depend on the thread count.
 fn rollout_actions(
     cx: &Compute,
     masac: &Masac,
     obs_dim: usize,
     obs: &[f32],
-    draws: &[RowDraws],
+    draws: &Draws,
     threads: usize,
 ) -> Vec<f32> {
-    let n = draws.len();
+    let n = draws.start.len();
     let (o_dim, a_dim) = (obs_dim * N_AGENTS, ACT_DIM * N_AGENTS);
-    let blocks: Vec<std::ops::Range<usize>> = (0..n)
-        .step_by(ROLLOUT_ACTOR_ROWS)
-        .map(|start| start..(start + ROLLOUT_ACTOR_ROWS).min(n))
-        .collect();
-    let mut tasks: Vec<ActorTask> = (0..N_AGENTS)
-        .flat_map(|j| blocks.iter().map(move |b| (j, b.clone())))
-        .map(|(j, rows)| {
-            let k = rows.len();
-            let mut agent_obs = vec![0.0f32; k * obs_dim];
-            let mut eps = vec![0.0f32; k * ACT_DIM];
-            for (t, d) in draws[rows.clone()].iter().enumerate() {
-                let r = rows.start + t;
-                agent_obs[t * obs_dim..(t + 1) * obs_dim]
-                    .copy_from_slice(&obs[r * o_dim + j * obs_dim..][..obs_dim]);
-                eps[t * ACT_DIM..(t + 1) * ACT_DIM]
-                    .copy_from_slice(&d.noise[j * ACT_DIM..][..ACT_DIM]);
-            }
-            (j, rows, agent_obs, eps, vec![0.0f32; k * ACT_DIM])
+    // (agent, rows, the agent's actions on them)
+    let mut tasks: Vec<(usize, std::ops::Range<usize>, Vec<f32>)> = (0..N_AGENTS)
+        .flat_map(|j| {
+            (0..n)
+                .step_by(ROLLOUT_ACTOR_ROWS)
+                .map(move |start| (j, start..(start + ROLLOUT_ACTOR_ROWS).min(n), Vec::new()))
         })
         .collect();
-    for_each_parallel(
-        &mut tasks,
-        threads,
-        |(j, rows, agent_obs, eps, agent_act)| {
-            let k = rows.len();
-            if k == 0 {
-                return;
-            }
-            let mut logp = crate::scratch::Buf::uninit(k);
-            actor_sample(
-                cx,
-                &masac.agents[*j].actor,
-                masac.clamp(),
-                agent_obs,
-                k,
-                eps,
-                agent_act,
-                &mut logp,
-            );
-        },
-    );
+    for_each_parallel(&mut tasks, threads, |(j, rows, agent_act)| {
+        let k = rows.len();
+        let mut agent_obs = crate::scratch::Buf::uninit(k * obs_dim);
+        let mut eps = crate::scratch::Buf::uninit(k * ACT_DIM);
+        for (t, r) in rows.clone().enumerate() {
+            agent_obs[t * obs_dim..(t + 1) * obs_dim]
+                .copy_from_slice(&obs[r * o_dim + *j * obs_dim..][..obs_dim]);
+            eps[t * ACT_DIM..(t + 1) * ACT_DIM]
+                .copy_from_slice(&draws.noise(r)[*j * ACT_DIM..][..ACT_DIM]);
+        }
+        *agent_act = vec![0.0f32; k * ACT_DIM];
+        let mut logp = crate::scratch::Buf::uninit(k);
+        actor_sample(
+            cx,
+            &masac.agents[*j].actor,
+            masac.clamp(),
+            &agent_obs,
+            k,
+            &eps,
+            agent_act,
+            &mut logp,
+        );
+    });
     let mut act = vec![0.0f32; n * a_dim];
-    for (j, rows, _, _, agent_act) in &tasks {
+    for (j, rows, agent_act) in &tasks {
         for (t, r) in rows.clone().enumerate() {
             act[r * a_dim + j * ACT_DIM..][..ACT_DIM]
                 .copy_from_slice(&agent_act[t * ACT_DIM..][..ACT_DIM]);
@@ -513,28 +515,40 @@ impl Mambpo {
         let noise_len = a_dim + o_dim + 1;
         let members = self.model.members();
         // Each row's draws come from its own counter-based stream, so they can be drawn on any
-        // thread in any order with the same result. A row without the model draws its action
-        // noise only: the same values, the first pairs of the same stream.
-        let mut slots: Vec<(usize, bool, Option<RowDraws>)> = wanted
-            .iter()
-            .zip(&modelled)
-            .map(|(&i, &m)| (i, m, None))
-            .collect();
-        for_each_parallel(&mut slots, self.settings.threads, |(i, m, out)| {
-            let len = if *m { noise_len } else { a_dim };
-            *out = Some(draw_row(key, *i, real.len(), members, len));
-        });
-        let draws: Vec<RowDraws> = slots
-            .into_iter()
-            .map(|(_, _, d)| d.expect("for_each_parallel visits every row"))
-            .collect();
-
-        // Start observations from B_env, the online actors' stochastic actions, and for the
-        // modelled rows a sample `[ô' | r̂]` of their chosen member.
+        // thread in any order with the same result. The tasks also gather the start
+        // observations from B_env.
+        let mut draws = Draws {
+            start: vec![0; n],
+            member: vec![0; n],
+            noise: vec![0.0; n * noise_len],
+            noise_len,
+        };
         let mut obs = vec![0.0f32; n * o_dim];
-        for (r, d) in draws.iter().enumerate() {
-            obs[r * o_dim..(r + 1) * o_dim].copy_from_slice(real.obs_row(d.start));
+        {
+            let mut tasks: Vec<_> = wanted
+                .chunks(DRAW_ROWS)
+                .zip(modelled.chunks(DRAW_ROWS))
+                .zip(draws.start.chunks_mut(DRAW_ROWS))
+                .zip(draws.member.chunks_mut(DRAW_ROWS))
+                .zip(draws.noise.chunks_mut(DRAW_ROWS * noise_len))
+                .zip(obs.chunks_mut(DRAW_ROWS * o_dim))
+                .collect();
+            for_each_parallel(
+                &mut tasks,
+                self.settings.threads,
+                |(((((rows, modelled), start), member), noise), obs)| {
+                    for (t, (&i, &m)) in rows.iter().zip(modelled.iter()).enumerate() {
+                        let len = if m { noise_len } else { a_dim };
+                        let row_noise = &mut noise[t * noise_len..t * noise_len + len];
+                        (start[t], member[t]) = draw_row(key, i, real.len(), members, row_noise);
+                        obs[t * o_dim..(t + 1) * o_dim].copy_from_slice(real.obs_row(start[t]));
+                    }
+                },
+            );
         }
+
+        // The online actors' stochastic actions, and for the modelled rows a sample
+        // `[ô' | r̂]` of their chosen member.
         let act = rollout_actions(cx, masac, self.obs_dim, &obs, &draws, self.settings.threads);
         self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
         let rows: Vec<usize> = (0..n).filter(|&r| modelled[r]).collect();
@@ -618,7 +632,7 @@ impl Mambpo {
         rows: &[usize],
         obs: &[f32],
         act: &[f32],
-        draws: &[RowDraws],
+        draws: &Draws,
         dims: RowDims,
     ) -> Result<Vec<f32>, ModelError> {
         let (o_dim, a_dim) = (dims.obs, dims.act);
@@ -634,15 +648,18 @@ impl Mambpo {
         let row_flops = self.model.forward_flops_per_row() as f64;
         if self.settings.chosen_member_only {
             // Rows grouped by their member; each member runs once, on its own rows only.
-            let groups: Vec<Vec<usize>> = (0..members)
-                .map(|k| (0..nm).filter(|&m| draws[rows[m]].member == k).collect())
-                .collect();
+            let mut groups: Vec<Vec<usize>> = vec![Vec::new(); members];
+            for (m, &r) in rows.iter().enumerate() {
+                groups[draws.member[r]].push(m);
+            }
             let inputs: Vec<Vec<f32>> = groups
                 .iter()
                 .map(|g| {
-                    g.iter()
-                        .flat_map(|&m| x[m * w..(m + 1) * w].iter().copied())
-                        .collect()
+                    let mut input = Vec::with_capacity(g.len() * w);
+                    for &m in g {
+                        input.extend_from_slice(&x[m * w..(m + 1) * w]);
+                    }
+                    input
                 })
                 .collect();
             let counts: Vec<usize> = groups.iter().map(Vec::len).collect();
@@ -661,7 +678,7 @@ impl Mambpo {
                 ..
             } = self.model.predict_all(&x, nm)?;
             for (m, &r) in rows.iter().enumerate() {
-                let src = (draws[r].member * nm + m) * d;
+                let src = (draws.member[r] * nm + m) * d;
                 mean[m * d..(m + 1) * d].copy_from_slice(&all_mean[src..src + d]);
                 log_var[m * d..(m + 1) * d].copy_from_slice(&all_lv[src..src + d]);
             }
@@ -671,7 +688,7 @@ impl Mambpo {
         let mut sampled = vec![0.0f32; nm * d];
         let mut out_rows: Vec<(usize, &mut [f32])> = sampled.chunks_mut(d).enumerate().collect();
         for_each_parallel(&mut out_rows, self.settings.threads, |(m, out)| {
-            let noise = &draws[rows[*m]].noise[a_dim..];
+            let noise = &draws.noise(rows[*m])[a_dim..];
             let row = *m * d..(*m + 1) * d;
             gaussian_sample(out, &mean[row.clone()], &log_var[row], noise);
         });
@@ -1261,13 +1278,14 @@ mod tests {
         let w = d.obs + d.act;
         let mut b = Batch::new(d, 1);
         for i in 0..n {
-            let draws = draw_row(5, i, real.len(), 4, d.act + d.obs + 1);
-            counts[draws.member] += 1;
+            let mut noise = vec![0.0; d.act + d.obs + 1];
+            let (_, member) = draw_row(5, i, real.len(), 4, &mut noise);
+            counts[member] += 1;
             hook.model_buffer().copy_row(i, &mut b, 0);
             let mut x = b.obs.clone();
             x.extend_from_slice(&b.act);
             assert_eq!(x.len(), w);
-            let p = hook.model().predict_member(draws.member, &x, 1).unwrap();
+            let p = hook.model().predict_member(member, &x, 1).unwrap();
             for k in 0..d.obs {
                 let z = (b.next_obs[k] - p.mean[k]) as f64 / (0.5 * p.log_var[k] as f64).exp();
                 sum += z;

@@ -103,7 +103,7 @@ impl Net {
 
     /// Whether every parameter is finite.
     pub fn is_finite(&self) -> bool {
-        self.params.iter().all(|p| p.is_finite())
+        crate::simd::all_finite(&self.params)
     }
 
     /// Whether `other` has the same layer shapes.

@@ -63,6 +63,29 @@ macro_rules! wide_fn {
     };
 }
 
+crate::wide_fn! {
+    /// Whether every value is finite (neither infinite nor NaN). It reads every value instead
+    /// of stopping at the first bad one, so that the test vectorises: weights are almost
+    /// always finite, and an early-exit loop checked one value per cycle (0.49 ms per MASAC
+    /// gradient step for the six critics, serial between two parallel phases).
+    pub fn all_finite(values: &[f32]) -> bool {
+        // An f32 is finite exactly when its exponent bits are not all ones.
+        const EXPONENT: u32 = 0x7f80_0000;
+        let mut lanes = [0u32; 16];
+        let chunks = values.chunks_exact(16);
+        let tail = chunks.remainder();
+        for chunk in chunks {
+            for (lane, v) in lanes.iter_mut().zip(chunk) {
+                *lane |= u32::from(v.to_bits() & EXPONENT == EXPONENT);
+            }
+        }
+        for (lane, v) in lanes.iter_mut().zip(tail) {
+            *lane |= u32::from(v.to_bits() & EXPONENT == EXPONENT);
+        }
+        lanes.iter().all(|&l| l == 0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     /// A little of everything the wide builds run: products, sums, square roots, divisions,
@@ -84,6 +107,31 @@ mod tests {
         fn mix(out: &mut [f32], a: &[f32], b: &[f32]) -> f32 {
             mix_body(out, a, b)
         }
+    }
+
+    /// Every position and kind of non-finite value is found, in the vector body and in the tail.
+    #[test]
+    fn all_finite_finds_every_non_finite_value() {
+        for n in [0usize, 1, 15, 16, 17, 100, 1037] {
+            let ok: Vec<f32> = (0..n).map(|i| ((i % 60) as f32 - 30.0) * 1e37).collect();
+            assert!(super::all_finite(&ok), "n {n}");
+            for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -f32::NAN] {
+                for pos in [0, n / 2, n.saturating_sub(1)]
+                    .into_iter()
+                    .filter(|&p| p < n)
+                {
+                    let mut v = ok.clone();
+                    v[pos] = bad;
+                    assert!(!super::all_finite(&v), "n {n} pos {pos} {bad}");
+                }
+            }
+        }
+        assert!(super::all_finite(&[
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE / 2.0,
+            -0.0
+        ]));
     }
 
     /// The wide build's results equal the baseline's bit for bit (when this CPU has it).
