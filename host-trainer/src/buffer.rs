@@ -22,8 +22,9 @@ pub struct RowDims {
     pub act: usize,
 }
 
-/// A store of transitions that batches can be drawn from.
-pub trait TransitionSource {
+/// A store of transitions that batches can be drawn from (shared by the threads that fill a
+/// gradient step's batches).
+pub trait TransitionSource: Sync {
     /// Number of rows that can be sampled.
     fn len(&self) -> usize;
     /// Whether no row can be sampled.
@@ -197,18 +198,48 @@ pub fn sample_batch<R: RngCore + ?Sized>(
     out: &mut Batch,
     needs: Needs,
 ) {
-    let ac_rows = out.rows - real_rows;
-    let (n_ac, n_real) = (ac.len(), real.len());
+    let mut idx = Vec::with_capacity(out.rows);
+    draw_batch_rows(ac.len(), real.len(), real_rows, out.rows, rng, &mut idx);
+    fill_batch(ac, real, real_rows, &idx, out, needs);
+}
+
+/// The row draws of [`sample_batch`] alone (`rows − real_rows` AC indices, then `real_rows`
+/// real ones, into `idx`), so that the copies can run elsewhere ([`fill_batch`]).
+pub fn draw_batch_rows<R: RngCore + ?Sized>(
+    n_ac: usize,
+    n_real: usize,
+    real_rows: usize,
+    rows: usize,
+    rng: &mut R,
+    idx: &mut Vec<usize>,
+) {
     assert!(n_ac > 0 && n_real > 0, "sample_batch from an empty buffer");
-    for row in 0..ac_rows {
-        let idx = index(rng, n_ac);
-        match needs {
-            Needs::Transition => ac.copy_row(idx, out, row),
-            Needs::ObsAct => ac.copy_obs_act(idx, out, row),
+    idx.clear();
+    idx.extend((0..rows - real_rows).map(|_| index(rng, n_ac)));
+    idx.extend((0..real_rows).map(|_| index(rng, n_real)));
+}
+
+/// The copies of [`sample_batch`] for the draws `idx` of [`draw_batch_rows`] (one per row of
+/// `out`): the first `out.rows − real_rows` from `ac`, the rest from `real`.
+pub fn fill_batch(
+    ac: &dyn TransitionSource,
+    real: &ReplayBuffer,
+    real_rows: usize,
+    idx: &[usize],
+    out: &mut Batch,
+    needs: Needs,
+) {
+    assert_eq!(idx.len(), out.rows, "fill_batch: one draw per batch row");
+    let ac_rows = out.rows - real_rows;
+    for (row, &i) in idx.iter().enumerate() {
+        if row < ac_rows {
+            match needs {
+                Needs::Transition => ac.copy_row(i, out, row),
+                Needs::ObsAct => ac.copy_obs_act(i, out, row),
+            }
+        } else {
+            real.copy_row(i, out, row);
         }
-    }
-    for row in ac_rows..out.rows {
-        real.copy_row(index(rng, n_real), out, row);
     }
 }
 

@@ -886,7 +886,7 @@ mod tests {
     use crate::buffer::{sample_batch, Needs};
     use crate::config::ScenarioName;
     use crate::rng::{stream_rng, Stream};
-    use std::cell::RefCell;
+    use std::sync::Mutex;
 
     const OBS: usize = 16; // simple_tag_coop per-agent observation
 
@@ -947,10 +947,10 @@ mod tests {
         (hook, masac, cx)
     }
 
-    /// A source that records which rows the batch sampling asks for.
+    /// A source that records which rows the batch sampling asks for (in order on one thread).
     struct Recording {
         len: usize,
-        asked: RefCell<Vec<usize>>,
+        asked: Mutex<Vec<usize>>,
         inner: ReplayBuffer,
     }
 
@@ -959,7 +959,7 @@ mod tests {
             self.len
         }
         fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {
-            self.asked.borrow_mut().push(idx);
+            self.asked.lock().unwrap().push(idx);
             self.inner.copy_row(idx % self.inner.len(), batch, row);
         }
     }
@@ -972,7 +972,7 @@ mod tests {
         let real = real_buffer(70);
         let source = Recording {
             len: 80,
-            asked: RefCell::new(Vec::new()),
+            asked: Mutex::new(Vec::new()),
             inner: real_buffer(80),
         };
         let mut replay = stream_rng(3, Stream::Replay);
@@ -985,7 +985,7 @@ mod tests {
                 .unwrap();
         }
         assert_eq!(predicted.len(), 2 * 6 * 27);
-        assert_eq!(*source.asked.borrow(), predicted);
+        assert_eq!(*source.asked.lock().unwrap(), predicted);
     }
 
     /// A rollout with shortcut 1 (`chosen`), 2 (`drawn`) and 3 (`critic_only`) on or off.

@@ -9,7 +9,9 @@
 //! and each task only writes its own agent's state.
 
 use crate::adam::{AdamConfig, AdamState};
-use crate::buffer::{sample_batch, Batch, Needs, ReplayBuffer, RowDims, TransitionSource};
+use crate::buffer::{
+    draw_batch_rows, fill_batch, Batch, Needs, ReplayBuffer, RowDims, TransitionSource,
+};
 use crate::config::TrainConfig;
 use crate::nets::{
     actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, Compute,
@@ -126,6 +128,9 @@ struct Hyper {
 struct Scratch {
     critic_batch: Batch,
     actor_batch: Batch,
+    /// The rows drawn for each batch, before they are copied.
+    critic_idx: Vec<usize>,
+    actor_idx: Vec<usize>,
     /// Noise of the target actors for the critic target, agent-major `N × rows × 2`.
     target_eps: Vec<f32>,
     actor_eps: Vec<f32>,
@@ -141,6 +146,9 @@ struct Scratch {
     parts: [Part; 2],
     /// Results of the tasks, read back on the calling thread.
     critic_loss: [f32; 2],
+    /// Whether each critic's weights are finite after its step (checked in its task, where
+    /// they are still in cache).
+    critic_finite: [bool; 2],
     actor_out: (f32, f32),
     failure: Option<&'static str>,
 }
@@ -286,6 +294,8 @@ impl Masac {
             .iter()
             .map(|a| Scratch {
                 critic_batch: Batch::new(dims, rows),
+                critic_idx: Vec::with_capacity(rows),
+                actor_idx: Vec::with_capacity(rows),
                 actor_batch: Batch::new(dims, rows),
                 target_eps: vec![0.0; N_AGENTS * rows * ACT_DIM],
                 actor_eps: vec![0.0; rows * ACT_DIM],
@@ -300,6 +310,7 @@ impl Masac {
                     Part::new(half, rows - half, obs_dim, dims, a.actor.len()),
                 ],
                 critic_loss: [0.0; 2],
+                critic_finite: [true; 2],
                 actor_out: (0.0, 0.0),
                 failure: None,
             })
@@ -351,32 +362,47 @@ impl Masac {
         let t0 = Instant::now();
         // All randomness first, on this thread, in the spec's order: critic batches (agent
         // order) with their target-actor noise, then actor batches with their noise, then the
-        // α noise.
+        // α noise. The batches' rows are copied afterwards, in parallel.
+        let (n_ac, n_real) = (ac.len(), real.len());
         for s in self.scratch.iter_mut() {
-            sample_batch(
-                ac,
-                real,
+            draw_batch_rows(
+                n_ac,
+                n_real,
                 h.real_rows,
+                rows,
                 replay_rng,
-                &mut s.critic_batch,
-                Needs::Transition,
+                &mut s.critic_idx,
             );
             fill_normal_pairs(learner_rng, &mut s.target_eps);
         }
         for s in self.scratch.iter_mut() {
-            // The actor and α updates read (o, a) only.
-            sample_batch(
-                ac,
-                real,
+            draw_batch_rows(
+                n_ac,
+                n_real,
                 h.real_rows,
+                rows,
                 replay_rng,
-                &mut s.actor_batch,
-                Needs::ObsAct,
+                &mut s.actor_idx,
             );
             fill_normal_pairs(learner_rng, &mut s.actor_eps);
         }
         for s in self.scratch.iter_mut() {
             fill_normal_pairs(learner_rng, &mut s.alpha_eps);
+        }
+        {
+            // The actor and α updates read (o, a) only.
+            // In the order of the draws: every critic batch, then every actor batch.
+            let mut critic_tasks = Vec::with_capacity(N_AGENTS);
+            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            for s in self.scratch.iter_mut() {
+                critic_tasks.push((&s.critic_idx, &mut s.critic_batch, Needs::Transition));
+                tasks.push((&s.actor_idx, &mut s.actor_batch, Needs::ObsAct));
+            }
+            critic_tasks.append(&mut tasks);
+            let mut tasks = critic_tasks;
+            for_each_parallel(&mut tasks, h.threads, |(idx, batch, needs)| {
+                fill_batch(ac, real, h.real_rows, idx, batch, *needs);
+            });
         }
         let t1 = Instant::now();
 
@@ -427,6 +453,7 @@ impl Masac {
                     y,
                     critic_grads,
                     critic_loss,
+                    critic_finite,
                     ..
                 } = s;
                 let [c1, c2] = critics;
@@ -434,14 +461,15 @@ impl Masac {
                 let [o1, o2] = critic_opts;
                 let [g1, g2] = critic_grads;
                 let [l1, l2] = critic_loss;
+                let [f1, f2] = critic_finite;
                 let (x, y) = (&*x, &*y);
-                tasks.push((c1, t1, o1, g1, l1, x, y));
-                tasks.push((c2, t2, o2, g2, l2, x, y));
+                tasks.push((c1, t1, o1, g1, (l1, f1), x, y));
+                tasks.push((c2, t2, o2, g2, (l2, f2), x, y));
             }
             for_each_parallel(
                 &mut tasks,
                 h.threads,
-                |(net, target, opt, grads, loss, x, y)| {
+                |(net, target, opt, grads, (loss, finite), x, y)| {
                     **loss = critic_loss_grad(cx, net, x, y, rows, grads);
                     if loss.is_finite() {
                         let norm = opt.step(&h.critic_opt, &mut net.params, grads);
@@ -451,10 +479,11 @@ impl Masac {
                             **loss = f32::NAN;
                         }
                     }
+                    **finite = net.is_finite();
                 },
             );
         }
-        for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter()).enumerate() {
+        for (i, s) in self.scratch.iter().enumerate() {
             for c in 0..2 {
                 if !s.critic_loss[c].is_finite() {
                     return Err(diverged(
@@ -463,7 +492,7 @@ impl Masac {
                         "loss or gradient",
                     ));
                 }
-                if !agent.critics[c].is_finite() {
+                if !s.critic_finite[c] {
                     return Err(diverged(
                         step,
                         format!("critic {} of agent {i}", c + 1),
