@@ -523,21 +523,27 @@ impl Masac {
                 actor_loss_part(cx, &h, *i, agent, batch, eps, part);
             });
         }
-        for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
+        // Each agent's combination, Adam step and target update, one task per agent.
+        let mut tasks: Vec<_> = self
+            .agents
+            .iter_mut()
+            .zip(self.scratch.iter_mut())
+            .collect();
+        for_each_parallel(&mut tasks, h.threads, |(agent, s)| {
             combine_actor_parts(s, rows);
             apply_actor_step(&h, agent, s);
             // Step 4 for the target actor: it was last read in 1a, and the α step reads the
             // online actor only, so this is the value the spec's step 4 gives.
             if s.failure.is_none() {
                 agent.actor_target.soft_update_from(&agent.actor, h.tau);
+                if !agent.actor.is_finite() {
+                    s.failure = Some("weights");
+                }
             }
-        }
-        for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
+        });
+        for (i, s) in self.scratch.iter_mut().enumerate() {
             if let Some(what) = s.failure.take() {
                 return Err(diverged(step, format!("actor of agent {i}"), what));
-            }
-            if !agent.actor.is_finite() {
-                return Err(diverged(step, format!("actor of agent {i}"), "weights"));
             }
         }
         let t3 = Instant::now();
