@@ -324,6 +324,75 @@ pub fn linear(
     }
 }
 
+/// Two narrow linear layers on the same input in one pass over it (the actor's μ and log σ
+/// heads): `out_a = input·W_a + b_a` and `out_b = input·W_b + b_b`, weights `[fan_in][width]`,
+/// at most [`NARROW_OUTPUT`] columns between them. Each output is a dot product of an input
+/// row with a weight column in 16-lane accumulators ([`dot_rows`]). Through `gemm` each head
+/// packed the whole input again for its two output columns.
+pub fn linear_heads(
+    (out_a, out_b): (&mut [f32], &mut [f32]),
+    input: &[f32],
+    rows: usize,
+    (w_a, b_a): (&[f32], &[f32]),
+    (w_b, b_b): (&[f32], &[f32]),
+    fan_in: usize,
+) {
+    let (na, nb) = (b_a.len(), b_b.len());
+    let n = na + nb;
+    assert!(n <= NARROW_OUTPUT, "linear_heads: {n} outputs");
+    assert!(w_a.len() >= fan_in * na && w_b.len() >= fan_in * nb);
+    assert!(input.len() >= rows * fan_in && out_a.len() >= rows * na && out_b.len() >= rows * nb);
+    // The weight columns as rows of `wt`, `[n][fan_in]`.
+    let mut wt = crate::scratch::Buf::uninit(n * fan_in);
+    for p in 0..fan_in {
+        for j in 0..na {
+            wt[j * fan_in + p] = w_a[p * na + j];
+        }
+        for j in 0..nb {
+            wt[(na + j) * fan_in + p] = w_b[p * nb + j];
+        }
+    }
+    let mut both = crate::scratch::Buf::uninit(rows * n);
+    dot_rows(&mut both, &input[..rows * fan_in], &wt, fan_in);
+    for (r, o) in both.chunks_exact(n).enumerate() {
+        for j in 0..na {
+            out_a[r * na + j] = o[j] + b_a[j];
+        }
+        for j in 0..nb {
+            out_b[r * nb + j] = o[na + j] + b_b[j];
+        }
+    }
+}
+
+crate::wide_fn! {
+    /// `out[r][j] = Σ_p x[r][p]·wt[j][p]` for row-major `x` (`rows × k`) and `wt` (`n × k`):
+    /// 16 partial sums per output (lane `p mod 16`), then added pairwise in a fixed order, so
+    /// that the wide and the baseline builds agree bit for bit.
+    fn dot_rows(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
+        let n = wt.len() / k;
+        let body = k - k % 16;
+        for (o_row, x_row) in out.chunks_exact_mut(n).zip(x.chunks_exact(k)) {
+            for (o, w) in o_row.iter_mut().zip(wt.chunks_exact(k)) {
+                let mut acc = [0.0f32; 16];
+                for (xs, ws) in x_row[..body].chunks_exact(16).zip(w[..body].chunks_exact(16)) {
+                    for l in 0..16 {
+                        acc[l] += xs[l] * ws[l];
+                    }
+                }
+                for p in body..k {
+                    acc[p - body] += x_row[p] * w[p];
+                }
+                for half in [8, 4, 2, 1] {
+                    for l in 0..half {
+                        acc[l] += acc[l + half];
+                    }
+                }
+                *o = acc[0];
+            }
+        }
+    }
+}
+
 /// The parameter gradients of one linear layer, from its input and the gradient at its output
 /// (before the bias): `gw = inputᵀ·grad_out`, `gb = Σ_rows grad_out`.
 pub fn linear_param_grads(
@@ -367,6 +436,42 @@ pub fn linear_input_grad(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Both heads against a plain f64 loop, for fan-ins with and without a 16-lane tail, and
+    /// nothing written past either output.
+    #[test]
+    fn linear_heads_match_plain_layers() {
+        for (rows, fan_in, na, nb) in [(5, 128, 2, 2), (3, 37, 2, 2), (4, 16, 1, 3), (2, 7, 2, 1)] {
+            let x: Vec<f32> = (0..rows * fan_in)
+                .map(|i| (i as f32 * 0.37).sin())
+                .collect();
+            let wa: Vec<f32> = (0..fan_in * na).map(|i| (i as f32 * 0.91).cos()).collect();
+            let wb: Vec<f32> = (0..fan_in * nb).map(|i| (i as f32 * 0.53).sin()).collect();
+            let (ba, bb): (Vec<f32>, Vec<f32>) = (
+                (0..na).map(|j| j as f32 - 0.5).collect(),
+                (0..nb).map(|j| 0.25 * j as f32).collect(),
+            );
+            let mut oa = vec![7.0f32; rows * na + 2];
+            let mut ob = vec![7.0f32; rows * nb + 2];
+            linear_heads((&mut oa, &mut ob), &x, rows, (&wa, &ba), (&wb, &bb), fan_in);
+            for (out, w, b, n) in [(&oa, &wa, &ba, na), (&ob, &wb, &bb, nb)] {
+                for r in 0..rows {
+                    for j in 0..n {
+                        let want = b[j] as f64
+                            + (0..fan_in)
+                                .map(|p| x[r * fan_in + p] as f64 * w[p * n + j] as f64)
+                                .sum::<f64>();
+                        let got = out[r * n + j] as f64;
+                        assert!(
+                            (got - want).abs() < 1e-5,
+                            "{rows}x{fan_in} {r},{j}: {got} vs {want}"
+                        );
+                    }
+                }
+                assert_eq!(&out[rows * n..], &[7.0, 7.0]);
+            }
+        }
+    }
 
     /// Every layout combination of the product against a plain triple loop, with accumulation,
     /// on shapes that take each path: `gemm` with a row-major output, a narrow output (one and

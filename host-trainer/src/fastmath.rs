@@ -61,6 +61,40 @@ pub fn ln(y: f32) -> f32 {
     }
 }
 
+/// `tanh u` (relative error below 1e-6, absolute below 2e-7); NaN gives NaN. Below
+/// |u| = 0.25 the Taylor series to u¹⁵ (truncation below 1e-11 relative), above it
+/// `(1 − e)/(1 + e)` with `e = e^{−2|u|}`, which no longer cancels badly there.
+#[inline(always)]
+pub fn tanh(u: f32) -> f32 {
+    let au = u.abs();
+    let e = exp(-2.0 * au);
+    let far = (1.0 - e) / (1.0 + e);
+    let u2 = u * u;
+    let q = -929_569.0 / 638_512_875.0;
+    let q = q * u2 + 21_844.0 / 6_081_075.0;
+    let q = q * u2 - 1_382.0 / 155_925.0;
+    let q = q * u2 + 62.0 / 2_835.0;
+    let q = q * u2 - 17.0 / 315.0;
+    let q = q * u2 + 2.0 / 15.0;
+    let q = q * u2 - 1.0 / 3.0;
+    let near = au + au * (u2 * q);
+    let t = if au < 0.25 { near } else { far };
+    t.copysign(u)
+}
+
+/// `softplus x = ln(1 + e^x)` as `max(x, 0) + ln(1 + e^{−|x|})` (absolute error below 3e-7);
+/// NaN gives NaN.
+#[inline(always)]
+pub fn softplus(x: f32) -> f32 {
+    let pos = if x > 0.0 { x } else { 0.0 };
+    let s = pos + ln(1.0 + exp(-x.abs()));
+    if x.is_nan() {
+        x
+    } else {
+        s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,5 +143,38 @@ mod tests {
         );
         assert_eq!(ln(1.0), 0.0);
         assert!(ln(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn tanh_matches_f64_over_its_range() {
+        let (mut worst_abs, mut worst_rel) = (0.0f64, 0.0f64);
+        for u in grid(-20.0, 20.0, 400_000).chain(grid(-0.3, 0.3, 100_000)) {
+            let want = f64::from(u).tanh();
+            let got = f64::from(tanh(u));
+            worst_abs = worst_abs.max((got - want).abs());
+            if want != 0.0 {
+                worst_rel = worst_rel.max(((got - want) / want).abs());
+            }
+        }
+        assert!(worst_abs < 2e-7, "worst absolute error {worst_abs}");
+        assert!(worst_rel < 1e-6, "worst relative error {worst_rel}");
+        assert_eq!(tanh(0.0), 0.0);
+        assert_eq!(tanh(1e-30), 1e-30);
+        assert_eq!(tanh(100.0), 1.0);
+        assert_eq!(tanh(-1e30), -1.0);
+        assert!(tanh(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn softplus_matches_f64_over_its_range() {
+        let mut worst = 0.0f64;
+        for x in grid(-90.0, 90.0, 400_000).chain(grid(-2.0, 2.0, 100_000)) {
+            let x64 = f64::from(x);
+            let want = x64.max(0.0) + (-x64.abs()).exp().ln_1p();
+            worst = worst.max((f64::from(softplus(x)) - want).abs() / want.max(1.0));
+        }
+        assert!(worst < 3e-7, "worst error {worst}");
+        assert!(softplus(f32::NAN).is_nan());
+        assert_eq!(softplus(f32::INFINITY), f32::INFINITY);
     }
 }

@@ -19,7 +19,8 @@
 //! `nets.rs` tests these against the burn path and against plain f64 computations.
 
 use crate::dense::{
-    linear, linear_input_grad, linear_param_grads, matmul, scale_by_activation_slope, Stored,
+    linear, linear_heads, linear_input_grad, linear_param_grads, matmul, scale_by_activation_slope,
+    Stored,
 };
 use crate::nets::{ActorLossInputs, ActorLossOut, LogStdClamp, Net};
 use crate::scratch::Buf;
@@ -86,14 +87,13 @@ pub fn actor_heads(
     log_std: &mut [f32],
 ) {
     let trunk = Trunk::forward(actor, obs, rows);
-    linear(mu, &trunk.h2, rows, actor.layer(2), actor.shapes[2], None);
-    linear(
-        log_std,
+    linear_heads(
+        (mu, log_std),
         &trunk.h2,
         rows,
+        actor.layer(2),
         actor.layer(3),
-        actor.shapes[3],
-        None,
+        actor.shapes[2].0,
     );
     for v in &mut log_std[..rows * 2] {
         *v = v.clamp(clamp.min, clamp.max);
@@ -141,13 +141,50 @@ pub fn critic_loss_grad(critic: &Net, x: &[f32], y: &[f32], rows: usize, grads: 
 }
 
 /// `σ(z)` without overflow.
-#[inline]
+#[inline(always)]
 fn sigmoid(z: f32) -> f32 {
-    let e = (-z.abs()).exp();
+    let e = crate::fastmath::exp(-z.abs());
     if z >= 0.0 {
         1.0 / (1.0 + e)
     } else {
         e / (1.0 + e)
+    }
+}
+
+/// The forward values [`squash_backward`] reads, each `rows × 2`.
+struct SquashBack<'a> {
+    d_act: &'a [f32],
+    act: &'a [f32],
+    u: &'a [f32],
+    raw_ls: &'a [f32],
+    ls: &'a [f32],
+    eps: &'a [f32],
+}
+
+crate::wide_fn! {
+    /// Back through the tanh-Gaussian sample to the heads: `∂/∂u = ∂/∂a·(1 − a²) +
+    /// ∂/∂log π·(2 − 4σ(−2u))`, `∂/∂μ = ∂/∂u`, `∂/∂log σ = ∂/∂u·σ·ε − ∂/∂log π` inside the
+    /// clamp `[lo, hi]` and 0 outside; over equal-length slices, so that it vectorises.
+    fn squash_backward(
+        f: SquashBack<'_>,
+        d_logp: f32,
+        lo: f32,
+        hi: f32,
+        d_mu: &mut [f32],
+        d_ls: &mut [f32],
+    ) {
+        let n = d_mu.len();
+        let (d_act, act, u) = (&f.d_act[..n], &f.act[..n], &f.u[..n]);
+        let (raw_ls, ls, eps) = (&f.raw_ls[..n], &f.ls[..n], &f.eps[..n]);
+        let d_ls = &mut d_ls[..n];
+        for k in 0..n {
+            let d_u = d_act[k] * (1.0 - act[k] * act[k])
+                + d_logp * (2.0 - 4.0 * sigmoid(-2.0 * u[k]));
+            d_mu[k] = d_u;
+            let inside = raw_ls[k] >= lo && raw_ls[k] <= hi;
+            let through = d_u * crate::fastmath::exp(ls[k]) * eps[k] - d_logp;
+            d_ls[k] = if inside { through } else { 0.0 };
+        }
     }
 }
 
@@ -163,45 +200,33 @@ pub fn actor_loss_grad(
     let rows = inp.rows;
     let trunk = Trunk::forward(actor, inp.obs, rows);
     let (mut mu, mut raw_ls) = (Buf::uninit(rows * 2), Buf::uninit(rows * 2));
-    linear(
-        &mut mu,
+    linear_heads(
+        (&mut mu, &mut raw_ls),
         &trunk.h2,
         rows,
         actor.layer(2),
-        actor.shapes[2],
-        None,
-    );
-    linear(
-        &mut raw_ls,
-        &trunk.h2,
-        rows,
         actor.layer(3),
-        actor.shapes[3],
-        None,
+        actor.shapes[2].0,
     );
 
     // The squashed sample, its log-probability, and the critics' input [left | a | right].
     let width = inp.left_cols + 2 + inp.right_cols;
     let mut x = Buf::uninit(rows * width);
     let (mut u, mut act) = (Buf::uninit(rows * 2), Buf::uninit(rows * 2));
-    let mut logp = Buf::zeroed(rows);
+    let mut ls = Buf::uninit(rows * 2);
+    for (l, &raw) in ls.iter_mut().zip(&raw_ls[..rows * 2]) {
+        *l = raw.clamp(clamp.min, clamp.max);
+    }
+    let mut terms = Buf::uninit(rows * 2);
+    crate::nets::squash_terms(&mu, &ls, &inp.eps[..rows * 2], &mut u, &mut act, &mut terms);
+    let mut logp = Buf::uninit(rows);
     for r in 0..rows {
         let row = &mut x[r * width..][..width];
         row[..inp.left_cols].copy_from_slice(&inp.left[r * inp.left_cols..][..inp.left_cols]);
+        row[inp.left_cols..inp.left_cols + 2].copy_from_slice(&act[2 * r..2 * r + 2]);
         row[inp.left_cols + 2..]
             .copy_from_slice(&inp.right[r * inp.right_cols..][..inp.right_cols]);
-        for d in 0..2 {
-            let k = 2 * r + d;
-            let ls = raw_ls[k].clamp(clamp.min, clamp.max);
-            let eps = inp.eps[k];
-            u[k] = mu[k] + ls.exp() * eps;
-            act[k] = u[k].tanh();
-            row[inp.left_cols + d] = act[k];
-            let gauss = -0.5 * eps * eps - ls - crate::nets::HALF_LN_2PI;
-            let z = -2.0 * u[k];
-            let softplus = z.max(0.0) + (-z.abs()).exp().ln_1p();
-            logp[r] += gauss - 2.0 * (std::f32::consts::LN_2 - u[k] - softplus);
-        }
+        logp[r] = terms[2 * r] + terms[2 * r + 1];
     }
 
     // Both critics forward; the loss picks the smaller value per row.
@@ -280,18 +305,21 @@ pub fn actor_loss_grad(
     // Back through the squashing to the heads.
     let d_logp = inp.alpha * inv_rows;
     let (mut d_mu, mut d_ls) = (Buf::uninit(rows * 2), Buf::uninit(rows * 2));
-    for k in 0..rows * 2 {
-        let d_u = d_act[k] * (1.0 - act[k] * act[k]) + d_logp * (2.0 - 4.0 * sigmoid(-2.0 * u[k]));
-        d_mu[k] = d_u;
-        let raw = raw_ls[k];
-        let inside = raw >= clamp.min && raw <= clamp.max;
-        let ls = raw.clamp(clamp.min, clamp.max);
-        d_ls[k] = if inside {
-            d_u * ls.exp() * inp.eps[k] - d_logp
-        } else {
-            0.0
-        };
-    }
+    squash_backward(
+        SquashBack {
+            d_act: &d_act,
+            act: &act,
+            u: &u,
+            raw_ls: &raw_ls[..rows * 2],
+            ls: &ls,
+            eps: &inp.eps[..rows * 2],
+        },
+        d_logp,
+        clamp.min,
+        clamp.max,
+        &mut d_mu,
+        &mut d_ls,
+    );
     let (s2, s3) = (actor.shapes[2], actor.shapes[3]);
     linear_param_grads(layer_grads(actor, grads, 2), &trunk.h2, &d_mu, rows, s2);
     linear_param_grads(layer_grads(actor, grads, 3), &trunk.h2, &d_ls, rows, s3);

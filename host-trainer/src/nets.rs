@@ -315,13 +315,46 @@ pub fn actor_sample(
     let mut mu = crate::scratch::Buf::uninit(rows * 2);
     let mut ls = crate::scratch::Buf::uninit(rows * 2);
     actor_heads(cx, actor, clamp, obs, rows, &mut mu, &mut ls);
-    for (r, lp) in logp.iter_mut().enumerate().take(rows) {
-        *lp = 0.0;
-        for d in 0..2 {
-            let k = 2 * r + d;
-            let (a, l) = squash_log_prob(mu[k], ls[k], eps[k]);
-            act[k] = a;
-            *lp += l;
+    let mut u = crate::scratch::Buf::uninit(rows * 2);
+    let mut terms = crate::scratch::Buf::uninit(rows * 2);
+    squash_terms(
+        &mu,
+        &ls,
+        &eps[..rows * 2],
+        &mut u,
+        &mut act[..rows * 2],
+        &mut terms,
+    );
+    for (lp, t) in logp[..rows].iter_mut().zip(terms.chunks_exact(2)) {
+        *lp = t[0] + t[1];
+    }
+}
+
+crate::wide_fn! {
+    /// The tanh-Gaussian sample of each action value and its log-probability term, over
+    /// equal-length slices: `u = μ + e^{log σ}·ε`, `act = tanh u` and
+    /// `term = −ε²/2 − log σ − ½ ln 2π − 2(ln 2 − u − softplus(−2u))` (a row's log π is the sum
+    /// of its two terms). [`crate::fastmath`]'s functions let the loop vectorise; it agrees with
+    /// the scalar [`tanh_gaussian_log_prob`] to rounding (`squash_terms_match_the_scalar_form`).
+    pub(crate) fn squash_terms(
+        mu: &[f32],
+        log_std: &[f32],
+        eps: &[f32],
+        u: &mut [f32],
+        act: &mut [f32],
+        terms: &mut [f32],
+    ) {
+        let n = act.len();
+        let (mu, log_std, eps) = (&mu[..n], &log_std[..n], &eps[..n]);
+        let (u, terms) = (&mut u[..n], &mut terms[..n]);
+        for k in 0..n {
+            let uk = mu[k] + crate::fastmath::exp(log_std[k]) * eps[k];
+            u[k] = uk;
+            act[k] = crate::fastmath::tanh(uk);
+            let gauss = -0.5 * eps[k] * eps[k] - log_std[k] - HALF_LN_2PI;
+            let correction =
+                2.0 * (std::f32::consts::LN_2 - uk - crate::fastmath::softplus(-2.0 * uk));
+            terms[k] = gauss - correction;
         }
     }
 }
@@ -487,6 +520,48 @@ mod tests {
         assert!((lp as f64 - -1.606_543_921_2).abs() < 1e-5, "{lp}");
         let (a0, _) = squash_log_prob(0.0, 0.0, 0.5);
         assert!((a0 as f64 - 0.462_117_157_3).abs() < 1e-6);
+    }
+
+    /// The vectorised sample and log-probability against the same formulas in f64, over means,
+    /// log-σ and noise that cover both branches of every fast function. The bound grows with
+    /// `|σ·ε|` because `fastmath::exp`'s relative error (below 3e-7) moves `u` by that much
+    /// times it; libm's `expf` (the scalar form before) moved it by about a fifth of that.
+    #[test]
+    fn squash_terms_match_f64() {
+        let mut rng = stream_rng(4, Stream::Learner);
+        let n = 20_000;
+        let mu: Vec<f32> = (0..n)
+            .map(|_| 4.0 * crate::rng::uniform_pm1(&mut rng))
+            .collect();
+        let ls: Vec<f32> = (0..n)
+            .map(|_| -10.0 + 12.0 * crate::rng::unit_f64(&mut rng) as f32)
+            .collect();
+        let mut eps = vec![0.0f32; n];
+        crate::rng::fill_normal(&mut rng, &mut eps);
+        let (mut u, mut act, mut terms) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        squash_terms(&mu, &ls, &eps, &mut u, &mut act, &mut terms);
+        for k in 0..n {
+            let (m, l, e) = (f64::from(mu[k]), f64::from(ls[k]), f64::from(eps[k]));
+            let su = l.exp() * e;
+            let uk = m + su;
+            let want_act = uk.tanh();
+            let softplus = (-2.0 * uk).max(0.0) + (-(2.0 * uk).abs()).exp().ln_1p();
+            let want_term = -0.5 * e * e
+                - l
+                - 0.5 * (2.0 * std::f64::consts::PI).ln()
+                - 2.0 * (std::f64::consts::LN_2 - uk - softplus);
+            let du = 4e-7 * su.abs() + 1e-7 * uk.abs();
+            let got_act = f64::from(act[k]);
+            assert!(
+                (got_act - want_act).abs() <= 2e-7 + du,
+                "act {got_act} against {want_act}"
+            );
+            let got_term = f64::from(terms[k]);
+            assert!(
+                (got_term - want_term).abs() <= 2e-6 * want_term.abs().max(1.0) + 2.0 * du,
+                "term {got_term} against {want_term}"
+            );
+        }
     }
 
     #[test]
