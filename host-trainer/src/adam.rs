@@ -99,13 +99,11 @@ impl AdamState {
     }
 
     /// One optimiser step. `grads` is consumed as scratch (clipped and decayed in place).
-    /// Returns the gradient's global norm before clipping.
-    pub fn step(&mut self, cfg: &AdamConfig, params: &mut [f32], grads: &mut [f32]) -> f32 {
+    /// The gradient's global norm is computed only when `cfg` clips (it costs a pass over the
+    /// gradient); its finiteness is checked inside the update pass either way.
+    pub fn step(&mut self, cfg: &AdamConfig, params: &mut [f32], grads: &mut [f32]) -> StepReport {
         debug_assert!(params.len() == grads.len() && params.len() == self.m.len());
-        let norm = match cfg.clip_norm {
-            Some(max) => clip_grad_norm(grads, max),
-            None => l2_norm(grads),
-        };
+        let norm = cfg.clip_norm.map(|max| clip_grad_norm(grads, max));
         self.step += 1;
         // Scalars in f64 as PyTorch computes them in Python floats.
         let t = self.step as i32;
@@ -115,28 +113,51 @@ impl AdamState {
         let bias2_sqrt = bias2_sqrt as f32;
         let (b1, b2, wd, eps) = (cfg.beta1, cfg.beta2, cfg.weight_decay, cfg.eps);
         let coefs = [b1, b2, wd, eps, step_size, bias2_sqrt];
-        adam_update(params, grads, &mut self.m, &mut self.v, coefs);
-        norm
+        let finite = adam_update(params, grads, &mut self.m, &mut self.v, coefs);
+        StepReport {
+            norm,
+            finite: finite && norm.is_none_or(f32::is_finite),
+        }
     }
+}
+
+/// What [`AdamState::step`] saw of the gradient.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    /// The global L2 norm before clipping, when the configuration clips.
+    pub norm: Option<f32>,
+    /// Whether every gradient value (and the norm, if computed) was finite. A non-finite
+    /// gradient has already been applied: the caller stops the run.
+    pub finite: bool,
 }
 
 crate::wide_fn! {
     /// The element-wise Adam update; `coefs` = `[β1, β2, weight decay, ε, step size,
-    /// √(1 − β2^t)]`.
-    fn adam_update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], coefs: [f32; 6]) {
+    /// √(1 − β2^t)]`. Returns whether every gradient value was finite.
+    fn adam_update(
+        params: &mut [f32],
+        grads: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+        coefs: [f32; 6],
+    ) -> bool {
+        const EXPONENT: u32 = 0x7f80_0000;
         let [b1, b2, wd, eps, step_size, bias2_sqrt] = coefs;
+        let mut bad = 0u32;
         for (((p, g), m), v) in params
             .iter_mut()
             .zip(grads.iter())
             .zip(m.iter_mut())
             .zip(v.iter_mut())
         {
+            bad |= u32::from(g.to_bits() & EXPONENT == EXPONENT);
             let g = if wd != 0.0 { *g + wd * *p } else { *g };
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
             let denom = v.sqrt() / bias2_sqrt + eps;
             *p -= step_size * *m / denom;
         }
+        bad == 0
     }
 }
 
@@ -224,6 +245,36 @@ mod tests {
         }
         // First Adam step moves each coordinate by almost exactly lr against the gradient sign.
         assert_eq!(state.step, 2);
+    }
+
+    /// A non-finite gradient value anywhere is reported, with and without clipping, and a
+    /// finite one is not; the norm is reported exactly when clipping.
+    #[test]
+    fn step_reports_non_finite_gradients() {
+        for clip in [None, Some(0.5)] {
+            let cfg = AdamConfig {
+                clip_norm: clip,
+                ..AdamConfig::new(0.01)
+            };
+            for bad in [
+                None,
+                Some(f32::NAN),
+                Some(f32::INFINITY),
+                Some(f32::NEG_INFINITY),
+            ] {
+                for pos in [0usize, 17, 36] {
+                    let mut state = AdamState::new(37);
+                    let mut theta = vec![0.5f32; 37];
+                    let mut g: Vec<f32> = (0..37).map(|i| i as f32 * 0.01 - 0.2).collect();
+                    if let Some(b) = bad {
+                        g[pos] = b;
+                    }
+                    let report = state.step(&cfg, &mut theta, &mut g);
+                    assert_eq!(report.finite, bad.is_none(), "{clip:?} {bad:?} at {pos}");
+                    assert_eq!(report.norm.is_some(), clip.is_some());
+                }
+            }
+        }
     }
 
     #[test]

@@ -472,8 +472,7 @@ impl Masac {
                 |(net, target, opt, grads, (loss, finite), x, y)| {
                     **loss = critic_loss_grad(cx, net, x, y, rows, grads);
                     if loss.is_finite() {
-                        let norm = opt.step(&h.critic_opt, &mut net.params, grads);
-                        if norm.is_finite() {
+                        if opt.step(&h.critic_opt, &mut net.params, grads).finite {
                             target.soft_update_from(net, h.tau);
                         } else {
                             **loss = f32::NAN;
@@ -774,10 +773,10 @@ fn apply_actor_step(h: &Hyper, agent: &mut AgentState, s: &mut Scratch) {
         s.failure = Some("loss");
         return;
     }
-    let norm = agent
+    let report = agent
         .actor_opt
         .step(&h.actor_opt, &mut agent.actor.params, &mut s.actor_grads);
-    if !norm.is_finite() {
+    if !report.finite {
         s.failure = Some("gradient");
     }
 }
