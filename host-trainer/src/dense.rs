@@ -364,31 +364,97 @@ pub fn linear_heads(
     }
 }
 
-crate::wide_fn! {
-    /// `out[r][j] = Σ_p x[r][p]·wt[j][p]` for row-major `x` (`rows × k`) and `wt` (`n × k`):
-    /// 16 partial sums per output (lane `p mod 16`), then added pairwise in a fixed order, so
-    /// that the wide and the baseline builds agree bit for bit.
-    fn dot_rows(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
-        let n = wt.len() / k;
-        let body = k - k % 16;
-        for (o_row, x_row) in out.chunks_exact_mut(n).zip(x.chunks_exact(k)) {
-            for (o, w) in o_row.iter_mut().zip(wt.chunks_exact(k)) {
-                let mut acc = [0.0f32; 16];
-                for (xs, ws) in x_row[..body].chunks_exact(16).zip(w[..body].chunks_exact(16)) {
-                    for l in 0..16 {
-                        acc[l] += xs[l] * ws[l];
-                    }
+/// `out[r][j] = Σ_p x[r][p]·wt[j][p]` for row-major `x` (`rows × k`) and `wt` (`n × k`,
+/// `n ≤ NARROW_OUTPUT`): 16 partial sums per output (lane `p mod 16` of the first
+/// `k − k mod 16` terms, added in order of `p`), added pairwise in a fixed order
+/// ([`lane_sum`]), then the remaining terms in order. The AVX-512 build keeps every partial
+/// sum in one register and computes the same additions, so both builds give the same bits
+/// (`dot_rows_builds_agree_bit_for_bit`); LLVM vectorised the plain loop 4 lanes wide only.
+fn dot_rows(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
+    let n = wt.len() / k;
+    assert!(n <= NARROW_OUTPUT && out.len() * k == x.len() * n);
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::wide() {
+        // SAFETY: `wide()` checked at run time that this CPU has AVX-512F.
+        unsafe { dot_rows_avx512(out, x, wt, k) };
+        return;
+    }
+    dot_rows_plain(out, x, wt, k);
+}
+
+/// The 16-lane partial sums of [`dot_rows`] added pairwise: lanes l and l + 8, then l and
+/// l + 4, then (0 + 2) + (1 + 3).
+#[inline(always)]
+fn lane_sum(acc: &[f32; 16]) -> f32 {
+    let mut h8 = [0.0f32; 8];
+    for l in 0..8 {
+        h8[l] = acc[l] + acc[l + 8];
+    }
+    let mut h4 = [0.0f32; 4];
+    for l in 0..4 {
+        h4[l] = h8[l] + h8[l + 4];
+    }
+    (h4[0] + h4[2]) + (h4[1] + h4[3])
+}
+
+/// [`dot_rows`] in plain Rust (the baseline build, and the reference of the AVX-512 one).
+fn dot_rows_plain(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
+    let n = wt.len() / k;
+    let body = k - k % 16;
+    for (o_row, x_row) in out.chunks_exact_mut(n).zip(x.chunks_exact(k)) {
+        for (o, w) in o_row.iter_mut().zip(wt.chunks_exact(k)) {
+            let mut acc = [0.0f32; 16];
+            for (xs, ws) in x_row[..body]
+                .chunks_exact(16)
+                .zip(w[..body].chunks_exact(16))
+            {
+                for l in 0..16 {
+                    acc[l] += xs[l] * ws[l];
                 }
-                for p in body..k {
-                    acc[p - body] += x_row[p] * w[p];
-                }
-                for half in [8, 4, 2, 1] {
-                    for l in 0..half {
-                        acc[l] += acc[l + half];
-                    }
-                }
-                *o = acc[0];
             }
+            let mut sum = lane_sum(&acc);
+            for p in body..k {
+                sum += x_row[p] * w[p];
+            }
+            *o = sum;
+        }
+    }
+}
+
+/// [`dot_rows`] with each output's 16 partial sums in a 512-bit register and up to
+/// [`NARROW_OUTPUT`] outputs of a row in flight at once. Multiplies and adds are separate
+/// instructions (no fused multiply-add), as in [`dot_rows_plain`].
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn dot_rows_avx512(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
+    use std::arch::x86_64::{
+        _mm512_add_ps, _mm512_loadu_ps, _mm512_mul_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+    };
+    let n = wt.len() / k;
+    let body = k - k % 16;
+    for (o_row, x_row) in out.chunks_exact_mut(n).zip(x.chunks_exact(k)) {
+        let mut acc = [_mm512_setzero_ps(); NARROW_OUTPUT];
+        for c in (0..body).step_by(16) {
+            // SAFETY: c + 16 ≤ body ≤ k = x_row.len(), and every row of `wt` holds k values.
+            let xs = unsafe { _mm512_loadu_ps(x_row.as_ptr().add(c)) };
+            for (j, a) in acc.iter_mut().enumerate().take(n) {
+                let ws = unsafe { _mm512_loadu_ps(wt.as_ptr().add(j * k + c)) };
+                *a = _mm512_add_ps(*a, _mm512_mul_ps(xs, ws));
+            }
+        }
+        for (j, o) in o_row.iter_mut().enumerate() {
+            let mut lanes = [0.0f32; 16];
+            // SAFETY: `lanes` holds 16 values.
+            unsafe { _mm512_storeu_ps(lanes.as_mut_ptr(), acc[j]) };
+            let w = &wt[j * k..(j + 1) * k];
+            let mut sum = lane_sum(&lanes);
+            for p in body..k {
+                sum += x_row[p] * w[p];
+            }
+            *o = sum;
         }
     }
 }
@@ -469,6 +535,24 @@ mod tests {
                     }
                 }
                 assert_eq!(&out[rows * n..], &[7.0, 7.0]);
+            }
+        }
+    }
+
+    /// The AVX-512 build of the heads' dot products equals the plain one bit for bit (where
+    /// this CPU has it), with and without a tail past the 16-lane chunks.
+    #[test]
+    fn dot_rows_builds_agree_bit_for_bit() {
+        for (rows, k, n) in [(9, 128, 4), (5, 37, 3), (3, 16, 1), (4, 7, 2)] {
+            let x: Vec<f32> = (0..rows * k)
+                .map(|i| (i as f32 * 0.37).sin() * 3.0)
+                .collect();
+            let wt: Vec<f32> = (0..n * k).map(|i| (i as f32 * 0.91).cos()).collect();
+            let (mut a, mut b) = (vec![0.0f32; rows * n], vec![0.0f32; rows * n]);
+            dot_rows(&mut a, &x, &wt, k);
+            dot_rows_plain(&mut b, &x, &wt, k);
+            for (p, q) in a.iter().zip(&b) {
+                assert_eq!(p.to_bits(), q.to_bits(), "{rows}x{k}x{n}");
             }
         }
     }
