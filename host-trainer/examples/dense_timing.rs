@@ -1,7 +1,7 @@
 //! Times `dense::matmul` on the shapes of one MASAC critic regression and one world-model train
 //! step (GFLOP/s per shape), to see which products fall short of the kernels' peak.
 //! `cargo run --release -p host-trainer --example dense_timing`
-use host_trainer::dense::{matmul, Stored};
+use host_trainer::dense::{linear_heads, matmul, Stored};
 use std::time::Instant;
 
 fn main() {
@@ -49,6 +49,25 @@ fn main() {
             "{name:28} {m:4}x{k:4}x{n:4}: {:8.2} us, {:6.1} GFLOP/s",
             s * 1e6,
             2.0 * (m * k * n) as f64 / s / 1e9
+        );
+    }
+    // The actor's μ and log σ heads in one pass (`dense::linear_heads`), as the rollouts (512
+    // rows) and the gradient steps' halves (128 rows) call it.
+    for rows in [128usize, 512] {
+        let h: Vec<f32> = (0..rows * 128).map(|i| (i % 97) as f32 * 0.01).collect();
+        let w: Vec<f32> = (0..128 * 2).map(|i| (i % 89) as f32 * 0.01).collect();
+        let b = [0.1f32, 0.2];
+        let (mut mu, mut ls) = (vec![0.0f32; rows * 2], vec![0.0f32; rows * 2]);
+        let reps = 20_000;
+        let t = Instant::now();
+        for _ in 0..reps {
+            linear_heads((&mut mu, &mut ls), &h, rows, (&w, &b), (&w, &b), 128);
+        }
+        let s = t.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "actor heads (both), linear_heads {rows:4}x 128x   4: {:8.2} us, {:6.1} GFLOP/s",
+            s * 1e6,
+            2.0 * (rows * 128 * 4) as f64 / s / 1e9
         );
     }
 }

@@ -430,9 +430,7 @@ fn dot_rows_plain(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn dot_rows_avx512(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
-    use std::arch::x86_64::{
-        _mm512_add_ps, _mm512_loadu_ps, _mm512_mul_ps, _mm512_setzero_ps, _mm512_storeu_ps,
-    };
+    use std::arch::x86_64::{_mm512_add_ps, _mm512_loadu_ps, _mm512_mul_ps, _mm512_setzero_ps};
     let n = wt.len() / k;
     let body = k - k % 16;
     for (o_row, x_row) in out.chunks_exact_mut(n).zip(x.chunks_exact(k)) {
@@ -446,17 +444,31 @@ unsafe fn dot_rows_avx512(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
             }
         }
         for (j, o) in o_row.iter_mut().enumerate() {
-            let mut lanes = [0.0f32; 16];
-            // SAFETY: `lanes` holds 16 values.
-            unsafe { _mm512_storeu_ps(lanes.as_mut_ptr(), acc[j]) };
             let w = &wt[j * k..(j + 1) * k];
-            let mut sum = lane_sum(&lanes);
+            let mut sum = lane_sum_avx512(acc[j]);
             for p in body..k {
                 sum += x_row[p] * w[p];
             }
             *o = sum;
         }
     }
+}
+
+/// [`lane_sum`] of a register's 16 lanes with shuffles: the same additions in the same order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn lane_sum_avx512(a: std::arch::x86_64::__m512) -> f32 {
+    use std::arch::x86_64::{
+        _mm512_add_ps, _mm512_castps512_ps128, _mm512_shuffle_f32x4, _mm_add_ps, _mm_add_ss,
+        _mm_cvtss_f32, _mm_movehl_ps, _mm_shuffle_ps,
+    };
+    // Lanes l + 8 onto l (128-bit blocks 2, 3 onto 0, 1), then l + 4 onto l (block 1 onto 0).
+    let h8 = _mm512_add_ps(a, _mm512_shuffle_f32x4::<0b11_10_11_10>(a, a));
+    let h4 = _mm512_add_ps(h8, _mm512_shuffle_f32x4::<0b01_01_01_01>(h8, h8));
+    let v = _mm512_castps512_ps128(h4);
+    // (h4[0] + h4[2]), (h4[1] + h4[3]), then their sum.
+    let t = _mm_add_ps(v, _mm_movehl_ps(v, v));
+    _mm_cvtss_f32(_mm_add_ss(t, _mm_shuffle_ps::<0b01>(t, t)))
 }
 
 /// The parameter gradients of one linear layer, from its input and the gradient at its output
