@@ -38,6 +38,30 @@ pub trait TransitionSource: Sync {
     fn copy_obs_act(&self, idx: usize, batch: &mut Batch, row: usize) {
         self.copy_row(idx, batch, row);
     }
+    /// Asks the CPU to start loading row `idx` (< `len()`) into its caches; a hint with no
+    /// effect on any value.
+    fn prefetch(&self, _idx: usize) {}
+}
+
+/// Rows ahead that [`fill_batch`] prefetches: the batch rows are scattered over buffers of
+/// several MB, and each copy waited on its own cache misses (about 210 ns per row).
+const PREFETCH_AHEAD: usize = 8;
+
+/// Starts loading the cache lines of `values` (a hint; reads nothing).
+#[inline(always)]
+fn prefetch_slice(values: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in values.chunks(16) {
+        // SAFETY: SSE is part of the x86-64 baseline, and a prefetch neither reads nor writes
+        // memory (it cannot fault), whatever the address.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                line.as_ptr().cast(),
+            )
+        };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = values;
 }
 
 /// What the consumer of a batch reads: the critic regression needs whole transitions; the actor
@@ -140,6 +164,15 @@ impl TransitionSource for ReplayBuffer {
         self.len
     }
 
+    fn prefetch(&self, idx: usize) {
+        let (o, a) = (self.dims.obs, self.dims.act);
+        prefetch_slice(&self.obs[idx * o..(idx + 1) * o]);
+        prefetch_slice(&self.next_obs[idx * o..(idx + 1) * o]);
+        prefetch_slice(&self.act[idx * a..(idx + 1) * a]);
+        prefetch_slice(&self.rew[idx..idx + 1]);
+        prefetch_slice(&self.done[idx..idx + 1]);
+    }
+
     fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {
         let (o, a) = (self.dims.obs, self.dims.act);
         batch.obs[row * o..(row + 1) * o].copy_from_slice(&self.obs[idx * o..(idx + 1) * o]);
@@ -232,6 +265,13 @@ pub fn fill_batch(
     assert_eq!(idx.len(), out.rows, "fill_batch: one draw per batch row");
     let ac_rows = out.rows - real_rows;
     for (row, &i) in idx.iter().enumerate() {
+        if let Some(&ahead) = idx.get(row + PREFETCH_AHEAD) {
+            if row + PREFETCH_AHEAD < ac_rows {
+                ac.prefetch(ahead);
+            } else {
+                real.prefetch(ahead);
+            }
+        }
         if row < ac_rows {
             match needs {
                 Needs::Transition => ac.copy_row(i, out, row),

@@ -233,6 +233,12 @@ impl TransitionSource for ModelBuffer {
             None => self.miss(batch, row),
         }
     }
+
+    fn prefetch(&self, idx: usize) {
+        if let Some(s) = self.stored(idx) {
+            self.rows.prefetch(s);
+        }
+    }
 }
 
 /// Wall time and work of the hook, accumulated since the last [`Mambpo::take_profile`].
