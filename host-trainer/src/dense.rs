@@ -326,8 +326,8 @@ pub fn linear(
 
 /// Two narrow linear layers on the same input in one pass over it (the actor's μ and log σ
 /// heads): `out_a = input·W_a + b_a` and `out_b = input·W_b + b_b`, weights `[fan_in][width]`,
-/// at most [`NARROW_OUTPUT`] columns between them. Each output is a dot product of an input
-/// row with a weight column in 16-lane accumulators ([`dot_rows`]). Through `gemm` each head
+/// at most four columns between them. Each output is a dot product of an input row with a
+/// weight column in 16-lane accumulators (`dot_rows`). Through `gemm` each head
 /// packed the whole input again for its two output columns.
 pub fn linear_heads(
     (out_a, out_b): (&mut [f32], &mut [f32]),

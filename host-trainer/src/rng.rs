@@ -84,7 +84,7 @@ pub fn fill_normal<R: RngCore + ?Sized>(rng: &mut R, out: &mut [f32]) {
 ///
 /// The uniforms of up to [`PAIR_BLOCK`] pairs are drawn first, in the same order as one pair at
 /// a time (`u1`, then `u2`), and the transform then runs over the block with branch-free f64
-/// `ln` and `sin`/`cos` ([`box_muller`]), so that it vectorises: glibc's scalar calls took
+/// `ln` and `sin`/`cos` (`box_muller`), so that it vectorises: glibc's scalar calls took
 /// about 46 ns per pair, 7 ms for the ~300,000 normals of one MAMBPO rollout.
 pub fn fill_normal_pairs<R: RngCore + ?Sized>(rng: &mut R, out: &mut [f32]) {
     let mut u1 = [0.0f64; PAIR_BLOCK];
