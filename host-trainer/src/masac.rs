@@ -390,16 +390,19 @@ impl Masac {
             fill_normal_pairs(learner_rng, &mut s.alpha_eps);
         }
         {
-            // The actor and α updates read (o, a) only.
-            // In the order of the draws: every critic batch, then every actor batch.
-            let mut critic_tasks = Vec::with_capacity(N_AGENTS);
-            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
-            for s in self.scratch.iter_mut() {
-                critic_tasks.push((&s.critic_idx, &mut s.critic_batch, Needs::Transition));
-                tasks.push((&s.actor_idx, &mut s.actor_batch, Needs::ObsAct));
-            }
-            critic_tasks.append(&mut tasks);
-            let mut tasks = critic_tasks;
+            // In the order of the draws: every critic batch, then every actor batch (which the
+            // actor and α updates read (o, a) of only).
+            let (critic, actor): (Vec<_>, Vec<_>) = self
+                .scratch
+                .iter_mut()
+                .map(|s| {
+                    (
+                        (&s.critic_idx, &mut s.critic_batch, Needs::Transition),
+                        (&s.actor_idx, &mut s.actor_batch, Needs::ObsAct),
+                    )
+                })
+                .unzip();
+            let mut tasks: Vec<_> = critic.into_iter().chain(actor).collect();
             for_each_parallel(&mut tasks, h.threads, |(idx, batch, needs)| {
                 fill_batch(ac, real, h.real_rows, idx, batch, *needs);
             });
