@@ -141,7 +141,6 @@ crate::wide_fn! {
         v: &mut [f32],
         coefs: [f32; 6],
     ) -> bool {
-        const EXPONENT: u32 = 0x7f80_0000;
         let [b1, b2, wd, eps, step_size, bias2_sqrt] = coefs;
         let mut bad = 0u32;
         for (((p, g), m), v) in params
@@ -150,7 +149,7 @@ crate::wide_fn! {
             .zip(m.iter_mut())
             .zip(v.iter_mut())
         {
-            bad |= u32::from(g.to_bits() & EXPONENT == EXPONENT);
+            bad |= crate::simd::non_finite_bit(*g);
             let g = if wd != 0.0 { *g + wd * *p } else { *g };
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;

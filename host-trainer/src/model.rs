@@ -899,7 +899,7 @@ impl WorldModel {
                         v.len()
                     )));
                 }
-                if v.iter().any(|x| !x.is_finite()) {
+                if !crate::simd::all_finite(v) {
                     return Err(ModelError::State(format!("{what}: non-finite value")));
                 }
             }

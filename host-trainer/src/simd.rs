@@ -63,24 +63,31 @@ macro_rules! wide_fn {
     };
 }
 
+/// 1 when `v` is infinite or NaN, else 0: its exponent bits are all ones. An integer test
+/// that loops can OR together and vectorise, where `f32::is_finite` in an early-exit loop
+/// does not.
+#[inline(always)]
+pub fn non_finite_bit(v: f32) -> u32 {
+    const EXPONENT: u32 = 0x7f80_0000;
+    u32::from(v.to_bits() & EXPONENT == EXPONENT)
+}
+
 crate::wide_fn! {
     /// Whether every value is finite (neither infinite nor NaN). It reads every value instead
     /// of stopping at the first bad one, so that the test vectorises: weights are almost
     /// always finite, and an early-exit loop checked one value per cycle (0.49 ms per MASAC
     /// gradient step for the six critics, serial between two parallel phases).
     pub fn all_finite(values: &[f32]) -> bool {
-        // An f32 is finite exactly when its exponent bits are not all ones.
-        const EXPONENT: u32 = 0x7f80_0000;
         let mut lanes = [0u32; 16];
         let chunks = values.chunks_exact(16);
         let tail = chunks.remainder();
         for chunk in chunks {
-            for (lane, v) in lanes.iter_mut().zip(chunk) {
-                *lane |= u32::from(v.to_bits() & EXPONENT == EXPONENT);
+            for (lane, &v) in lanes.iter_mut().zip(chunk) {
+                *lane |= non_finite_bit(v);
             }
         }
-        for (lane, v) in lanes.iter_mut().zip(tail) {
-            *lane |= u32::from(v.to_bits() & EXPONENT == EXPONENT);
+        for (lane, &v) in lanes.iter_mut().zip(tail) {
+            *lane |= non_finite_bit(v);
         }
         lanes.iter().all(|&l| l == 0)
     }
