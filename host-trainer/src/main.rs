@@ -593,8 +593,15 @@ fn bench_mambpo(
                 results[0].ms_per_env_step / r.ms_per_env_step
             )
         };
+        let measured = match (r.measured_peak_gflops, r.measured_peak_bits, r.ratio_to_measured_floor) {
+            (Some(p), Some(bits), Some(ratio)) => format!(
+                "; measured {bits}-bit FMA peak {p:.1} GFLOP/s on {} thread(s): {ratio:.2}x its floor",
+                cfg.threads
+            ),
+            _ => String::new(),
+        };
         println!(
-            "chosen-member-only {} drawn-rows-only {} critic-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x){vs_reference}; CPU {:.1} ms/env step ({:.2} cores obtained)",
+            "chosen-member-only {} drawn-rows-only {} critic-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x){measured}{vs_reference}; CPU {:.1} ms/env step ({:.2} cores obtained)",
             r.chosen_member_only, r.drawn_rows_only, r.critic_rows_only, r.ms_per_env_step, r.ms_gradient_steps, r.ms_rollouts, r.rows_generated,
             r.ms_model_training, r.gflop_gradient_steps, r.gflop_rollouts, r.gflop_model_training, r.achieved_gflops,
             r.floor_ms_per_env_step, r.ratio_to_floor, r.cpu_ms_per_env_step, r.cores_used

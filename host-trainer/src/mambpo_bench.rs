@@ -14,7 +14,11 @@
 //!   generated row;
 //! - model training: `3 · 512 · E · F_model` per Adam step, × 500 / 250 per env step.
 //!
-//! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::bench::CORE_PEAK_GFLOPS`]).
+//! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::bench::CORE_PEAK_GFLOPS`]), the
+//! figure the issues give. A second, stricter floor divides by the FMA peak of the widest vectors
+//! this CPU has on the bench's thread count, measured ([`crate::peak`]) right after every repeat:
+//! this machine's speed drifts from minute to minute, so each repeat is compared with a peak
+//! taken under the same conditions.
 //! B_env content does not change the cost, so the trainer is filled by warm-up episodes only.
 
 use crate::bench::{flops_per_grad_step, process_cpu_seconds, CORE_PEAK_GFLOPS};
@@ -61,6 +65,14 @@ pub struct MambpoBenchResult {
     pub ratio_to_floor: f64,
     /// Every repeat's ms per env step.
     pub repeats_ms: Vec<f64>,
+    /// Median FMA peak (GFLOP/s over `threads` threads, widest vectors) measured right after
+    /// each repeat; `None` on a CPU without AVX2 or AVX-512.
+    pub measured_peak_gflops: Option<f64>,
+    /// Vector width of that peak in bits.
+    pub measured_peak_bits: Option<u32>,
+    /// Median over repeats of the repeat's ms per env step over its own floor at the peak
+    /// measured after it.
+    pub ratio_to_measured_floor: Option<f64>,
     /// Median process CPU ms (user + system, all threads) per env step, same split as the wall
     /// time; on a shared machine `cpu / cores` bounds what an unloaded run would take.
     pub cpu_ms_per_env_step: f64,
@@ -77,6 +89,8 @@ struct Repeat {
     rollout_flops: f64,
     train_flops: f64,
     cpu_ms: f64,
+    /// GFLOP/s of the FMA peak measured right after the repeat.
+    peak_gflops: Option<f64>,
 }
 
 use firmware_sim::bench::median;
@@ -105,6 +119,13 @@ pub fn bench_mambpo(
     }
     let g = cfg.grad_steps;
     let grad_flops = flops_per_grad_step(&t) * g as f64;
+    let peak_bits = crate::peak::available_widths().into_iter().max();
+    // About 0.1 s of FMAs per measurement at this machine's 512-bit rate.
+    let peak_after_repeat = || {
+        peak_bits
+            .and_then(|bits| crate::peak::measure(bits, cfg.threads.max(1), 40_000_000))
+            .map(|r| r.gflops)
+    };
     let mut out = Vec::new();
     for &(chosen, drawn, critic_only) in combos {
         let settings = MambpoSettings {
@@ -163,6 +184,7 @@ pub fn bench_mambpo(
                 rollout_flops: profile.rollout_flops / env_steps as f64,
                 train_flops: train_profile.model_train_flops / train_steps.max(1) as f64 * per_call,
                 cpu_ms: step_cpu_ms / env_steps as f64 + train_cpu_ms_per_step * per_call,
+                peak_gflops: peak_after_repeat(),
             });
         }
         let col = |f: fn(&Repeat) -> f64| median(&runs.iter().map(f).collect::<Vec<_>>());
@@ -179,7 +201,20 @@ pub fn bench_mambpo(
         let (roll_flops, train_flops) = (col(|r| r.rollout_flops), col(|r| r.train_flops));
         let total_flops = grad_flops + roll_flops + train_flops;
         let floor_ms = total_flops / (cores as f64 * CORE_PEAK_GFLOPS * 1e9) * 1e3;
+        let measured_peak: Vec<f64> = runs.iter().filter_map(|r| r.peak_gflops).collect();
+        let measured_ratios: Vec<f64> = runs
+            .iter()
+            .filter_map(|r| {
+                let ms = r.grad_ms + r.rollout_ms + r.train_ms;
+                let flops = grad_flops + r.rollout_flops + r.train_flops;
+                r.peak_gflops.map(|p| ms / (flops / (p * 1e9) * 1e3))
+            })
+            .collect();
+        let median_of = |v: &[f64]| (!v.is_empty()).then(|| median(v));
         out.push(MambpoBenchResult {
+            measured_peak_gflops: median_of(&measured_peak),
+            measured_peak_bits: peak_bits.filter(|_| !measured_peak.is_empty()),
+            ratio_to_measured_floor: median_of(&measured_ratios),
             chosen_member_only: chosen,
             drawn_rows_only: drawn,
             critic_rows_only: critic_only,

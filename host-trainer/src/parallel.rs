@@ -1,15 +1,33 @@
-//! Agent-level parallelism: run independent tasks on a few threads of the process's worker pool.
+//! Agent-level parallelism: run independent tasks on a few threads.
 //!
-//! Tasks are split into contiguous chunks, one per thread, and each chunk runs as one job on the
-//! rayon pool (the one burn-flex also uses). Each task owns disjoint state and draws no random
-//! numbers, so the result does not depend on thread timing, on the thread count, or on which
-//! worker ran a chunk. Every job runs under the caller's floating-point environment
-//! ([`crate::fpenv`]) for the same reason, and gives the worker its own back afterwards.
+//! Tasks are split into contiguous chunks, one per thread. The calling thread runs the first
+//! chunk itself and hands each other chunk to a helper thread of a small persistent set. Each
+//! task owns disjoint state and draws no random numbers, so the result does not depend on thread
+//! timing, on the thread count, or on which thread ran a chunk. Every chunk runs under the
+//! caller's floating-point environment ([`crate::fpenv`]) for the same reason, and the helper
+//! gets its own back afterwards.
 //!
-//! Why a pool and not a scoped thread per chunk: a gradient step has four parallel phases, and
-//! a fresh thread per phase costs a spawn each time. The measured gain is small (2-thread tag
-//! MAMBPO bench, five alternations: median 324.9 against 337.0 ms per env step, inside the
-//! machine's noise); the pool is kept because it is no slower and does less per phase.
+//! # Why helpers that spin, and not rayon's pool
+//! A gradient step has six parallel phases of 0.2–3 ms each, some 65 per env step. Through
+//! `rayon::scope` from the trainer's thread each phase paid about 100 µs on this 2-core VM
+//! between the slowest chunk's work and the caller going on (the job is injected into the pool,
+//! a sleeping worker is woken, and the caller, asleep on a latch, is woken in turn): 5 % of a
+//! two-thread MAMBPO env step. Here the caller works on its own chunk instead of sleeping, and a
+//! helper that has just finished a chunk spins for [`SPIN`] before it parks, so that the next
+//! phase finds it awake. A helper only spins between phases that follow each other closely;
+//! once parked it costs nothing.
+//!
+//! A call made while another is running (from inside a task, or from a second thread such as a
+//! parallel test) runs its tasks serially on its own thread: the same results, no deadlock.
+
+use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU8, Ordering};
+use std::sync::{Arc, Mutex, TryLockError};
+use std::thread::Thread;
+use std::time::{Duration, Instant};
+
+/// How long a helper waits for its next chunk awake before it parks.
+const SPIN: Duration = Duration::from_micros(200);
 
 /// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller).
 pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads: usize, f: F) {
@@ -18,19 +36,156 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
         items.iter_mut().for_each(&f);
         return;
     }
+    let mut helpers = match HELPERS.try_lock() {
+        Ok(h) => h,
+        // A helper's task panicked inside an earlier call; that call waited for every helper
+        // before passing the panic on, so the slots are idle and usable.
+        Err(TryLockError::Poisoned(p)) => p.into_inner(),
+        Err(TryLockError::WouldBlock) => {
+            items.iter_mut().for_each(&f);
+            return;
+        }
+    };
     let chunk = items.len().div_ceil(threads);
     let fp = crate::fpenv::current();
-    rayon::scope(|scope| {
-        for c in items.chunks_mut(chunk) {
-            let f = &f;
-            scope.spawn(move |_| {
-                let worker = crate::fpenv::current();
-                crate::fpenv::apply(fp);
-                c.iter_mut().for_each(f);
-                crate::fpenv::apply(worker);
-            });
+    // Each chunk behind its own lock: a helper takes its chunk through a shared `Fn`.
+    let chunks: Vec<Mutex<&mut [T]>> = items.chunks_mut(chunk).map(Mutex::new).collect();
+    let run = |i: usize| {
+        let mut c = chunks[i].lock().unwrap_or_else(|p| p.into_inner());
+        let own = crate::fpenv::current();
+        crate::fpenv::apply(fp);
+        c.iter_mut().for_each(&f);
+        crate::fpenv::apply(own);
+    };
+    while helpers.len() < chunks.len() - 1 {
+        let n = helpers.len();
+        helpers.push(Slot::spawn(n));
+    }
+    let jobs: Vec<Job<'_>> = (1..chunks.len())
+        .map(|index| Job { run: &run, index })
+        .collect();
+    for (slot, job) in helpers.iter().zip(&jobs) {
+        slot.publish(job);
+    }
+    let mine = catch_unwind(AssertUnwindSafe(|| run(0)));
+    // Every helper is waited for before anything else happens, a panic included: their jobs
+    // borrow this frame.
+    let mut helper_panicked = false;
+    for slot in helpers.iter().take(jobs.len()) {
+        helper_panicked |= slot.wait();
+    }
+    drop(helpers);
+    if let Err(payload) = mine {
+        resume_unwind(payload);
+    }
+    assert!(
+        !helper_panicked,
+        "a parallel task panicked on a helper thread"
+    );
+}
+
+/// The helper threads, one slot each, started on first use and kept for the process.
+static HELPERS: Mutex<Vec<Arc<Slot>>> = Mutex::new(Vec::new());
+
+/// One chunk for a helper: `run(index)`.
+struct Job<'a> {
+    run: &'a (dyn Fn(usize) + Sync),
+    index: usize,
+}
+
+const IDLE: u8 = 0;
+const WORK: u8 = 1;
+const DONE: u8 = 2;
+const ASLEEP: u8 = 3;
+
+/// The hand-over between the caller and one helper. The caller moves the state IDLE/ASLEEP →
+/// WORK (publishing a job) and DONE → IDLE (taking the result); the helper moves WORK → DONE
+/// and IDLE → ASLEEP (then parks until the caller's next WORK unparks it).
+struct Slot {
+    state: AtomicU8,
+    /// The published `Job`, valid while the state is WORK.
+    job: AtomicPtr<()>,
+    panicked: AtomicBool,
+    thread: Thread,
+}
+
+impl Slot {
+    fn spawn(n: usize) -> Arc<Slot> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::Builder::new()
+            .name(format!("host-trainer-helper-{n}"))
+            .spawn(move || {
+                let slot = Arc::new(Slot {
+                    state: AtomicU8::new(IDLE),
+                    job: AtomicPtr::new(std::ptr::null_mut()),
+                    panicked: AtomicBool::new(false),
+                    thread: std::thread::current(),
+                });
+                tx.send(Arc::clone(&slot))
+                    .expect("the spawning caller waits for the slot");
+                slot.serve();
+            })
+            .expect("failed to start a helper thread");
+        rx.recv().expect("a helper thread died before it started")
+    }
+
+    /// The helper's loop: wait for a job (awake for [`SPIN`], then parked), run it, report.
+    fn serve(&self) {
+        loop {
+            let mut since = Instant::now();
+            loop {
+                match self.state.load(Ordering::Acquire) {
+                    WORK => break,
+                    IDLE if since.elapsed() > SPIN => {
+                        if self
+                            .state
+                            .compare_exchange(IDLE, ASLEEP, Ordering::AcqRel, Ordering::Acquire)
+                            .is_ok()
+                        {
+                            while self.state.load(Ordering::Acquire) == ASLEEP {
+                                std::thread::park();
+                            }
+                        }
+                        since = Instant::now();
+                    }
+                    _ => std::hint::spin_loop(),
+                }
+            }
+            let job = self.job.load(Ordering::Acquire).cast::<Job<'_>>();
+            // SAFETY: the caller stored a pointer to a `Job` in its own frame before it set
+            // WORK (released, acquired above), and it does not leave that frame or touch the
+            // job until it has seen the DONE stored below.
+            let job = unsafe { &*job };
+            let ok = catch_unwind(AssertUnwindSafe(|| (job.run)(job.index))).is_ok();
+            self.panicked.store(!ok, Ordering::Relaxed);
+            self.state.store(DONE, Ordering::Release);
         }
-    });
+    }
+
+    /// Hands `job` to the helper (the caller's side of IDLE/ASLEEP → WORK).
+    fn publish(&self, job: &Job<'_>) {
+        self.job
+            .store(std::ptr::from_ref(job).cast_mut().cast(), Ordering::Release);
+        if self.state.swap(WORK, Ordering::AcqRel) == ASLEEP {
+            self.thread.unpark();
+        }
+    }
+
+    /// Waits for the published job to finish (DONE → IDLE); true if it panicked.
+    fn wait(&self) -> bool {
+        let mut spins = 0u32;
+        while self.state.load(Ordering::Acquire) != DONE {
+            spins = spins.saturating_add(1);
+            // Spin while the helper is likely running; yield the core if it was descheduled.
+            if spins < 1 << 16 {
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
+        }
+        self.state.store(IDLE, Ordering::Release);
+        self.panicked.load(Ordering::Relaxed)
+    }
 }
 
 #[cfg(test)]
@@ -47,6 +202,46 @@ mod tests {
                 vec![1, 2, 3, 4, 5, 6, 7]
             );
         }
+    }
+
+    /// A call from inside a task (the lock is taken) runs serially and gives the same values;
+    /// so do calls after the helpers have parked.
+    #[test]
+    fn nested_calls_and_parked_helpers_give_the_same_results() {
+        let expected: Vec<u64> = (0..6u64)
+            .map(|i| (0..5).map(|j| i * 10 + j).sum())
+            .collect();
+        for pause in [0, 2] {
+            let mut outer: Vec<(u64, u64)> = (0..6).map(|i| (i, 0)).collect();
+            for_each_parallel(&mut outer, 2, |(i, sum)| {
+                let mut inner: Vec<u64> = (0..5).map(|j| *i * 10 + j).collect();
+                for_each_parallel(&mut inner, 2, |v| *v += 0);
+                *sum = inner.iter().sum();
+            });
+            assert_eq!(outer.iter().map(|x| x.1).collect::<Vec<_>>(), expected);
+            // Longer than SPIN: the helpers park, and the next call must wake them.
+            std::thread::sleep(Duration::from_millis(pause));
+        }
+    }
+
+    /// A panic in any chunk reaches the caller after every helper has finished, and the helpers
+    /// serve the next call.
+    #[test]
+    fn a_panicking_task_reaches_the_caller_and_the_helpers_survive() {
+        for bad in [0usize, 7] {
+            let result = catch_unwind(|| {
+                let mut items: Vec<usize> = (0..8).collect();
+                for_each_parallel(&mut items, 2, |i| {
+                    if *i == bad {
+                        panic!("task {bad} fails");
+                    }
+                });
+            });
+            assert!(result.is_err(), "the panic of task {bad} was lost");
+        }
+        let mut items = vec![1u32; 8];
+        for_each_parallel(&mut items, 2, |v| *v *= 3);
+        assert_eq!(items, vec![3; 8]);
     }
 
     /// Every task runs under its caller's floating-point environment, whichever pool worker
