@@ -116,6 +116,30 @@ impl ReplayBuffer {
         self.capacity
     }
 
+    /// Empties the buffer and hands out its first `n` rows (≤ capacity) to be written, in
+    /// storage order: afterwards it holds exactly those `n` rows, as if they had been pushed one
+    /// by one after [`ReplayBuffer::clear`]. For writing a whole buffer from parallel tasks.
+    ///
+    /// # Panics
+    /// If `n` exceeds the capacity.
+    pub fn refill(&mut self, n: usize) -> RowsMut<'_> {
+        assert!(
+            n <= self.capacity,
+            "refill: {n} rows > capacity {}",
+            self.capacity
+        );
+        let (o, a) = (self.dims.obs, self.dims.act);
+        self.len = n;
+        self.next = n % self.capacity.max(1);
+        RowsMut {
+            obs: &mut self.obs[..n * o],
+            act: &mut self.act[..n * a],
+            rew: &mut self.rew[..n],
+            next_obs: &mut self.next_obs[..n * o],
+            done: &mut self.done[..n],
+        }
+    }
+
     /// Appends a transition, overwriting the oldest once full.
     pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], done: f32) {
         let (o, a) = (self.dims.obs, self.dims.act);
@@ -182,6 +206,21 @@ impl TransitionSource for ReplayBuffer {
             .copy_from_slice(&self.next_obs[idx * o..(idx + 1) * o]);
         batch.done[row] = self.done[idx];
     }
+}
+
+/// The first rows of a [`ReplayBuffer`], writable ([`ReplayBuffer::refill`]), row-major.
+#[derive(Debug)]
+pub struct RowsMut<'a> {
+    /// Joint observations, `rows × obs`.
+    pub obs: &'a mut [f32],
+    /// Joint actions, `rows × act`.
+    pub act: &'a mut [f32],
+    /// Rewards.
+    pub rew: &'a mut [f32],
+    /// Joint successor observations, `rows × obs`.
+    pub next_obs: &'a mut [f32],
+    /// Done flags (1.0 or 0.0).
+    pub done: &'a mut [f32],
 }
 
 /// A preallocated batch of joint transitions, row-major.
@@ -311,6 +350,40 @@ mod tests {
         assert_eq!(buf.reward(2), 5.0);
         buf.clear();
         assert!(buf.is_empty());
+    }
+
+    /// Writing `n` rows through `refill` leaves the buffer as clearing it and pushing the same
+    /// rows would, the next push included.
+    #[test]
+    fn refill_equals_clear_and_push() {
+        for n in [0usize, 2, 3] {
+            let mut pushed = ReplayBuffer::new(DIMS, 3);
+            let mut refilled = pushed.clone();
+            for t in 0..4 {
+                push_tagged(&mut pushed, 10.0 + t as f32);
+                push_tagged(&mut refilled, 10.0 + t as f32);
+            }
+            pushed.clear();
+            for t in 0..n {
+                push_tagged(&mut pushed, t as f32);
+            }
+            let rows = refilled.refill(n);
+            for t in 0..n {
+                let v = t as f32;
+                rows.obs[2 * t..2 * t + 2].copy_from_slice(&[v, v]);
+                rows.act[t] = v;
+                rows.rew[t] = v;
+                rows.next_obs[2 * t..2 * t + 2].copy_from_slice(&[v + 0.5, v + 0.5]);
+                rows.done[t] = 0.0;
+            }
+            push_tagged(&mut pushed, 7.0);
+            push_tagged(&mut refilled, 7.0);
+            assert_eq!(refilled.len(), pushed.len(), "{n} rows");
+            for i in 0..refilled.len() {
+                assert_eq!(refilled.reward(i), pushed.reward(i), "{n} rows, slot {i}");
+                assert_eq!(refilled.obs_row(i), pushed.obs_row(i), "{n} rows, slot {i}");
+            }
+        }
     }
 
     #[test]

@@ -282,6 +282,8 @@ pub struct Mambpo {
     reported: MambpoProfile,
     /// The R² measured at this episode's checkpoint, until `take_metrics` reports it.
     quality: Option<ModelQualityReport>,
+    /// The rollout's draws' noise and start observations, kept for the next rollout.
+    rollout_scratch: (Vec<f32>, Vec<f32>),
 }
 
 /// The generator of logical row `row` of the rollout keyed `key`.
@@ -428,6 +430,7 @@ impl Mambpo {
             profile: MambpoProfile::default(),
             reported: MambpoProfile::default(),
             quality: None,
+            rollout_scratch: (Vec::new(), Vec::new()),
         })
     }
 
@@ -523,13 +526,17 @@ impl Mambpo {
         // Each row's draws come from its own counter-based stream, so they can be drawn on any
         // thread in any order with the same result. The tasks also gather the start
         // observations from B_env.
+        // The two large arrays are reused from the last call (only growing is zeroed): every
+        // value that is read is written below first.
+        let (mut noise, mut obs) = std::mem::take(&mut self.rollout_scratch);
+        noise.resize(n * noise_len, 0.0);
+        obs.resize(n * o_dim, 0.0);
         let mut draws = Draws {
             start: vec![0; n],
             member: vec![0; n],
-            noise: vec![0.0; n * noise_len],
+            noise,
             noise_len,
         };
-        let mut obs = vec![0.0f32; n * o_dim];
         {
             let mut tasks: Vec<_> = wanted
                 .chunks(DRAW_ROWS)
@@ -560,33 +567,55 @@ impl Mambpo {
         let rows: Vec<usize> = (0..n).filter(|&r| modelled[r]).collect();
         let sampled = self.model_samples(&rows, &obs, &act, &draws, dims)?;
 
-        // Store (o, a, r̂, ô', done = 0); a row without the model holds NaN in place of r̂ and
-        // ô', which only `copy_obs_act` may hand out.
-        let d = o_dim + 1;
-        let buffer = &mut self.buffer;
-        buffer.rows.clear();
-        buffer.obs_act_only.clear();
-        buffer.slot.iter_mut().for_each(|s| *s = NOT_GENERATED);
-        buffer.logical_len = m_rows;
-        let no_target = vec![f32::NAN; d];
-        let mut m = 0;
-        for r in 0..n {
-            let target = if modelled[r] {
-                m += 1;
-                &sampled[(m - 1) * d..m * d]
-            } else {
-                &no_target[..]
-            };
-            buffer.slot[wanted[r]] = buffer.rows.len() as u32;
-            buffer.obs_act_only.push(!modelled[r]);
-            buffer.rows.push(
-                &obs[r * o_dim..(r + 1) * o_dim],
-                &act[r * a_dim..(r + 1) * a_dim],
-                target[o_dim],
-                &target[..o_dim],
-                0.0,
-            );
+        // Store (o, a, r̂, ô', done = 0), in parallel blocks of rows; a row without the model
+        // holds NaN in place of r̂ and ô', which only `copy_obs_act` may hand out.
+        let mut sample_of = vec![u32::MAX; n];
+        for (m, &r) in rows.iter().enumerate() {
+            sample_of[r] = m as u32;
         }
+        let buffer = &mut self.buffer;
+        buffer.slot.iter_mut().for_each(|s| *s = NOT_GENERATED);
+        for (r, &i) in wanted.iter().enumerate() {
+            buffer.slot[i] = r as u32;
+        }
+        buffer.obs_act_only.clear();
+        buffer.obs_act_only.extend(modelled.iter().map(|&m| !m));
+        buffer.logical_len = m_rows;
+        let stored = buffer.rows.refill(n);
+        let mut blocks: Vec<_> = stored
+            .obs
+            .chunks_mut(STORE_ROWS * o_dim)
+            .zip(stored.act.chunks_mut(STORE_ROWS * a_dim))
+            .zip(stored.rew.chunks_mut(STORE_ROWS))
+            .zip(stored.next_obs.chunks_mut(STORE_ROWS * o_dim))
+            .zip(stored.done.chunks_mut(STORE_ROWS))
+            .enumerate()
+            .collect();
+        for_each_parallel(
+            &mut blocks,
+            self.settings.threads,
+            |(b, ((((o, a), rew), next), done))| {
+                for (t, rew) in rew.iter_mut().enumerate() {
+                    let r = *b * STORE_ROWS + t;
+                    o[t * o_dim..(t + 1) * o_dim].copy_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
+                    a[t * a_dim..(t + 1) * a_dim].copy_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
+                    let next = &mut next[t * o_dim..(t + 1) * o_dim];
+                    match sample_of[r] {
+                        u32::MAX => {
+                            *rew = f32::NAN;
+                            next.fill(f32::NAN);
+                        }
+                        m => {
+                            let s = sampled.row(m as usize);
+                            *rew = s[o_dim];
+                            next.copy_from_slice(&s[..o_dim]);
+                        }
+                    }
+                    done[t] = 0.0;
+                }
+            },
+        );
+        self.rollout_scratch = (draws.noise, obs);
         self.profile.rollout += t0.elapsed();
         self.profile.rollouts += 1;
         self.profile.rows_generated += n as u64;
@@ -640,65 +669,106 @@ impl Mambpo {
         act: &[f32],
         draws: &Draws,
         dims: RowDims,
-    ) -> Result<Vec<f32>, ModelError> {
+    ) -> Result<Samples, ModelError> {
         let (o_dim, a_dim) = (dims.obs, dims.act);
         let (nm, w, d) = (rows.len(), o_dim + a_dim, o_dim + 1);
         let members = self.model.members();
-        let mut x = vec![0.0f32; nm * w];
-        for (m, &r) in rows.iter().enumerate() {
-            x[m * w..m * w + o_dim].copy_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
-            x[m * w + o_dim..(m + 1) * w].copy_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
-        }
-        let mut mean = vec![0.0f32; nm * d];
-        let mut log_var = vec![0.0f32; nm * d];
+        let threads = self.settings.threads;
         let row_flops = self.model.forward_flops_per_row() as f64;
+        let input_row = |r: usize, out: &mut Vec<f32>| {
+            out.extend_from_slice(&obs[r * o_dim..(r + 1) * o_dim]);
+            out.extend_from_slice(&act[r * a_dim..(r + 1) * a_dim]);
+        };
         if self.settings.chosen_member_only {
-            // Rows grouped by their member; each member runs once, on its own rows only.
+            // Rows grouped by their member; each member runs once, on its own rows only, and
+            // its samples stay in group order (`place` says where each row's sample is).
             let mut groups: Vec<Vec<usize>> = vec![Vec::new(); members];
-            for (m, &r) in rows.iter().enumerate() {
-                groups[draws.member[r]].push(m);
+            let mut place = Vec::with_capacity(nm);
+            for &r in rows {
+                let g = &mut groups[draws.member[r]];
+                place.push((draws.member[r] as u32, g.len() as u32));
+                g.push(r);
             }
-            let inputs: Vec<Vec<f32>> = groups
-                .iter()
-                .map(|g| {
-                    let mut input = Vec::with_capacity(g.len() * w);
-                    for &m in g {
-                        input.extend_from_slice(&x[m * w..(m + 1) * w]);
-                    }
-                    input
-                })
-                .collect();
+            let mut inputs: Vec<(&[usize], Vec<f32>)> =
+                groups.iter().map(|g| (g.as_slice(), Vec::new())).collect();
+            for_each_parallel(&mut inputs, threads, |(g, input)| {
+                input.reserve_exact(g.len() * w);
+                g.iter().for_each(|&r| input_row(r, input));
+            });
             let counts: Vec<usize> = groups.iter().map(Vec::len).collect();
+            let inputs: Vec<Vec<f32>> = inputs.into_iter().map(|(_, x)| x).collect();
             let predictions = self.model.predict_members(&inputs, &counts)?;
-            for (g, p) in groups.iter().zip(&predictions) {
-                for (j, &m) in g.iter().enumerate() {
-                    mean[m * d..(m + 1) * d].copy_from_slice(&p.mean[j * d..(j + 1) * d]);
-                    log_var[m * d..(m + 1) * d].copy_from_slice(&p.log_var[j * d..(j + 1) * d]);
+            let mut out: Vec<(&[usize], &Prediction, Vec<f32>)> = groups
+                .iter()
+                .zip(&predictions)
+                .map(|(g, p)| (g.as_slice(), p, Vec::new()))
+                .collect();
+            for_each_parallel(&mut out, threads, |(g, p, sampled)| {
+                sampled.resize(g.len() * d, 0.0);
+                for (j, &r) in g.iter().enumerate() {
+                    let row = j * d..(j + 1) * d;
+                    let noise = &draws.noise(r)[a_dim..];
+                    gaussian_sample(
+                        &mut sampled[row.clone()],
+                        &p.mean[row.clone()],
+                        &p.log_var[row],
+                        noise,
+                    );
                 }
-            }
+            });
             self.profile.rollout_flops += nm as f64 * row_flops;
-        } else if nm > 0 {
-            let Prediction {
-                mean: all_mean,
-                log_var: all_lv,
-                ..
-            } = self.model.predict_all(&x, nm)?;
-            for (m, &r) in rows.iter().enumerate() {
-                let src = (draws.member[r] * nm + m) * d;
-                mean[m * d..(m + 1) * d].copy_from_slice(&all_mean[src..src + d]);
-                log_var[m * d..(m + 1) * d].copy_from_slice(&all_lv[src..src + d]);
+            Ok(Samples {
+                groups: out.into_iter().map(|(_, _, s)| s).collect(),
+                place,
+                width: d,
+            })
+        } else {
+            // Every member on every row; each row keeps its chosen member's prediction.
+            let mut sampled = vec![0.0f32; nm * d];
+            if nm > 0 {
+                let mut x = Vec::with_capacity(nm * w);
+                rows.iter().for_each(|&r| input_row(r, &mut x));
+                let Prediction {
+                    mean: all_mean,
+                    log_var: all_lv,
+                    ..
+                } = self.model.predict_all(&x, nm)?;
+                let mut out_rows: Vec<(usize, &mut [f32])> =
+                    sampled.chunks_mut(d).enumerate().collect();
+                for_each_parallel(&mut out_rows, threads, |(m, out)| {
+                    let r = rows[*m];
+                    let src = (draws.member[r] * nm + *m) * d;
+                    let noise = &draws.noise(r)[a_dim..];
+                    gaussian_sample(out, &all_mean[src..src + d], &all_lv[src..src + d], noise);
+                });
+                self.profile.rollout_flops += (nm * members) as f64 * row_flops;
             }
-            self.profile.rollout_flops += (nm * members) as f64 * row_flops;
+            Ok(Samples {
+                groups: vec![sampled],
+                place: (0..nm as u32).map(|m| (0, m)).collect(),
+                width: d,
+            })
         }
-        // Rows are independent, so the sampling runs in parallel.
-        let mut sampled = vec![0.0f32; nm * d];
-        let mut out_rows: Vec<(usize, &mut [f32])> = sampled.chunks_mut(d).enumerate().collect();
-        for_each_parallel(&mut out_rows, self.settings.threads, |(m, out)| {
-            let noise = &draws.noise(rows[*m])[a_dim..];
-            let row = *m * d..(*m + 1) * d;
-            gaussian_sample(out, &mean[row.clone()], &log_var[row], noise);
-        });
-        Ok(sampled)
+    }
+}
+
+/// Rows per parallel task when the rollout rows are stored into B_model.
+const STORE_ROWS: usize = 512;
+
+/// The sampled `[ô' | r̂]` of the modelled rollout rows, in the order the model produced them:
+/// per member group (one group when every member ran on every row).
+struct Samples {
+    groups: Vec<Vec<f32>>,
+    /// For the m-th modelled row: its group and its position in the group.
+    place: Vec<(u32, u32)>,
+    width: usize,
+}
+
+impl Samples {
+    /// The sample of the m-th modelled row.
+    fn row(&self, m: usize) -> &[f32] {
+        let (g, j) = self.place[m];
+        &self.groups[g as usize][j as usize * self.width..][..self.width]
     }
 }
 
