@@ -45,4 +45,16 @@ for t in map(int, sys.argv[3:]):
         ratios.append(a / h)
         print(f"{t} thread(s), round {r}: authors {a:.1f} ms, trainer {h:.1f} ms, {a / h:.2f}x")
     print(f"{t} thread(s): median ratio {statistics.median(ratios):.2f}x")
+# Each program at its faster thread count of the round (the authors' PyTorch code is sometimes
+# faster on one thread than on two): the machine-level comparison.
+counts = list(map(int, sys.argv[3:]))
+if len(counts) > 1:
+    best = []
+    for r in range(1, rounds + 1):
+        a = min(json.load(open(f"{out}/authors_r{r}_t{t}.json"))["ms_per_env_step"] for t in counts)
+        h = min(json.load(open(f"{out}/trainer_r{r}_t{t}.json"))["results"][0]["ms_per_env_step"]
+                for t in counts)
+        best.append(a / h)
+        print(f"best thread count of each, round {r}: authors {a:.1f} ms, trainer {h:.1f} ms, {a / h:.2f}x")
+    print(f"best thread count of each: median ratio {statistics.median(best):.2f}x")
 PY

@@ -593,13 +593,16 @@ fn bench_mambpo(
                 results[0].ms_per_env_step / r.ms_per_env_step
             )
         };
-        let measured = match (r.measured_peak_gflops, r.measured_peak_bits, r.ratio_to_measured_floor) {
-            (Some(p), Some(bits), Some(ratio)) => format!(
-                "; measured {bits}-bit FMA peak {p:.1} GFLOP/s on {} thread(s): {ratio:.2}x its floor",
-                cfg.threads
-            ),
-            _ => String::new(),
-        };
+        let measured: String = r
+            .measured_floors
+            .iter()
+            .map(|f| {
+                format!(
+                    "; {}-bit FMA peak measured {:.1} GFLOP/s on {} thread(s): {:.2}x its floor",
+                    f.bits, f.peak_gflops, cfg.threads, f.ratio_to_floor
+                )
+            })
+            .collect();
         println!(
             "chosen-member-only {} drawn-rows-only {} critic-rows-only {}: {:.1} ms/env step = gradient steps {:.1} + rollouts {:.1} ({:.0} rows) + model training {:.1}; GFLOP {:.2}+{:.2}+{:.2}; {:.1} GFLOP/s; floor {:.1} ms ({:.2}x){measured}{vs_reference}; CPU {:.1} ms/env step ({:.2} cores obtained)",
             r.chosen_member_only, r.drawn_rows_only, r.critic_rows_only, r.ms_per_env_step, r.ms_gradient_steps, r.ms_rollouts, r.rows_generated,

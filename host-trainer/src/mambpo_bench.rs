@@ -15,10 +15,10 @@
 //! - model training: `3 · 512 · E · F_model` per Adam step, × 500 / 250 per env step.
 //!
 //! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::bench::CORE_PEAK_GFLOPS`]), the
-//! figure the issues give. A second, stricter floor divides by the FMA peak of the widest vectors
-//! this CPU has on the bench's thread count, measured ([`crate::peak`]) right after every repeat:
-//! this machine's speed drifts from minute to minute, so each repeat is compared with a peak
-//! taken under the same conditions.
+//! figure the issues give. Stricter floors divide by the FMA peak of each vector width this CPU
+//! has (256-bit AVX2, 512-bit AVX-512) on the bench's thread count, measured ([`crate::peak`])
+//! right after every repeat: this machine's speed drifts from minute to minute, so each repeat is
+//! compared with peaks taken under the same conditions.
 //! B_env content does not change the cost, so the trainer is filled by warm-up episodes only.
 
 use crate::bench::{flops_per_grad_step, process_cpu_seconds, CORE_PEAK_GFLOPS};
@@ -65,19 +65,25 @@ pub struct MambpoBenchResult {
     pub ratio_to_floor: f64,
     /// Every repeat's ms per env step.
     pub repeats_ms: Vec<f64>,
-    /// Median FMA peak (GFLOP/s over `threads` threads, widest vectors) measured right after
-    /// each repeat; `None` on a CPU without AVX2 or AVX-512.
-    pub measured_peak_gflops: Option<f64>,
-    /// Vector width of that peak in bits.
-    pub measured_peak_bits: Option<u32>,
-    /// Median over repeats of the repeat's ms per env step over its own floor at the peak
-    /// measured after it.
-    pub ratio_to_measured_floor: Option<f64>,
+    /// The floors at the FMA peaks measured right after each repeat, one per vector width this
+    /// CPU has (none without AVX2).
+    pub measured_floors: Vec<MeasuredFloor>,
     /// Median process CPU ms (user + system, all threads) per env step, same split as the wall
     /// time; on a shared machine `cpu / cores` bounds what an unloaded run would take.
     pub cpu_ms_per_env_step: f64,
     /// Cores actually obtained: CPU time / wall time (median).
     pub cores_used: f64,
+}
+
+/// The floor at one measured FMA peak.
+#[derive(Serialize, Debug, Clone)]
+pub struct MeasuredFloor {
+    /// Vector width in bits (256 or 512).
+    pub bits: u32,
+    /// Median FMA peak, GFLOP/s over the bench's threads, measured right after each repeat.
+    pub peak_gflops: f64,
+    /// Median over repeats of the repeat's ms per env step over its own floor at that peak.
+    pub ratio_to_floor: f64,
 }
 
 /// Per-env-step figures of one repeat.
@@ -89,8 +95,8 @@ struct Repeat {
     rollout_flops: f64,
     train_flops: f64,
     cpu_ms: f64,
-    /// GFLOP/s of the FMA peak measured right after the repeat.
-    peak_gflops: Option<f64>,
+    /// `(bits, GFLOP/s)` of the FMA peaks measured right after the repeat.
+    peaks: Vec<(u32, f64)>,
 }
 
 use firmware_sim::bench::median;
@@ -119,12 +125,13 @@ pub fn bench_mambpo(
     }
     let g = cfg.grad_steps;
     let grad_flops = flops_per_grad_step(&t) * g as f64;
-    let peak_bits = crate::peak::available_widths().into_iter().max();
-    // About 0.1 s of FMAs per measurement at this machine's 512-bit rate.
-    let peak_after_repeat = || {
-        peak_bits
-            .and_then(|bits| crate::peak::measure(bits, cfg.threads.max(1), 40_000_000))
-            .map(|r| r.gflops)
+    // 0.1–0.2 s of FMAs per width and measurement at this machine's rates.
+    let peaks_after_repeat = || -> Vec<(u32, f64)> {
+        crate::peak::available_widths()
+            .into_iter()
+            .filter_map(|bits| crate::peak::measure(bits, cfg.threads.max(1), 40_000_000))
+            .map(|r| (r.bits, r.gflops))
+            .collect()
     };
     let mut out = Vec::new();
     for &(chosen, drawn, critic_only) in combos {
@@ -184,7 +191,7 @@ pub fn bench_mambpo(
                 rollout_flops: profile.rollout_flops / env_steps as f64,
                 train_flops: train_profile.model_train_flops / train_steps.max(1) as f64 * per_call,
                 cpu_ms: step_cpu_ms / env_steps as f64 + train_cpu_ms_per_step * per_call,
-                peak_gflops: peak_after_repeat(),
+                peaks: peaks_after_repeat(),
             });
         }
         let col = |f: fn(&Repeat) -> f64| median(&runs.iter().map(f).collect::<Vec<_>>());
@@ -201,20 +208,28 @@ pub fn bench_mambpo(
         let (roll_flops, train_flops) = (col(|r| r.rollout_flops), col(|r| r.train_flops));
         let total_flops = grad_flops + roll_flops + train_flops;
         let floor_ms = total_flops / (cores as f64 * CORE_PEAK_GFLOPS * 1e9) * 1e3;
-        let measured_peak: Vec<f64> = runs.iter().filter_map(|r| r.peak_gflops).collect();
-        let measured_ratios: Vec<f64> = runs
-            .iter()
-            .filter_map(|r| {
-                let ms = r.grad_ms + r.rollout_ms + r.train_ms;
-                let flops = grad_flops + r.rollout_flops + r.train_flops;
-                r.peak_gflops.map(|p| ms / (flops / (p * 1e9) * 1e3))
+        let measured_floors = crate::peak::available_widths()
+            .into_iter()
+            .filter_map(|bits| {
+                // (peak, ratio of the repeat to its floor at that peak) per repeat.
+                let (peaks, ratios): (Vec<f64>, Vec<f64>) = runs
+                    .iter()
+                    .filter_map(|r| {
+                        let (_, p) = r.peaks.iter().find(|(b, _)| *b == bits)?;
+                        let ms = r.grad_ms + r.rollout_ms + r.train_ms;
+                        let flops = grad_flops + r.rollout_flops + r.train_flops;
+                        Some((*p, ms / (flops / (p * 1e9) * 1e3)))
+                    })
+                    .unzip();
+                (!peaks.is_empty()).then(|| MeasuredFloor {
+                    bits,
+                    peak_gflops: median(&peaks),
+                    ratio_to_floor: median(&ratios),
+                })
             })
             .collect();
-        let median_of = |v: &[f64]| (!v.is_empty()).then(|| median(v));
         out.push(MambpoBenchResult {
-            measured_peak_gflops: median_of(&measured_peak),
-            measured_peak_bits: peak_bits.filter(|_| !measured_peak.is_empty()),
-            ratio_to_measured_floor: median_of(&measured_ratios),
+            measured_floors,
             chosen_member_only: chosen,
             drawn_rows_only: drawn,
             critic_rows_only: critic_only,
