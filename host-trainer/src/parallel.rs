@@ -13,9 +13,9 @@
 //! between the slowest chunk's work and the caller going on (the job is injected into the pool,
 //! a sleeping worker is woken, and the caller, asleep on a latch, is woken in turn): 5 % of a
 //! two-thread MAMBPO env step. Here the caller works on its own chunk instead of sleeping, and a
-//! helper that has just finished a chunk spins for [`SPIN`] before it parks, so that the next
-//! phase finds it awake. A helper only spins between phases that follow each other closely;
-//! once parked it costs nothing.
+//! helper that has just finished a chunk spins for `SPIN` (200 µs) before it parks, so that the
+//! next phase finds it awake. A helper only spins between phases that follow each other
+//! closely; once parked it costs nothing.
 //!
 //! A call made while another is running (from inside a task, or from a second thread such as a
 //! parallel test) runs its tasks serially on its own thread: the same results, no deadlock.
