@@ -71,7 +71,8 @@ pub struct MambpoBenchResult {
     /// Median process CPU ms (user + system, all threads) per env step, same split as the wall
     /// time; on a shared machine `cpu / cores` bounds what an unloaded run would take.
     pub cpu_ms_per_env_step: f64,
-    /// Cores actually obtained: CPU time / wall time (median).
+    /// Cores actually obtained: CPU time / wall time (median). The helper threads of
+    /// [`crate::parallel`] spin for up to 200 µs between phases, and that counts as CPU time.
     pub cores_used: f64,
 }
 
