@@ -415,7 +415,8 @@ impl Mambpo {
             init_rng,
             cx.plain_device(),
         )?;
-        model.set_threads(settings.threads)?;
+        // One shard per core at most: shards beyond the cores would only share them unevenly.
+        model.set_threads(settings.threads.min(crate::parallel::cores()))?;
         model.set_kernels(cx.kernels());
         let train_batch = Batch::new(dims, settings.train_batch);
         let capacity = settings.rollouts_per_grad_step.max(1);
@@ -858,7 +859,7 @@ impl ModelHook for Mambpo {
         let mut model =
             WorldModel::from_state(saved.model, &self.model_device()).map_err(|e| e.to_string())?;
         model
-            .set_threads(self.settings.threads)
+            .set_threads(self.settings.threads.min(crate::parallel::cores()))
             .map_err(|e| e.to_string())?;
         model.set_kernels(self.model.kernels());
         self.model = model;

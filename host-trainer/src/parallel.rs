@@ -29,9 +29,12 @@ use std::time::{Duration, Instant};
 /// How long a helper waits for its next chunk awake before it parks.
 const SPIN: Duration = Duration::from_micros(200);
 
-/// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller).
+/// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller), and never
+/// more threads than the machine has cores: the split does not change the results, and with
+/// more threads than cores the spinning hand-over would take turns with the work (a two-thread
+/// MAMBPO env step took 287.8 ms on 4 threads against 129.8 ms on 2 on this 2-core VM).
 pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads: usize, f: F) {
-    let threads = threads.clamp(1, items.len().max(1));
+    let threads = threads.min(cores()).clamp(1, items.len().max(1));
     if threads == 1 {
         items.iter_mut().for_each(&f);
         return;
@@ -82,6 +85,12 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
         !helper_panicked,
         "a parallel task panicked on a helper thread"
     );
+}
+
+/// The cores this process may use (`std::thread::available_parallelism`), read once.
+pub fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
 /// The helper threads, one slot each, started on first use and kept for the process.
@@ -173,11 +182,11 @@ impl Slot {
 
     /// Waits for the published job to finish (DONE → IDLE); true if it panicked.
     fn wait(&self) -> bool {
-        let mut spins = 0u32;
+        let since = Instant::now();
         while self.state.load(Ordering::Acquire) != DONE {
-            spins = spins.saturating_add(1);
-            // Spin while the helper is likely running; yield the core if it was descheduled.
-            if spins < 1 << 16 {
+            // Spin while the helper is likely running; after `SPIN`, give the core to whoever
+            // else needs it (the helper itself, if the machine is busy and it was descheduled).
+            if since.elapsed() < SPIN {
                 std::hint::spin_loop();
             } else {
                 std::thread::yield_now();
@@ -194,7 +203,8 @@ mod tests {
 
     #[test]
     fn every_item_once_for_any_thread_count() {
-        for threads in 1..5 {
+        // More threads than items, and more than this machine's cores.
+        for threads in [1, 2, 3, 4, 64] {
             let mut items: Vec<(usize, u32)> = (0..7).map(|i| (i, 0)).collect();
             for_each_parallel(&mut items, threads, |(i, n)| *n += *i as u32 + 1);
             assert_eq!(
