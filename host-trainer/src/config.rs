@@ -133,8 +133,9 @@ pub struct TrainConfig {
     /// Episodes between checkpoints (checkpoint j holds the weights after j·this episodes).
     /// Default 250.
     pub checkpoint_every: u64,
-    /// Worker threads for the per-agent updates (1 = serial). Results are bit-identical for any
-    /// value. Default 2 (the two cores of the reference machine).
+    /// Worker threads for the per-agent updates and the world model (1 = serial; values above
+    /// the machine's cores use the cores). Results are bit-identical for any value. Default 2
+    /// (the two cores of the reference machine).
     pub threads: usize,
     /// Width of the world-model hidden layers (MAMBPO). Default 200.
     pub model_hidden: usize,
