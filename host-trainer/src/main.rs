@@ -599,7 +599,7 @@ fn bench_mambpo(
             .map(|f| {
                 format!(
                     "; {}-bit FMA peak measured {:.1} GFLOP/s on {} thread(s): {:.2}x its floor",
-                    f.bits, f.peak_gflops, cfg.threads, f.ratio_to_floor
+                    f.bits, f.peak_gflops, f.threads, f.ratio_to_floor
                 )
             })
             .collect();

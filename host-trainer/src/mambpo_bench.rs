@@ -81,7 +81,10 @@ pub struct MambpoBenchResult {
 pub struct MeasuredFloor {
     /// Vector width in bits (256 or 512).
     pub bits: u32,
-    /// Median FMA peak, GFLOP/s over the bench's threads, measured right after each repeat.
+    /// Threads the peak ran on: the threads the trainer actually uses (`threads`, at most the
+    /// machine's cores).
+    pub threads: usize,
+    /// Median FMA peak, GFLOP/s over those threads, measured right after each repeat.
     pub peak_gflops: f64,
     /// Median over repeats of the repeat's ms per env step over its own floor at that peak.
     pub ratio_to_floor: f64,
@@ -126,11 +129,13 @@ pub fn bench_mambpo(
     }
     let g = cfg.grad_steps;
     let grad_flops = flops_per_grad_step(&t) * g as f64;
-    // 0.1–0.2 s of FMAs per width and measurement at this machine's rates.
+    // 0.1–0.2 s of FMAs per width and measurement at this machine's rates, on the threads the
+    // trainer really uses.
+    let peak_threads = cfg.threads.clamp(1, crate::parallel::cores());
     let peaks_after_repeat = || -> Vec<(u32, f64)> {
         crate::peak::available_widths()
             .into_iter()
-            .filter_map(|bits| crate::peak::measure(bits, cfg.threads.max(1), 40_000_000))
+            .filter_map(|bits| crate::peak::measure(bits, peak_threads, 40_000_000))
             .map(|r| (r.bits, r.gflops))
             .collect()
     };
@@ -224,6 +229,7 @@ pub fn bench_mambpo(
                     .unzip();
                 (!peaks.is_empty()).then(|| MeasuredFloor {
                     bits,
+                    threads: peak_threads,
                     peak_gflops: median(&peaks),
                     ratio_to_floor: median(&ratios),
                 })

@@ -214,40 +214,73 @@ mod tests {
         }
     }
 
+    /// Repeats `attempt` until a helper thread ran part of it (another test may hold the
+    /// helpers, and then a call runs serially), so the test below it covers the hand-over.
+    /// `attempt` says whether some task ran off the calling thread. On a one-core machine every
+    /// call is serial and the serial path is what gets tested.
+    fn until_a_helper_ran(mut attempt: impl FnMut() -> bool) {
+        if cores() < 2 {
+            attempt();
+            return;
+        }
+        for _ in 0..1000 {
+            if attempt() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        panic!("no call reached a helper thread in 1000 attempts");
+    }
+
     /// A call from inside a task (the lock is taken) runs serially and gives the same values;
-    /// so do calls after the helpers have parked.
+    /// so does a call after the helpers have parked, which must wake them.
     #[test]
     fn nested_calls_and_parked_helpers_give_the_same_results() {
         let expected: Vec<u64> = (0..6u64)
             .map(|i| (0..5).map(|j| i * 10 + j).sum())
             .collect();
+        let caller = std::thread::current().id();
         for pause in [0, 2] {
-            let mut outer: Vec<(u64, u64)> = (0..6).map(|i| (i, 0)).collect();
-            for_each_parallel(&mut outer, 2, |(i, sum)| {
-                let mut inner: Vec<u64> = (0..5).map(|j| *i * 10 + j).collect();
-                for_each_parallel(&mut inner, 2, |v| *v += 0);
-                *sum = inner.iter().sum();
+            until_a_helper_ran(|| {
+                // (i, sum of the inner results, ran on a helper)
+                let mut outer: Vec<(u64, u64, bool)> = (0..6).map(|i| (i, 0, false)).collect();
+                for_each_parallel(&mut outer, 2, |(i, sum, off_caller)| {
+                    let mut inner: Vec<u64> = (0..5).map(|j| *i * 10 + j).collect();
+                    for_each_parallel(&mut inner, 2, |v| *v += 0);
+                    *sum = inner.iter().sum();
+                    *off_caller = std::thread::current().id() != caller;
+                });
+                assert_eq!(outer.iter().map(|x| x.1).collect::<Vec<_>>(), expected);
+                outer.iter().any(|x| x.2)
             });
-            assert_eq!(outer.iter().map(|x| x.1).collect::<Vec<_>>(), expected);
             // Longer than SPIN: the helpers park, and the next call must wake them.
             std::thread::sleep(Duration::from_millis(pause));
         }
     }
 
-    /// A panic in any chunk reaches the caller after every helper has finished, and the helpers
-    /// serve the next call.
+    /// A panic in any chunk, the caller's or a helper's, reaches the caller after every helper
+    /// has finished, and the helpers serve the next call.
     #[test]
     fn a_panicking_task_reaches_the_caller_and_the_helpers_survive() {
+        let caller = std::thread::current().id();
+        // Task 0 is in the caller's chunk, task 7 in the helper's.
         for bad in [0usize, 7] {
-            let result = catch_unwind(|| {
-                let mut items: Vec<usize> = (0..8).collect();
-                for_each_parallel(&mut items, 2, |i| {
-                    if *i == bad {
-                        panic!("task {bad} fails");
-                    }
-                });
+            until_a_helper_ran(|| {
+                let off_caller = AtomicBool::new(false);
+                let result = catch_unwind(AssertUnwindSafe(|| {
+                    let mut items: Vec<usize> = (0..8).collect();
+                    for_each_parallel(&mut items, 2, |i| {
+                        if std::thread::current().id() != caller {
+                            off_caller.store(true, Ordering::Relaxed);
+                        }
+                        if *i == bad {
+                            panic!("task {bad} fails");
+                        }
+                    });
+                }));
+                assert!(result.is_err(), "the panic of task {bad} was lost");
+                off_caller.into_inner()
             });
-            assert!(result.is_err(), "the panic of task {bad} was lost");
         }
         let mut items = vec![1u32; 8];
         for_each_parallel(&mut items, 2, |v| *v *= 3);
