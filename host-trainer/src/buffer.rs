@@ -9,8 +9,7 @@
 //! implementing [`TransitionSource`]: B_env itself for MASAC (so every row is real), B_model for
 //! MAMBPO. Rows are copied into a preallocated [`Batch`] so the hot path does not allocate.
 
-use crate::rng::index;
-use rand_core::RngCore;
+use crate::rng::Draws;
 use serde::{Deserialize, Serialize};
 
 /// Row dimensions of a joint transition.
@@ -262,11 +261,11 @@ impl Batch {
 /// what of the AC rows is read (the draws are the same either way).
 ///
 /// Both sources must be non-empty (the schedule only samples once B_env holds a batch).
-pub fn sample_batch<R: RngCore + ?Sized>(
+pub fn sample_batch<D: Draws + ?Sized>(
     ac: &dyn TransitionSource,
     real: &ReplayBuffer,
     real_rows: usize,
-    rng: &mut R,
+    rng: &mut D,
     out: &mut Batch,
     needs: Needs,
 ) {
@@ -277,18 +276,18 @@ pub fn sample_batch<R: RngCore + ?Sized>(
 
 /// The row draws of [`sample_batch`] alone (`rows − real_rows` AC indices, then `real_rows`
 /// real ones, into `idx`), so that the copies can run elsewhere ([`fill_batch`]).
-pub fn draw_batch_rows<R: RngCore + ?Sized>(
+pub fn draw_batch_rows<D: Draws + ?Sized>(
     n_ac: usize,
     n_real: usize,
     real_rows: usize,
     rows: usize,
-    rng: &mut R,
+    rng: &mut D,
     idx: &mut Vec<usize>,
 ) {
     assert!(n_ac > 0 && n_real > 0, "sample_batch from an empty buffer");
     idx.clear();
-    idx.extend((0..rows - real_rows).map(|_| index(rng, n_ac)));
-    idx.extend((0..real_rows).map(|_| index(rng, n_real)));
+    idx.extend((0..rows - real_rows).map(|_| rng.index(n_ac)));
+    idx.extend((0..real_rows).map(|_| rng.index(n_real)));
 }
 
 /// The copies of [`sample_batch`] for the draws `idx` of [`draw_batch_rows`] (one per row of

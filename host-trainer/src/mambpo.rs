@@ -40,7 +40,7 @@ use crate::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
 use crate::model_report::{one_step_samples, ModelQualityReport};
 use crate::nets::{actor_sample, Compute};
 use crate::parallel::for_each_parallel;
-use crate::rng::{fill_normal_pairs, index, Rng};
+use crate::rng::{fill_normal_pairs, index, Draws, Rng};
 use crate::trainer::{HookContext, ModelHook};
 use firmware_sim::world::{EnvConfig, EPISODE_LEN};
 use rand_core::{RngCore, SeedableRng};
@@ -302,7 +302,7 @@ fn splitmix(mut z: u64) -> u64 {
 /// the start row in B_env, the member, then the noise: action noise (N·2), observation noise
 /// (D_o), reward noise (1). A row without the model draws its action noise only: the same
 /// values, the first pairs of the same stream.
-struct Draws {
+struct RolloutRows {
     start: Vec<usize>,
     member: Vec<usize>,
     /// `rows × noise_len`, row-major; a row without the model fills its first N·2 values.
@@ -310,26 +310,45 @@ struct Draws {
     noise_len: usize,
 }
 
-impl Draws {
+impl RolloutRows {
     fn noise(&self, r: usize) -> &[f32] {
         &self.noise[r * self.noise_len..(r + 1) * self.noise_len]
     }
 }
 
-/// Draws row `row` of the rollout keyed `key` (see [`Draws`]) and returns its start row and
-/// member; `noise` is filled with as many normals as it holds.
-fn draw_row(
-    key: u64,
-    row: usize,
-    real_len: usize,
-    members: usize,
-    noise: &mut [f32],
-) -> (usize, usize) {
-    let mut rng = row_rng(key, row);
-    let start = index(&mut rng, real_len);
-    let member = index(&mut rng, members);
-    fill_normal_pairs(&mut rng, noise);
-    (start, member)
+/// Where each rollout row's draws come from: its start row in B_env, its ensemble member and
+/// its noise (`[action noise of every agent | observation noise | reward noise]`, as many
+/// values as `noise` holds). Called from parallel tasks, in any order.
+pub trait RolloutDraws: Sync {
+    /// The draws of logical B_model row `row`: `(start row < real_len, member < members)`.
+    fn draw(
+        &self,
+        row: usize,
+        real_len: usize,
+        members: usize,
+        noise: &mut [f32],
+    ) -> (usize, usize);
+}
+
+/// The run's rollout draws: row `row` of the rollout keyed `key` draws from its own
+/// counter-based stream, so rows can be drawn on any thread in any order with the same result.
+#[derive(Debug, Clone, Copy)]
+pub struct KeyedRollout(pub u64);
+
+impl RolloutDraws for KeyedRollout {
+    fn draw(
+        &self,
+        row: usize,
+        real_len: usize,
+        members: usize,
+        noise: &mut [f32],
+    ) -> (usize, usize) {
+        let mut rng = row_rng(self.0, row);
+        let start = index(&mut rng, real_len);
+        let member = index(&mut rng, members);
+        fill_normal_pairs(&mut rng, noise);
+        (start, member)
+    }
 }
 
 /// Rows per parallel task of the rollout draws.
@@ -349,7 +368,7 @@ fn rollout_actions(
     masac: &Masac,
     obs_dim: usize,
     obs: &[f32],
-    draws: &Draws,
+    draws: &RolloutRows,
     threads: usize,
 ) -> Vec<f32> {
     let n = draws.start.len();
@@ -468,7 +487,11 @@ impl Mambpo {
 
     /// One model training: `train_steps` Adam steps on batches drawn from `real` with `rng`.
     /// Returns the mean loss over the steps.
-    pub fn train_model(&mut self, real: &ReplayBuffer, rng: &mut Rng) -> Result<f64, ModelError> {
+    pub fn train_model(
+        &mut self,
+        real: &ReplayBuffer,
+        rng: &mut dyn Draws,
+    ) -> Result<f64, ModelError> {
         let t0 = Instant::now();
         let rows = self.settings.train_batch;
         let (o, a) = (real.dims().obs, real.dims().act);
@@ -476,7 +499,7 @@ impl Mambpo {
         let mut loss_sum = 0.0;
         for _ in 0..self.settings.train_steps {
             for r in 0..rows {
-                real.copy_row(index(rng, real.len()), &mut self.train_batch, r);
+                real.copy_row(rng.index(real.len()), &mut self.train_batch, r);
             }
             let b = &self.train_batch;
             for r in 0..rows {
@@ -502,14 +525,15 @@ impl Mambpo {
 
     /// Replaces B_model by fresh rollouts for the coming `grad_steps` gradient steps.
     ///
-    /// `key` seeds every row's generator; `replay` is the replay stream the gradient steps will
-    /// start from (used by the drawn-rows shortcut only).
+    /// `source` gives every row its start row, member and noise ([`KeyedRollout`] in a run);
+    /// `replay` is the replay stream the gradient steps will start from (used by the
+    /// drawn-rows shortcut only).
     pub fn generate_rollouts(
         &mut self,
         cx: &Compute,
         masac: &Masac,
         real: &ReplayBuffer,
-        key: u64,
+        source: &dyn RolloutDraws,
         replay: &Rng,
         grad_steps: u32,
     ) -> Result<(), ModelError> {
@@ -532,7 +556,7 @@ impl Mambpo {
         let (mut noise, mut obs) = std::mem::take(&mut self.rollout_scratch);
         noise.resize(n * noise_len, 0.0);
         obs.resize(n * o_dim, 0.0);
-        let mut draws = Draws {
+        let mut draws = RolloutRows {
             start: vec![0; n],
             member: vec![0; n],
             noise,
@@ -554,7 +578,7 @@ impl Mambpo {
                     for (t, (&i, &m)) in rows.iter().zip(modelled.iter()).enumerate() {
                         let len = if m { noise_len } else { a_dim };
                         let row_noise = &mut noise[t * noise_len..t * noise_len + len];
-                        (start[t], member[t]) = draw_row(key, i, real.len(), members, row_noise);
+                        (start[t], member[t]) = source.draw(i, real.len(), members, row_noise);
                         obs[t * o_dim..(t + 1) * o_dim].copy_from_slice(real.obs_row(start[t]));
                     }
                 },
@@ -668,7 +692,7 @@ impl Mambpo {
         rows: &[usize],
         obs: &[f32],
         act: &[f32],
-        draws: &Draws,
+        draws: &RolloutRows,
         dims: RowDims,
     ) -> Result<Samples, ModelError> {
         let (o_dim, a_dim) = (dims.obs, dims.act);
@@ -826,8 +850,15 @@ impl ModelHook for Mambpo {
         }
         if ctx.policy_due {
             let key = ctx.rng.next_u64();
-            self.generate_rollouts(ctx.cx, ctx.masac, ctx.real, key, ctx.replay, ctx.grad_steps)
-                .map_err(|e| e.to_string())?;
+            self.generate_rollouts(
+                ctx.cx,
+                ctx.masac,
+                ctx.real,
+                &KeyedRollout(key),
+                ctx.replay,
+                ctx.grad_steps,
+            )
+            .map_err(|e| e.to_string())?;
         }
         Ok(())
     }
@@ -1082,8 +1113,15 @@ mod tests {
         hook.settings.critic_rows_only = critic_only;
         let real = real_buffer(50);
         let replay = stream_rng(4, Stream::Replay);
-        hook.generate_rollouts(&cx, &masac, &real, key, &replay, cfg.grad_steps)
-            .unwrap();
+        hook.generate_rollouts(
+            &cx,
+            &masac,
+            &real,
+            &KeyedRollout(key),
+            &replay,
+            cfg.grad_steps,
+        )
+        .unwrap();
         (hook, replay, real)
     }
 
@@ -1267,7 +1305,7 @@ mod tests {
         let (mut hook, masac, cx) = setup(&cfg);
         let real = real_buffer(50);
         let replay = stream_rng(5, Stream::Replay);
-        hook.generate_rollouts(&cx, &masac, &real, 1, &replay, 2)
+        hook.generate_rollouts(&cx, &masac, &real, &KeyedRollout(1), &replay, 2)
             .unwrap();
         let d = dims();
         let stored = hook.model_buffer().storage();
@@ -1306,7 +1344,7 @@ mod tests {
             assert_eq!(is_real, i >= cfg.batch_size - cfg.real_rows, "row {i}");
         }
         // A new call replaces B_model (new key: new rows), same logical size.
-        hook.generate_rollouts(&cx, &masac, &real, 2, &replay, 2)
+        hook.generate_rollouts(&cx, &masac, &real, &KeyedRollout(2), &replay, 2)
             .unwrap();
         assert_eq!(hook.model_buffer().len(), 80);
         let mut b = Batch::new(d, 1);
@@ -1346,8 +1384,15 @@ mod tests {
         };
         let (mut hook, masac, cx) = setup(&cfg);
         let real = real_buffer(50);
-        hook.generate_rollouts(&cx, &masac, &real, 5, &stream_rng(6, Stream::Replay), 1)
-            .unwrap();
+        hook.generate_rollouts(
+            &cx,
+            &masac,
+            &real,
+            &KeyedRollout(5),
+            &stream_rng(6, Stream::Replay),
+            1,
+        )
+        .unwrap();
         let n = 2000;
         let mut counts = [0usize; 4];
         let (mut sum, mut sum_sq, mut count) = (0.0f64, 0.0f64, 0usize);
@@ -1356,7 +1401,7 @@ mod tests {
         let mut b = Batch::new(d, 1);
         for i in 0..n {
             let mut noise = vec![0.0; d.act + d.obs + 1];
-            let (_, member) = draw_row(5, i, real.len(), 4, &mut noise);
+            let (_, member) = KeyedRollout(5).draw(i, real.len(), 4, &mut noise);
             counts[member] += 1;
             hook.model_buffer().copy_row(i, &mut b, 0);
             let mut x = b.obs.clone();

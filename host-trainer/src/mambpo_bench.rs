@@ -24,7 +24,7 @@
 use crate::bench::{flops_per_grad_step, process_cpu_seconds, CORE_PEAK_GFLOPS};
 use crate::buffer::TransitionSource;
 use crate::config::TrainConfig;
-use crate::mambpo::{Mambpo, MambpoSettings};
+use crate::mambpo::{KeyedRollout, Mambpo, MambpoSettings};
 use crate::nets::Compute;
 use crate::rng::{stream_rng, Stream};
 use crate::trainer::Trainer;
@@ -168,7 +168,7 @@ pub fn bench_mambpo(
             for _ in 0..env_steps {
                 let key = model_rng.next_u64();
                 let t1 = Instant::now();
-                hook.generate_rollouts(&t.cx, &t.masac, &t.buffer, key, &replay, g)
+                hook.generate_rollouts(&t.cx, &t.masac, &t.buffer, &KeyedRollout(key), &replay, g)
                     .map_err(|e| e.to_string())?;
                 let t2 = Instant::now();
                 for _ in 0..g {

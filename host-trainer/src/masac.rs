@@ -18,7 +18,7 @@ use crate::nets::{
     LogStdClamp, Net,
 };
 use crate::parallel::for_each_parallel;
-use crate::rng::{fill_normal_pairs, Rng};
+use crate::rng::{Draws, Rng};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -347,14 +347,15 @@ impl Masac {
     }
 
     /// One gradient step of SPEC §5. Batches: `batch − real_rows` rows from `ac`, then
-    /// `real_rows` from `real` (for MASAC `ac` is `real`).
+    /// `real_rows` from `real` (for MASAC `ac` is `real`). Batch rows come from `replay_rng`,
+    /// every reparameterisation noise from `learner_rng` (the run's streams, or recorded draws).
     pub fn gradient_step(
         &mut self,
         cx: &Compute,
         ac: &dyn TransitionSource,
         real: &ReplayBuffer,
-        replay_rng: &mut Rng,
-        learner_rng: &mut Rng,
+        replay_rng: &mut dyn Draws,
+        learner_rng: &mut dyn Draws,
     ) -> Result<(), Divergence> {
         let h = self.hyper;
         let rows = h.batch;
@@ -373,7 +374,7 @@ impl Masac {
                 replay_rng,
                 &mut s.critic_idx,
             );
-            fill_normal_pairs(learner_rng, &mut s.target_eps);
+            learner_rng.normals(&mut s.target_eps);
         }
         for s in self.scratch.iter_mut() {
             draw_batch_rows(
@@ -384,10 +385,10 @@ impl Masac {
                 replay_rng,
                 &mut s.actor_idx,
             );
-            fill_normal_pairs(learner_rng, &mut s.actor_eps);
+            learner_rng.normals(&mut s.actor_eps);
         }
         for s in self.scratch.iter_mut() {
-            fill_normal_pairs(learner_rng, &mut s.alpha_eps);
+            learner_rng.normals(&mut s.alpha_eps);
         }
         {
             // In the order of the draws: every critic batch, then every actor batch (which the

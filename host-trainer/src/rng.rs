@@ -41,6 +41,26 @@ pub fn stream_rng(seed: u64, stream: Stream) -> Rng {
     Rng::seed_from_u64(mix(seed) ^ mix(0xA5A5_0000 + stream as u64))
 }
 
+/// Where a learner's random draws come from: a seeded stream ([`Rng`], what `train` uses), or
+/// values recorded from another implementation ([`crate::conformance::RecordedDraws`], which
+/// replays the authors' own draws through the same code).
+pub trait Draws {
+    /// A uniform index in `0..n` (`n > 0`).
+    fn index(&mut self, n: usize) -> usize;
+    /// Fills `out` with independent standard normals.
+    fn normals(&mut self, out: &mut [f32]);
+}
+
+impl Draws for Rng {
+    fn index(&mut self, n: usize) -> usize {
+        index(self, n)
+    }
+
+    fn normals(&mut self, out: &mut [f32]) {
+        fill_normal_pairs(self, out);
+    }
+}
+
 /// A uniform draw in `[0, 1)` with 53 random bits.
 #[inline]
 pub fn unit_f64<R: RngCore + ?Sized>(rng: &mut R) -> f64 {

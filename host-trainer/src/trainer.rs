@@ -17,7 +17,7 @@ use crate::buffer::{ReplayBuffer, TransitionSource};
 use crate::config::{PreyPolicyName, ScenarioName, TrainConfig};
 use crate::masac::{AgentState, AgentStats, Divergence, Masac, ACT_DIM, N_AGENTS};
 use crate::nets::{actor_sample, Compute};
-use crate::rng::{fill_normal, stream_rng, uniform_pm1, Rng, Stream};
+use crate::rng::{fill_normal, stream_rng, uniform_pm1, Draws, Rng, Stream};
 use firmware_sim::world::{
     episode_rng, Env, EnvConfig, EpisodeOutcome, EpisodeTracker, ObsBuf, PreyPolicy, Scenario,
     EPISODE_LEN, MAX_OBS_DIM,
@@ -366,8 +366,42 @@ impl Trainer {
         }
     }
 
-    /// The learner call with `(o_t, prev_reward, a_t)`; `have_old` is false at t = 0.
-    fn learner_call(&mut self, prev_reward: f32, have_old: bool) -> Result<(), TrainError> {
+    /// The learner call with `(o_t, prev_reward, a_t)` given from outside, and the gradient
+    /// steps' draws from `replay` and `learner` instead of the run's streams: the conformance
+    /// check ([`crate::conformance`]) replays the authors' recorded calls through it. `obs` and
+    /// `act` are joint rows; `have_old` is false at the first step of an episode.
+    pub fn learner_call_recorded(
+        &mut self,
+        obs: &[f32],
+        act: &[f32],
+        prev_reward: f32,
+        have_old: bool,
+        replay: &mut dyn Draws,
+        learner: &mut dyn Draws,
+    ) -> Result<(), TrainError> {
+        if obs.len() != self.joint_obs.len() || act.len() != self.joint_act.len() {
+            return Err(TrainError::Mismatch(format!(
+                "a learner call takes {} observation and {} action values, given {} and {}",
+                self.joint_obs.len(),
+                self.joint_act.len(),
+                obs.len(),
+                act.len()
+            )));
+        }
+        self.joint_obs.copy_from_slice(obs);
+        self.joint_act.copy_from_slice(act);
+        self.learner_call(prev_reward, have_old, Some((replay, learner)))
+    }
+
+    /// The learner call with `(o_t, prev_reward, a_t)`; `have_old` is false at t = 0. The
+    /// gradient steps draw from the run's replay and learner streams unless `draws` gives
+    /// others.
+    fn learner_call(
+        &mut self,
+        prev_reward: f32,
+        have_old: bool,
+        draws: Option<(&mut dyn Draws, &mut dyn Draws)>,
+    ) -> Result<(), TrainError> {
         if have_old {
             self.buffer.push(
                 &self.old_obs,
@@ -393,18 +427,17 @@ impl Trainer {
                 .map_err(TrainError::Model)?;
         }
         if policy_due {
+            let (replay, learner): (&mut dyn Draws, &mut dyn Draws) = match draws {
+                Some((replay, learner)) => (replay, learner),
+                None => (&mut self.replay, &mut self.learner),
+            };
             for _ in 0..self.cfg.grad_steps {
                 let ac: &dyn TransitionSource = match self.model.as_ref() {
                     Some(m) => m.ac_source(),
                     None => &self.buffer,
                 };
-                self.masac.gradient_step(
-                    &self.cx,
-                    ac,
-                    &self.buffer,
-                    &mut self.replay,
-                    &mut self.learner,
-                )?;
+                self.masac
+                    .gradient_step(&self.cx, ac, &self.buffer, replay, learner)?;
             }
         }
         self.old_obs.copy_from_slice(&self.joint_obs);
@@ -434,7 +467,7 @@ impl Trainer {
         for t in 0..EPISODE_LEN {
             self.gather_obs();
             self.behaviour_actions();
-            self.learner_call(prev_reward, t > 0)?;
+            self.learner_call(prev_reward, t > 0, None)?;
             for (i, a) in actions.iter_mut().enumerate() {
                 a[0] = self.joint_act[i * ACT_DIM] as f64;
                 a[1] = self.joint_act[i * ACT_DIM + 1] as f64;
