@@ -12,10 +12,12 @@ use serde::{Deserialize, Serialize};
 pub struct AdamConfig {
     /// Learning rate.
     pub lr: f32,
-    /// First-moment decay β1.
-    pub beta1: f32,
-    /// Second-moment decay β2.
-    pub beta2: f32,
+    /// First-moment decay β1 (f64, as PyTorch holds it: `1 − β1` is formed in f64 and only
+    /// then rounded to f32, which is 0.1 exactly where `1 − 0.9f32` is 0.10000002).
+    pub beta1: f64,
+    /// Second-moment decay β2 (f64, likewise: `1 − 0.999f32` would be 0.0009999871, 1.3e-5
+    /// off PyTorch's 0.001, which the conformance vectors measured in every second moment).
+    pub beta2: f64,
     /// Denominator epsilon.
     pub eps: f32,
     /// Coupled L2 coefficient (added to the gradient).
@@ -107,12 +109,22 @@ impl AdamState {
         self.step += 1;
         // Scalars in f64 as PyTorch computes them in Python floats.
         let t = self.step as i32;
-        let bias1 = 1.0 - (cfg.beta1 as f64).powi(t);
-        let bias2_sqrt = (1.0 - (cfg.beta2 as f64).powi(t)).sqrt();
+        let bias1 = 1.0 - cfg.beta1.powi(t);
+        let bias2_sqrt = (1.0 - cfg.beta2.powi(t)).sqrt();
         let step_size = (cfg.lr as f64 / bias1) as f32;
         let bias2_sqrt = bias2_sqrt as f32;
-        let (b1, b2, wd, eps) = (cfg.beta1, cfg.beta2, cfg.weight_decay, cfg.eps);
-        let coefs = [b1, b2, wd, eps, step_size, bias2_sqrt];
+        let (one_minus_b1, b2) = ((1.0 - cfg.beta1) as f32, cfg.beta2 as f32);
+        let one_minus_b2 = (1.0 - cfg.beta2) as f32;
+        let (wd, eps) = (cfg.weight_decay, cfg.eps);
+        let coefs = [
+            one_minus_b1,
+            b2,
+            one_minus_b2,
+            wd,
+            eps,
+            step_size,
+            bias2_sqrt,
+        ];
         let finite = adam_update(params, grads, &mut self.m, &mut self.v, coefs);
         StepReport {
             norm,
@@ -132,16 +144,19 @@ pub struct StepReport {
 }
 
 crate::wide_fn! {
-    /// The element-wise Adam update; `coefs` = `[β1, β2, weight decay, ε, step size,
-    /// √(1 − β2^t)]`. Returns whether every gradient value was finite.
+    /// The element-wise Adam update, in the operations of PyTorch's single-tensor Adam (the
+    /// path it takes for CPU tensors): `g += wd·θ`, `m.lerp_(g, 1 − β1)` (= `m + (1 − β1)·(g −
+    /// m)`), `v = v·β2 + ((1 − β2)·g)·g` (`mul_` then `addcmul_`), then `θ += (−step·m) /
+    /// (√v / √(1 − β2^t) + ε)` (`addcdiv_`). `coefs` = `[1 − β1, β2, 1 − β2, weight decay, ε,
+    /// step size, √(1 − β2^t)]`. Returns whether every gradient value was finite.
     fn adam_update(
         params: &mut [f32],
         grads: &[f32],
         m: &mut [f32],
         v: &mut [f32],
-        coefs: [f32; 6],
+        coefs: [f32; 7],
     ) -> bool {
-        let [b1, b2, wd, eps, step_size, bias2_sqrt] = coefs;
+        let [one_minus_b1, b2, one_minus_b2, wd, eps, step_size, bias2_sqrt] = coefs;
         let mut bad = 0u32;
         for (((p, g), m), v) in params
             .iter_mut()
@@ -151,8 +166,8 @@ crate::wide_fn! {
         {
             bad |= crate::simd::non_finite_bit(*g);
             let g = if wd != 0.0 { *g + wd * *p } else { *g };
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
+            *m += one_minus_b1 * (g - *m);
+            *v = *v * b2 + one_minus_b2 * g * g;
             let denom = v.sqrt() / bias2_sqrt + eps;
             *p -= step_size * *m / denom;
         }

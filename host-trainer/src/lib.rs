@@ -7,6 +7,7 @@
 //!   the kernel functions, computed by [`fused_nets`] (hand-fused host kernels on [`dense`]) or by
 //!   burn, their temporaries reused through [`scratch`]; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
 //!   tensor memory kept for reuse;
+//! - [`conformance`]: the learner against vectors recorded from the authors' own code;
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
 //! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume);
@@ -21,6 +22,7 @@ pub mod bench;
 pub mod buffer;
 pub mod checkpoint;
 pub mod config;
+pub mod conformance;
 pub mod dense;
 pub mod ensemble_kernels;
 pub mod eval;

@@ -191,6 +191,17 @@ enum Command {
         /// Run directory.
         run: PathBuf,
     },
+    /// Replays learner calls recorded from the authors' own code (vector files of
+    /// experiments/conformance/authors_vectors.py) through this trainer and prints the error of
+    /// every tensor; exit 1 if any is above the tolerance (docs/CONFORMANCE.md).
+    Conformance {
+        /// Vector files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Print only the summary line of each file, not every tensor.
+        #[arg(long)]
+        summary: bool,
+    },
     /// Prints the default configuration (every field, documented in config.rs) as TOML.
     DefaultConfig,
 }
@@ -217,6 +228,48 @@ impl From<RunError> for Failure {
                 error: anyhow!(m),
             },
         }
+    }
+}
+
+/// `host-trainer conformance`: every file checked; status 1 if any tensor is off, 2 if a file
+/// cannot be read or does not fit the trainer.
+fn conformance(files: &[PathBuf], summary: bool) -> Result<(), Failure> {
+    use host_trainer::conformance::{check_file, ATOL, RTOL};
+    let mut failed = Vec::new();
+    for f in files {
+        let report = check_file(f)
+            .with_context(|| format!("conformance vectors {}", f.display()))
+            .map_err(input)?;
+        if !summary {
+            println!("{}: {}", f.display(), report.provenance);
+            print!("{}", report.table());
+        }
+        let verdict = if report.passes() { "PASS" } else { "FAIL" };
+        println!(
+            "{verdict} {}: {} tensors, worst relative error {:.3e} (tolerance {ATOL:e} + {RTOL:e} * max|x|){}",
+            f.display(),
+            report.rows.len(),
+            report.worst_rel(),
+            if report.faults.is_empty() {
+                String::new()
+            } else {
+                format!(", {} faults", report.faults.len())
+            }
+        );
+        if !report.passes() {
+            failed.push(f.display().to_string());
+        }
+    }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure {
+            status: 1,
+            error: anyhow!(
+                "the trainer differs from the authors' code on {}",
+                failed.join(", ")
+            ),
+        })
     }
 }
 
@@ -883,6 +936,7 @@ fn main() -> ExitCode {
         Command::ModelReport { run } => host_trainer::model_report::write_model_report(&run)
             .map(|paths| paths.iter().for_each(|p| println!("wrote {}", p.display())))
             .map_err(|e| input(anyhow!(e))),
+        Command::Conformance { files, summary } => conformance(&files, summary),
         Command::DefaultConfig => {
             print!("{}", TrainConfig::default().to_toml());
             Ok(())

@@ -253,12 +253,16 @@ impl AmsgradAdam {
         let bias1 = 1.0 - self.beta1.powi(t);
         let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
         let step_size = (self.learning_rate / bias1) as f32;
-        let (b1, b2) = (self.beta1 as f32, self.beta2 as f32);
-        let (wd, eps, inv_bias2_sqrt) = (
+        // As PyTorch: the complements formed in f64 before rounding (see `crate::adam`).
+        let coefs = [
+            (1.0 - self.beta1) as f32,
+            self.beta2 as f32,
+            (1.0 - self.beta2) as f32,
             self.weight_decay as f32,
             self.epsilon as f32,
-            (1.0 / bias2_sqrt) as f32,
-        );
+            step_size,
+            bias2_sqrt as f32,
+        ];
         for (i, (p, g)) in params.iter_mut().zip(grads).enumerate() {
             let (m, v, v_max) = (
                 &mut self.first_moment[i],
@@ -266,32 +270,32 @@ impl AmsgradAdam {
                 &mut self.max_second_moment[i],
             );
             assert!(p.len() == m.len() && g.len() == m.len(), "tensor {i} size");
-            let coefs = [b1, b2, wd, eps, step_size, inv_bias2_sqrt];
             amsgrad_update(p, g, m, v, v_max, coefs);
         }
     }
 }
 
 crate::wide_fn! {
-    /// The element-wise AMSGrad update of one tensor; `coefs` = `[β1, β2, weight decay, ε,
-    /// step size, 1/√(1 − β2^t)]`.
+    /// The element-wise AMSGrad update of one tensor, in PyTorch's operations (as
+    /// `crate::adam`'s Adam, with `v̂ = max(v̂, v)` in the denominator); `coefs` = `[1 − β1,
+    /// β2, 1 − β2, weight decay, ε, step size, √(1 − β2^t)]`.
     fn amsgrad_update(
         p: &mut [f32],
         g: &[f32],
         m: &mut [f32],
         v: &mut [f32],
         v_max: &mut [f32],
-        coefs: [f32; 6],
+        coefs: [f32; 7],
     ) {
-        let [b1, b2, wd, eps, step_size, inv_bias2_sqrt] = coefs;
+        let [one_minus_b1, b2, one_minus_b2, wd, eps, step_size, bias2_sqrt] = coefs;
         // Zipped iterators, no indexing: the loop compiles to vector instructions.
         let moments = m.iter_mut().zip(v.iter_mut()).zip(v_max.iter_mut());
         for ((pk, &gk), ((mk, vk), vmk)) in p.iter_mut().zip(g.iter()).zip(moments) {
             let gk = gk + wd * *pk;
-            *mk = b1 * *mk + (1.0 - b1) * gk;
-            *vk = b2 * *vk + (1.0 - b2) * gk * gk;
+            *mk += one_minus_b1 * (gk - *mk);
+            *vk = *vk * b2 + one_minus_b2 * gk * gk;
             *vmk = vmk.max(*vk);
-            let denom = vmk.sqrt() * inv_bias2_sqrt + eps;
+            let denom = vmk.sqrt() / bias2_sqrt + eps;
             *pk -= step_size * *mk / denom;
         }
     }
