@@ -321,12 +321,20 @@ fn flatten(
         let w = tensors[2 * l]
             .decode_shaped(&format!("{what} layer {l} weight"), &[fan_out, fan_in])?;
         let b = tensors[2 * l + 1].decode_shaped(&format!("{what} layer {l} bias"), &[fan_out])?;
-        for i in 0..fan_in {
-            flat.extend((0..fan_out).map(|o| w[o * fan_in + i]));
-        }
-        flat.extend(b);
+        push_torch_linear(&mut flat, &w, &b, fan_in);
     }
     Ok(flat)
+}
+
+/// Appends one PyTorch `nn.Linear` (`weight [out][in]`, `bias [out]`) to a flat network in the
+/// trainer's layout (`W[in][out]`, then `b`).
+pub(crate) fn push_torch_linear(flat: &mut Vec<f32>, weight: &[f32], bias: &[f32], fan_in: usize) {
+    let fan_out = bias.len();
+    debug_assert_eq!(weight.len(), fan_in * fan_out);
+    for i in 0..fan_in {
+        flat.extend((0..fan_out).map(|o| weight[o * fan_in + i]));
+    }
+    flat.extend_from_slice(bias);
 }
 
 fn net_from_doc(

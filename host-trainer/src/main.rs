@@ -202,6 +202,16 @@ enum Command {
         #[arg(long)]
         summary: bool,
     },
+    /// Imports a run of the authors' own code (the output folder of
+    /// experiments/authors-reference/authors_train.py) as a run directory: config.toml,
+    /// metrics.jsonl and a policy checkpoint per recorded actor set, for eval, export and report.
+    ImportAuthors {
+        /// The authors' run folder (metrics.jsonl, actors/ep_*.json).
+        src: PathBuf,
+        /// Run directory to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Prints the default configuration (every field, documented in config.rs) as TOML.
     DefaultConfig,
 }
@@ -937,6 +947,18 @@ fn main() -> ExitCode {
             .map(|paths| paths.iter().for_each(|p| println!("wrote {}", p.display())))
             .map_err(|e| input(anyhow!(e))),
         Command::Conformance { files, summary } => conformance(&files, summary),
+        Command::ImportAuthors { src, out } => {
+            host_trainer::experiments::authors::import(&src, &out)
+                .map(|done| {
+                    println!(
+                        "wrote {}: {} episodes of metrics, checkpoints {:?}",
+                        out.display(),
+                        done.episodes,
+                        done.checkpoints
+                    )
+                })
+                .map_err(|e| input(anyhow!(e)))
+        }
         Command::DefaultConfig => {
             print!("{}", TrainConfig::default().to_toml());
             Ok(())

@@ -10,9 +10,11 @@
 //! * [`svg`]: the hand-written line charts;
 //! * [`paper`]: the published numbers everything is compared against;
 //! * [`cost`]: what a manifest costs, from `host-trainer bench` measurements;
-//! * [`cli`]: the `sweep` and `report` subcommands (arguments and drivers).
+//! * [`cli`]: the `sweep` and `report` subcommands (arguments and drivers);
+//! * [`authors`]: runs of the authors' own code imported as run directories.
 
 pub mod aggregate;
+pub mod authors;
 pub mod cli;
 pub mod cost;
 pub mod manifest;
