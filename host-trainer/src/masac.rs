@@ -1031,6 +1031,25 @@ mod tests {
                 (stats.alpha_loss - before * g).abs() < 1e-4,
                 "agent {i}: α loss"
             );
+            // A second step with another mean log π: unlike the first (which moves by lr
+            // whatever |g|), it depends on the two gradients' sizes. PyTorch's Adam by hand,
+            // in f64: m = 0.9m + 0.1g, v = 0.999v + 0.001g², θ −= lr·m̂ / (√v̂ + ε).
+            // g₂ = −3·g₁: the step is then about −0.49·lr.
+            let mean2 = 3.0 * g - h.target_entropy as f64;
+            alpha_step(&h, mean2, &mut m.agents[i], &mut stats);
+            let g2 = -(mean2 + h.target_entropy as f64);
+            let lr = h.alpha_opt.lr as f64;
+            let (m1, v1) = (0.1 * g, 0.001 * g * g);
+            let (m2, v2) = (0.9 * m1 + 0.1 * g2, 0.999 * v1 + 0.001 * g2 * g2);
+            let step2 = lr * (m2 / (1.0 - 0.81)) / ((v2 / (1.0 - 0.999f64.powi(2))).sqrt() + 1e-8);
+            let want2 = want - step2;
+            let got2 = m.agents[i].log_alpha as f64;
+            assert!(
+                (got2 - want2).abs() < 1e-6,
+                "agent {i}: log α after two steps {got2} vs {want2}"
+            );
+            // The second step's size is not lr: it carries the gradients' magnitudes.
+            assert!((step2.abs() - lr).abs() > 1e-5, "agent {i}: step {step2}");
         }
     }
 

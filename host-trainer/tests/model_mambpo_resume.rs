@@ -95,3 +95,125 @@ fn resumed_mambpo_run_continues_exactly() {
     let mut broken = trainer(&cfg);
     assert!(broken.load_model_state(&saved.model_state[..10]).is_err());
 }
+
+/// [`tiny`] as the binary's flags.
+const TINY_FLAGS: [&str; 18] = [
+    "--scenario=simple_tag_coop",
+    "--algo=mambpo",
+    "--grad-steps=2",
+    "--seed=9",
+    "--set=batch_size=32",
+    "--set=real_rows=5",
+    "--set=warmup_calls=60",
+    "--set=actor_hidden=8",
+    "--set=critic_hidden=8",
+    "--set=model_hidden=8",
+    "--set=model_ensemble=3",
+    "--set=model_train_every=50",
+    "--set=model_train_steps=2",
+    "--set=model_batch_size=16",
+    "--set=model_rollouts_per_grad_step=30",
+    "--set=model_r2_episodes=2",
+    "--set=checkpoint_every=2",
+    "--set=threads=2",
+];
+
+fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_host-trainer"))
+}
+
+/// Metrics lines without the wall-clock tags, which differ from run to run.
+fn metrics_without_times(run: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let o = v.as_object_mut().unwrap();
+            o.retain(|k, _| {
+                !k.starts_with("time/") && k != "charts/wall_time" && k != "charts/steps_per_sec"
+            });
+            v
+        })
+        .collect()
+}
+
+/// A MAMBPO run killed with SIGKILL in the middle (after its second checkpoint, past a model
+/// fit and its rollouts) and resumed through disk ends with the same metrics and the same
+/// checkpoint bytes as a run that was never interrupted.
+#[cfg(unix)]
+#[test]
+fn mambpo_killed_and_resumed_through_disk_equals_an_uninterrupted_run() {
+    let dir = std::env::temp_dir().join(format!("host-trainer-mambpo-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = dir.join("run");
+    let mut child = bin()
+        .args(["train", "--episodes", "100000", "--out"])
+        .arg(&run)
+        .args(TINY_FLAGS)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !run.join("checkpoints/ep_000004.ckpt").exists()
+        || std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count()) < 5
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "training made no progress"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child.kill().unwrap(); // SIGKILL: no checkpoint on the way out
+    child.wait().unwrap();
+    let total = "8";
+    let o = bin()
+        .args(["train", "--resume", "--episodes", total, "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let straight = dir.join("straight");
+    let o = bin()
+        .args(["train", "--episodes", total, "--out"])
+        .arg(&straight)
+        .args(TINY_FLAGS)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (a, b) = (
+        metrics_without_times(&run),
+        metrics_without_times(&straight),
+    );
+    assert_eq!(a.len(), b.len(), "metrics lines");
+    assert_eq!(a, b, "metrics differ");
+    // The last checkpoint is written after the resume whenever the kill came (a checkpoint
+    // the killed process wrote records its own episode target, 100000, in its config).
+    assert_eq!(
+        std::fs::read(run.join("checkpoints/ep_000008.ckpt")).unwrap(),
+        std::fs::read(straight.join("checkpoints/ep_000008.ckpt")).unwrap(),
+        "final checkpoint differs"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The three exact rollout shortcuts change how much is computed, not what: a whole run with
+/// them on gives the checkpoints and returns of the same run with them off.
+#[test]
+fn rollout_shortcuts_do_not_change_a_run() {
+    let on = tiny();
+    let off = TrainConfig {
+        model_chosen_member_only: false,
+        model_drawn_rows_only: false,
+        ..tiny()
+    };
+    let (mut a, mut b) = (trainer(&on), trainer(&off));
+    for _ in 0..on.episodes {
+        let (ra, rb) = (a.run_episode().unwrap(), b.run_episode().unwrap());
+        assert_eq!(ra.ret, rb.ret, "episode {}", ra.episode);
+        assert_eq!(ra.alpha, rb.alpha, "episode {}", ra.episode);
+    }
+    assert_eq!(a.masac.agents, b.masac.agents, "networks after the run");
+    assert!(a.masac.grad_steps > 0);
+}

@@ -13,6 +13,7 @@ use firmware_sim::world::Scenario;
 use firmware_support::{export_to, scratch_dir, short_training};
 use host_trainer::config::ScenarioName;
 use host_trainer::nets::{Compute, Net};
+use std::path::Path;
 
 /// The trainer's `W[in][out]` layers rewritten in the blob's `W[out][in]` order, written here
 /// independently of the exporter.
@@ -91,13 +92,89 @@ fn exported_policies_run_onboard_exactly_as_trained() {
         );
         assert!((onboard.mean_return - trainer.mean_return).abs() < 1e-3);
         assert_eq!(onboard.success_rate, trainer.success_rate);
-        if let (Some(a), Some(b)) = (&onboard.nav_failures, &trainer.nav_failures) {
-            assert_eq!(a.failed, b.failed);
-            assert_eq!(
-                (a.collision_only, a.not_covered_only, a.both),
-                (b.collision_only, b.not_covered_only, b.both)
-            );
+        // Navigation has a failure breakdown on both sides, predator-prey on neither: a side
+        // that lost its breakdown fails here instead of skipping the comparison.
+        match (&onboard.nav_failures, &trainer.nav_failures) {
+            (Some(a), Some(b)) => {
+                assert_eq!(scenario, Scenario::SimpleSpread);
+                assert_eq!(a.failed, b.failed);
+                assert_eq!(
+                    (a.collision_only, a.not_covered_only, a.both),
+                    (b.collision_only, b.not_covered_only, b.both)
+                );
+            }
+            (None, None) => assert_eq!(scenario, Scenario::SimpleTagCoop),
+            (a, b) => panic!("{scenario}: failure breakdown onboard {a:?}, trainer {b:?}"),
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }
+}
+
+/// A wrong policy that is still a valid blob: robot 1's blob from another seed's run (correct
+/// scenario, agent index and CRC, its own golden pairs, so it boots). Both checks must fail,
+/// open loop for robot 1 only and closed loop, and `firmware-sim validate` must exit 1.
+#[test]
+fn a_valid_blob_of_another_run_fails_validation() {
+    let dir = scratch_dir("firmware_wrong_blob");
+    let (mine, other) = (dir.join("mine"), dir.join("other"));
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::create_dir_all(&other).unwrap();
+    let summary = export_to(&short_training(ScenarioName::SimpleSpread, 31), &mine, 2, 5);
+    export_to(
+        &short_training(ScenarioName::SimpleSpread, 32),
+        &other,
+        2,
+        5,
+    );
+    std::fs::copy(other.join("robot_1.blob"), mine.join("robot_1.blob")).unwrap();
+
+    let swarm = Swarm::load_dir(&mine, Scenario::SimpleSpread, None).unwrap();
+    let file = TrajectoryFile::read(&summary.trajectories).unwrap();
+    let report = validate(&swarm, &file, 1e-5, 1e-4).unwrap();
+    assert!(!report.pass);
+    let passed: Vec<bool> = report.robots.iter().map(|r| r.pass).collect();
+    assert_eq!(passed, vec![true, false, true], "open loop per robot");
+    assert!(
+        report.robots[1].deterministic.max_abs > 1e-2,
+        "{:?}",
+        report.robots[1]
+    );
+    assert!(
+        report.max_position_divergence > 1e-2,
+        "closed loop: {}",
+        report.max_position_divergence
+    );
+    assert!(
+        report.episodes.iter().all(|e| !e.pass),
+        "{:?}",
+        report.episodes
+    );
+
+    // The firmware-sim binary of the same build (`cargo test --workspace` builds it for its
+    // own package's tests): target/<profile>/firmware-sim, next to this test's deps/ folder.
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .join("firmware-sim");
+    assert!(
+        bin.exists(),
+        "{} is missing: run the workspace's tests (cargo test --workspace)",
+        bin.display()
+    );
+    let out = std::process::Command::new(&bin)
+        .args(["validate", "--blobs"])
+        .arg(&mine)
+        .arg("--trajectories")
+        .arg(&summary.trajectories)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -195,6 +195,12 @@ fn le_bytes(rows: &[Vec<f32>]) -> Vec<u8> {
 #[test]
 fn mcu_image_under_qemu_matches_host_and_trainer() {
     if let Some(why) = missing_tools() {
+        // Under CI (`CI` set, as `.ci/run` and CI services do) the emulator is installed by
+        // `.ci/run`, so a missing one is a failure, not a skip.
+        assert!(
+            std::env::var_os("CI").is_none_or(|v| v.is_empty() || v == "false"),
+            "mcu_qemu: {why}, and CI is set: .ci/run must install it"
+        );
         // Written to the stderr handle directly: the test harness captures `eprintln!` of a
         // passing test, and a skip must not be silent.
         use std::io::Write as _;
