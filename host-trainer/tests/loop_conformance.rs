@@ -74,6 +74,11 @@ fn compare_with(name: &str) {
     } else {
         Algo::Masac
     };
+    // The schedule (what is stored, when the model is fitted, how many gradient steps) does
+    // not depend on the critics' or the model's size, and the warm-up's rows depend on the
+    // actors only: small critics and a small ensemble keep MAMBPO's 101 episodes within
+    // seconds. The actors keep the authors' width.
+    let small = algo == Algo::Mambpo;
     let cfg = TrainConfig {
         scenario,
         algo,
@@ -81,6 +86,11 @@ fn compare_with(name: &str) {
         grad_steps: rec.grad_steps_per_call,
         threads: 1,
         model_r2_episodes: 0,
+        critic_hidden: if small { 16 } else { 256 },
+        model_hidden: if small { 8 } else { 200 },
+        model_ensemble: if small { 3 } else { 10 },
+        model_train_steps: if small { 2 } else { 500 },
+        model_rollouts_per_grad_step: if small { 30 } else { 2000 },
         ..TrainConfig::default()
     };
     let cx = Compute::flex();
@@ -112,9 +122,10 @@ fn compare_with(name: &str) {
                 .any(|(k, _)| k == "losses/model_loss"),
         );
         assert_eq!(
-            (rows, calls, steps / u64::from(cfg.grad_steps), fits),
+            (rows, calls, steps, fits),
             (theirs.rows, theirs.calls, theirs.grad_steps, theirs.fits),
-            "{name}: episode {e}: (rows, learner calls, updates, model fits), ours then theirs"
+            "{name}: episode {e}: (rows, learner calls, gradient steps, model fits), ours then \
+             theirs"
         );
         if first_step_k.is_none() && steps > 0 {
             // The first update is at the episode's call k_before + (calls − updates).
@@ -208,4 +219,8 @@ fn masac_navigation_loop_matches_the_authors() {
 #[test]
 fn masac_predator_prey_loop_matches_the_authors() {
     compare_with("masac_tag.json");
+}
+#[test]
+fn mambpo_loop_matches_the_authors() {
+    compare_with("mambpo_spread.json");
 }
