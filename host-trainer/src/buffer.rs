@@ -411,15 +411,24 @@ mod tests {
         }
     }
 
+    /// MASAC draws both parts of a batch from B_env itself: every row of the batch is the
+    /// buffer row its draw names (the AC part's draws index the AC source, the real part's
+    /// B_env), in draw order.
     #[test]
-    fn masac_uses_the_real_buffer_for_every_row() {
-        let mut real = ReplayBuffer::new(DIMS, 4);
-        for t in 0..4 {
+    fn masac_batch_rows_are_the_drawn_rows_of_the_real_buffer() {
+        let mut real = ReplayBuffer::new(DIMS, 7);
+        for t in 0..7 {
             push_tagged(&mut real, t as f32);
         }
         let mut batch = Batch::new(DIMS, 16);
         let mut rng = stream_rng(1, Stream::Replay);
+        let mut replay = rng.clone();
         sample_batch(&real, &real, 5, &mut rng, &mut batch, Needs::Transition);
-        assert!(batch.rew.iter().all(|&r| (0.0..4.0).contains(&r)));
+        let mut idx = Vec::new();
+        draw_batch_rows(7, 7, 5, 16, &mut replay, &mut idx);
+        let rewards: Vec<f32> = idx.iter().map(|&i| i as f32).collect();
+        assert_eq!(batch.rew, rewards);
+        // Not all one row: the draws do vary.
+        assert!(idx.iter().any(|&i| i != idx[0]));
     }
 }

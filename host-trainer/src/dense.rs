@@ -552,16 +552,24 @@ mod tests {
     }
 
     /// The AVX-512 build of the heads' dot products equals the plain one bit for bit (where
-    /// this CPU has it), with and without a tail past the 16-lane chunks.
+    /// this CPU has it, whatever `HOST_TRAINER_NO_WIDE` says; SKIPPED elsewhere), with and
+    /// without a tail past the 16-lane chunks.
     #[test]
     fn dot_rows_builds_agree_bit_for_bit() {
+        if !crate::simd::tests::cpu_has_wide_build("dot_rows_builds_agree_bit_for_bit") {
+            return;
+        }
         for (rows, k, n) in [(9, 128, 4), (5, 37, 3), (3, 16, 1), (4, 7, 2)] {
             let x: Vec<f32> = (0..rows * k)
                 .map(|i| (i as f32 * 0.37).sin() * 3.0)
                 .collect();
             let wt: Vec<f32> = (0..n * k).map(|i| (i as f32 * 0.91).cos()).collect();
             let (mut a, mut b) = (vec![0.0f32; rows * n], vec![0.0f32; rows * n]);
-            dot_rows(&mut a, &x, &wt, k);
+            // SAFETY: `cpu_has_wide_build` checked for AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            unsafe {
+                dot_rows_avx512(&mut a, &x, &wt, k)
+            };
             dot_rows_plain(&mut b, &x, &wt, k);
             for (p, q) in a.iter().zip(&b) {
                 assert_eq!(p.to_bits(), q.to_bits(), "{rows}x{k}x{n}");

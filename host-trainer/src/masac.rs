@@ -1081,19 +1081,25 @@ mod tests {
             let got = s.actor_out.0 as f64;
             assert!((got - want).abs() < 1e-4, "agent {i}: loss {got} vs {want}");
             let grads = s.actor_grads.clone();
-            // The whole-batch gradient against central differences of the plain loss, for
-            // every parameter.
-            for (k, &grad) in grads.iter().enumerate() {
-                let step = 1e-3f32;
-                let mut plus = before.clone();
-                plus.params[k] += step;
-                let mut minus = before.clone();
-                minus.params[k] -= step;
-                let fd = (plain_actor_loss(&m, i, &plus) - plain_actor_loss(&m, i, &minus))
-                    / (2.0 * step as f64);
+            // The whole-batch gradient against central differences of the plain (f64) loss,
+            // for every parameter, each with the step its f32 value really took: within 1e-5
+            // of the gradient's largest entry (measured: below 1e-6, f32 rounding and the
+            // kernels' fast tanh, exp and softplus; the old bound of 2e-3·(1 + |fd|) accepted
+            // 20 % errors on entries near 1e-2).
+            let fd: Vec<f64> = (0..grads.len())
+                .map(|k| {
+                    let (mut plus, mut minus) = (before.clone(), before.clone());
+                    plus.params[k] += 1e-3;
+                    minus.params[k] -= 1e-3;
+                    let step = plus.params[k] as f64 - minus.params[k] as f64;
+                    (plain_actor_loss(&m, i, &plus) - plain_actor_loss(&m, i, &minus)) / step
+                })
+                .collect();
+            let scale = fd.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            for (k, (&grad, &d)) in grads.iter().zip(&fd).enumerate() {
                 assert!(
-                    (grad as f64 - fd).abs() < 2e-3 * (1.0 + fd.abs()),
-                    "agent {i} param {k}: {grad} vs {fd}"
+                    (grad as f64 - d).abs() <= 1e-5 * scale,
+                    "agent {i} param {k}: {grad} vs {d} (scale {scale})"
                 );
             }
         }

@@ -1280,19 +1280,30 @@ mod tests {
             }
             total
         };
+        // Every parameter, each with the step its f32 value really took; the gradient must
+        // match to 1e-5 of its largest entry (measured: below 1e-6; f32 rounding).
         let params = model.parameters().unwrap();
+        let mut fd: Vec<Vec<f64>> = Vec::new();
         for (t, g) in grads.iter().enumerate() {
-            for i in (0..g.len()).step_by(3) {
-                let h = 1e-3f32;
-                let mut plus = params.clone();
-                plus[t][i] += h;
-                let mut minus = params.clone();
-                minus[t][i] -= h;
-                let fd = (loss_f64(&plus) - loss_f64(&minus)) / (2.0 * h as f64);
+            fd.push(
+                (0..g.len())
+                    .map(|i| {
+                        let mut plus = params.clone();
+                        plus[t][i] += 1e-3;
+                        let mut minus = params.clone();
+                        minus[t][i] -= 1e-3;
+                        let step = plus[t][i] as f64 - minus[t][i] as f64;
+                        (loss_f64(&plus) - loss_f64(&minus)) / step
+                    })
+                    .collect(),
+            );
+        }
+        let scale = fd.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (t, (g, d)) in grads.iter().zip(&fd).enumerate() {
+            for (i, (&g, &d)) in g.iter().zip(d).enumerate() {
                 assert!(
-                    (fd - g[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()),
-                    "tensor {t} idx {i}: fd {fd} vs {}",
-                    g[i]
+                    (d - g as f64).abs() <= 1e-5 * scale,
+                    "tensor {t} idx {i}: fd {d} vs {g} (scale {scale})"
                 );
             }
         }

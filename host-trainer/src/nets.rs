@@ -660,26 +660,52 @@ mod tests {
         let db = grads[critic.len() - 1];
         let want_db = (q[0] - y[0]) + (q[1] - y[1]);
         assert!((db - want_db).abs() < 1e-5, "{db} vs {want_db}");
-        // Central finite differences on a few weights.
-        for &k in &[0usize, 7, 15, 20] {
-            let h = 1e-3f32;
-            let mut plus = critic.clone();
-            plus.params[k] += h;
-            let mut minus = critic.clone();
-            minus.params[k] -= h;
-            let f = |n: &Net| {
-                (0..2)
-                    .map(|r| (plain_forward(n, &x[r * 3..r * 3 + 3], 2, 2)[0] - y[r]).powi(2))
-                    .sum::<f32>()
-                    / 2.0
-            };
-            let fd = (f(&plus) - f(&minus)) / (2.0 * h);
+        // Central finite differences of an f64 loss on every parameter, each with the step the
+        // f32 parameters really took; the gradient must match to 1e-5 of its largest entry
+        // (measured: below 1e-6; f32 rounding).
+        let f = |n: &Net| {
+            (0..2)
+                .map(|r| (plain_forward64(n, &x[r * 3..r * 3 + 3], 2) - y[r] as f64).powi(2))
+                .sum::<f64>()
+                / 2.0
+        };
+        let fd: Vec<f64> = (0..critic.len())
+            .map(|k| {
+                let (mut plus, mut minus) = (critic.clone(), critic.clone());
+                plus.params[k] += 1e-3;
+                minus.params[k] -= 1e-3;
+                let step = plus.params[k] as f64 - minus.params[k] as f64;
+                (f(&plus) - f(&minus)) / step
+            })
+            .collect();
+        let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (k, (&g, &d)) in grads.iter().zip(&fd).enumerate() {
             assert!(
-                (grads[k] - fd).abs() < 2e-3,
-                "param {k}: {} vs {fd}",
-                grads[k]
+                (g as f64 - d).abs() <= 1e-5 * scale,
+                "param {k}: {g} vs {d} (scale {scale})"
             );
         }
+    }
+
+    /// [`plain_forward`] of a one-output network in f64 throughout (no rounding between
+    /// layers), for finite differences.
+    fn plain_forward64(net: &Net, x: &[f32], relu_layers: usize) -> f64 {
+        let mut h: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+        for l in 0..net.shapes.len() {
+            let (i, o) = net.shapes[l];
+            let (w, b) = net.layer(l);
+            h = (0..o)
+                .map(|k| {
+                    let v = b[k] as f64 + (0..i).map(|j| h[j] * w[j * o + k] as f64).sum::<f64>();
+                    if l < relu_layers {
+                        v.max(0.0)
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+        }
+        h[0]
     }
 
     fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {

@@ -94,7 +94,7 @@ crate::wide_fn! {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     /// A little of everything the wide builds run: products, sums, square roots, divisions,
     /// selects. Called directly from the test, it is the baseline build.
     #[inline(always)]
@@ -109,11 +109,36 @@ mod tests {
         acc.iter().sum()
     }
 
-    wide_fn! {
-        /// [`mix_body`] in the wide build (where this CPU has it).
-        fn mix(out: &mut [f32], a: &[f32], b: &[f32]) -> f32 {
-            mix_body(out, a, b)
+    /// [`mix_body`] compiled as `wide_fn!` compiles its wide build.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F, AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn mix_wide(out: &mut [f32], a: &[f32], b: &[f32]) -> f32 {
+        mix_body(out, a, b)
+    }
+
+    /// Whether this CPU can run the wide build, whatever `HOST_TRAINER_NO_WIDE` says (the
+    /// tests compare the two builds wherever both can run); says SKIPPED where it cannot.
+    pub(crate) fn cpu_has_wide_build(test: &str) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        let has = std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx2")
+            && std::is_x86_feature_detected!("fma");
+        #[cfg(not(target_arch = "x86_64"))]
+        let has = false;
+        if !has {
+            // Written to the stderr handle directly: the harness captures `eprintln!` of a
+            // passing test, and a skip must not be silent.
+            use std::io::Write as _;
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED: {test}: this CPU has no AVX-512F/AVX2/FMA, so the hand-written wide \
+                 build is not compared with the baseline here"
+            );
         }
+        has
     }
 
     /// Every position and kind of non-finite value is found, in the vector body and in the tail.
@@ -141,9 +166,13 @@ mod tests {
         ]));
     }
 
-    /// The wide build's results equal the baseline's bit for bit (when this CPU has it).
+    /// The wide build's results equal the baseline's bit for bit (where this CPU has it; it
+    /// says SKIPPED elsewhere).
     #[test]
     fn wide_and_baseline_builds_agree_bit_for_bit() {
+        if !cpu_has_wide_build("wide_and_baseline_builds_agree_bit_for_bit") {
+            return;
+        }
         let n = 1037;
         let a: Vec<f32> = (0..n)
             .map(|i| ((i * 7919) % 1000) as f32 / 37.0 - 13.0)
@@ -152,7 +181,11 @@ mod tests {
             .map(|i| ((i * 104_729) % 997) as f32 / 91.0 - 5.0)
             .collect();
         let (mut wide_out, mut base_out) = (vec![0.0f32; n], vec![0.0f32; n]);
-        let wide_sum = mix(&mut wide_out, &a, &b);
+        // SAFETY: `cpu_has_wide_build` checked the features `mix_wide` is compiled for.
+        #[cfg(target_arch = "x86_64")]
+        let wide_sum = unsafe { mix_wide(&mut wide_out, &a, &b) };
+        #[cfg(not(target_arch = "x86_64"))]
+        let wide_sum = mix_body(&mut wide_out, &a, &b);
         let base_sum = mix_body(&mut base_out, &a, &b);
         assert_eq!(wide_sum.to_bits(), base_sum.to_bits());
         for (w, b) in wide_out.iter().zip(&base_out) {

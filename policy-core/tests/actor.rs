@@ -186,8 +186,6 @@ fn memory_budget() {
         std::mem::size_of::<TagActor>(),
         (TagActor::PARAM_COUNT + 2) * 4
     );
-    // Activations per action: two hidden layers of f32 (what `hidden` keeps on the stack).
-    assert!(std::mem::size_of::<[f32; 128 + 128]>() <= 2048);
     // The zero-copy view holds only slices and two bounds.
     assert!(std::mem::size_of::<policy_core::SpreadActorView<'static>>() <= 8 * 16 + 8);
 }

@@ -133,9 +133,9 @@ fn self_test_passes_on_trainer_golden_pairs_and_names_the_failing_pair() {
 #[test]
 fn crc_mismatch_on_any_single_bit_flip_of_the_body() {
     let bytes = small_blob(1);
-    for pos in (0..bytes.len() - 4).step_by(7) {
+    for (pos, bit) in (0..bytes.len() - 4).flat_map(|p| (0..8).map(move |k| (p, k))) {
         let mut b = bytes.clone();
-        b[pos] ^= 0x10;
+        b[pos] ^= 1 << bit;
         match inspect(&b) {
             Err(BlobError::CrcMismatch { .. }) | Err(BlobError::BadMagic { .. }) => {}
             Err(BlobError::UnsupportedVersion { .. }) if (8..10).contains(&pos) => {}
@@ -143,8 +143,9 @@ fn crc_mismatch_on_any_single_bit_flip_of_the_body() {
             Err(BlobError::Truncated { .. })
             | Err(BlobError::TrailingBytes { .. })
             | Err(BlobError::TooManyGoldenPairs { .. })
+            | Err(BlobError::LengthOverflow)
                 if (16..24).contains(&pos) || (68..76).contains(&pos) => {}
-            other => panic!("flip at {pos}: {other:?}"),
+            other => panic!("flip of bit {bit} at {pos}: {other:?}"),
         }
     }
 }
@@ -227,6 +228,14 @@ fn every_error_variant_is_reachable_and_described() {
         (
             edited(|b| b[80..84].copy_from_slice(&f32::INFINITY.to_le_bytes())),
             BlobError::NonFiniteWeight { index: 1 },
+        ),
+        (
+            edited(|b| b[18..20].copy_from_slice(&0u16.to_le_bytes())),
+            BlobError::ZeroLayerSize,
+        ),
+        (
+            edited(|b| b[20..22].copy_from_slice(&0u16.to_le_bytes())),
+            BlobError::ZeroLayerSize,
         ),
     ];
     for (got, want) in &cases {
@@ -421,4 +430,51 @@ fn mutated_and_random_blobs_never_panic() {
     // Only mutations that keep the blob valid (e.g. flips of weight bits to other finite values
     // with the CRC repaired) may be accepted; there must be some, and far from all.
     assert!(accepted > 0 && accepted < 10_000, "accepted {accepted}");
+}
+
+/// Log-std bounds other than the defaults travel through the blob: the decoded actor holds
+/// them, and its sampled action clamps the log-std head to them (a raw log-std far above the
+/// bound gives the action of σ = e^max, not of the raw value).
+#[test]
+fn non_default_log_std_bounds_are_decoded_and_applied() {
+    let (bytes, flat) = spread_blob(8, 6, 4, 1);
+    let mut meta = spread_meta(8, 6);
+    meta.log_std_min = -5.0;
+    meta.log_std_max = -1.0;
+    // Shift the log-std head's biases far above the bound (the last two weights of the flat
+    // layout are that head's biases).
+    let mut shifted = flat.clone();
+    let n = shifted.len();
+    shifted[n - 2] += 30.0;
+    shifted[n - 1] += 30.0;
+    let golden = blob::inspect(&bytes).unwrap();
+    assert_eq!(golden.log_std_min, -20.0);
+    let pair_obs = [0.1f32; 18];
+    let pair_act = [0.0f32; 2];
+    let encoded = encode(
+        &meta,
+        &shifted,
+        &[GoldenRef {
+            obs: &pair_obs,
+            action: &pair_act,
+        }],
+    )
+    .unwrap();
+    let mut a = Small::ZERO;
+    let info = decode_into(&encoded, &mut a).unwrap();
+    assert_eq!((info.meta.log_std_min, info.meta.log_std_max), (-5.0, -1.0));
+    assert_eq!(a.log_std_bounds(), (-5.0, -1.0));
+    // With ε = 1 the pre-tanh sample is u = μ + σ, and σ = e^{-1} after the clamp (the raw
+    // head is near +30).
+    let obs = [0.3f32; 18];
+    let mu = a.mean(&obs);
+    let s = a.act_with_eps(&obs, &[1.0, 1.0]);
+    for d in 0..2 {
+        let want = mu[d] as f64 + (-1.0f64).exp();
+        assert!(
+            (s.u[d] as f64 - want).abs() < 1e-6,
+            "dim {d}: {} vs {want}",
+            s.u[d]
+        );
+    }
 }
