@@ -247,3 +247,150 @@ fn the_command_exits_by_verdict() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing-here.json"));
 }
+
+/// A PyTorch `nn.Linear` stack from a state dict, in f64: `layers` names in order, ReLU after
+/// every layer but the last `heads` (which all read the last hidden layer).
+struct TorchNet {
+    layers: Vec<(Vec<f64>, Vec<f64>, usize)>, // weight [out][in], bias, in
+}
+
+impl TorchNet {
+    fn from(doc: &Value, names: &[&str]) -> Self {
+        let dec = |e: &Value| -> Vec<f64> {
+            use base64::Engine;
+            let bytes = base64::engine::general_purpose::STANDARD
+                .decode(e["f32le"].as_str().unwrap())
+                .unwrap();
+            bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64)
+                .collect()
+        };
+        let layers = names
+            .iter()
+            .map(|n| {
+                let w = &doc[format!("{n}.weight")];
+                let fan_in = w["shape"][1].as_u64().unwrap() as usize;
+                (dec(w), dec(&doc[format!("{n}.bias")]), fan_in)
+            })
+            .collect();
+        Self { layers }
+    }
+
+    fn linear(&self, l: usize, x: &[f64]) -> Vec<f64> {
+        let (w, b, fan_in) = &self.layers[l];
+        b.iter()
+            .enumerate()
+            .map(|(o, bo)| bo + (0..*fan_in).map(|i| w[o * fan_in + i] * x[i]).sum::<f64>())
+            .collect()
+    }
+
+    fn hidden(&self, x: &[f64], n: usize) -> Vec<f64> {
+        let mut h = x.to_vec();
+        for l in 0..n {
+            h = self.linear(l, &h).into_iter().map(|v| v.max(0.0)).collect();
+        }
+        h
+    }
+}
+
+/// The MASAC vectors exercise the actor's gradient clip (some recorded norm above 0.5) and both
+/// branches of the twin-critic minimum in the critic target:
+/// recomputed here in f64 from the file alone (target actors with the recorded noise, then the
+/// two target critics), each target critic is the smaller on some rows of the first recorded
+/// critic batch of every agent.
+#[test]
+fn the_masac_vectors_exercise_the_clip_and_both_twin_min_branches() {
+    let norms: Vec<f64> = ["masac_spread.json", "masac_tag.json"]
+        .iter()
+        .flat_map(|name| {
+            let d = load(name);
+            let steps: Vec<Value> = d["calls"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|c| c["steps"].as_array().unwrap().clone())
+                .collect();
+            steps
+                .iter()
+                .flat_map(|s| s["actor_grad_norm"].as_array().unwrap().clone())
+                .map(|v| v.as_f64().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert!(
+        norms.iter().any(|&n| n > 0.5),
+        "no recorded actor gradient norm is above the 0.5 clip: {norms:?}"
+    );
+    for name in ["masac_spread.json", "masac_tag.json"] {
+        let d = load(name);
+        let obs_dim = d["dims"]["obs"].as_u64().unwrap() as usize;
+        let buffer = &d["initial"]["buffer"];
+        let decode = |e: &Value| -> Vec<f64> {
+            use base64::Engine;
+            base64::engine::general_purpose::STANDARD
+                .decode(e["f32le"].as_str().unwrap())
+                .unwrap()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64)
+                .collect()
+        };
+        let next_obs = decode(&buffer["next_obs"]);
+        let joint = 3 * obs_dim;
+        let agents = &d["initial"]["agents"];
+        let actors: Vec<TorchNet> = (0..3)
+            .map(|j| {
+                TorchNet::from(
+                    &agents[j]["actor_target"],
+                    &["net.0", "net.2", "mu_lay", "sigma_lay"],
+                )
+            })
+            .collect();
+        let step = &d["calls"][0]["steps"][0];
+        for i in 0..3 {
+            let rows: Vec<usize> = step["critic_rows"][i]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap() as usize)
+                .collect();
+            let noise = decode(&step["target_noise"][i]); // [j][row][2]
+            let critics: Vec<TorchNet> = (0..2)
+                .map(|c| {
+                    TorchNet::from(
+                        &agents[i]["critic_targets"][c],
+                        &["net.0", "net.2", "net.4"],
+                    )
+                })
+                .collect();
+            let (mut first, mut second) = (0, 0);
+            for (r, &row) in rows.iter().enumerate() {
+                let o2 = &next_obs[row * joint..(row + 1) * joint];
+                let mut x = o2.to_vec();
+                for (j, actor) in actors.iter().enumerate() {
+                    let h = actor.hidden(&o2[j * obs_dim..(j + 1) * obs_dim], 2);
+                    let mu = actor.linear(2, &h);
+                    let log_std = actor.linear(3, &h);
+                    for k in 0..2 {
+                        let z = noise[(j * rows.len() + r) * 2 + k];
+                        let sigma = log_std[k].clamp(-20.0, 2.0).exp();
+                        x.push((mu[k] + sigma * z).tanh());
+                    }
+                }
+                let q: Vec<f64> = critics
+                    .iter()
+                    .map(|c| c.linear(2, &c.hidden(&x, 2))[0])
+                    .collect();
+                if q[0] < q[1] {
+                    first += 1;
+                } else {
+                    second += 1;
+                }
+            }
+            assert!(
+                first > 0 && second > 0,
+                "{name} agent {i}: target critic 1 smaller on {first} rows, critic 2 on {second}"
+            );
+        }
+    }
+}
