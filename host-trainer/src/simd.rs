@@ -134,7 +134,7 @@ pub(crate) mod tests {
             use std::io::Write as _;
             let _ = writeln!(
                 std::io::stderr(),
-                "SKIPPED: {test}: this CPU has no AVX-512F/AVX2/FMA, so the hand-written wide \
+                "SKIPPED: {test}: this CPU lacks AVX-512F (with AVX2 and FMA), so the hand-written wide \
                  build is not compared with the baseline here"
             );
         }
