@@ -86,8 +86,9 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Training episodes. Default 5002: the original stops once env steps exceed 125,025 (§4).
     pub episodes: u64,
-    /// Gradient steps per env step once learning has started (G). Default 1 (MASAC; 10 for the
-    /// paper's second baseline and for MAMBPO).
+    /// Gradient steps per env step once learning has started (G). Default: 1 for MASAC, 10 for
+    /// MAMBPO (the paper's configurations; `--grad-steps 10` with MASAC is its second
+    /// baseline). See [`TrainConfig::defaults_for`].
     pub grad_steps: u32,
     /// Discount γ. Default 0.95.
     pub gamma: f32,
@@ -233,21 +234,76 @@ pub enum ConfigError {
 }
 
 impl TrainConfig {
-    /// Reads a TOML (`.toml`) or JSON (any other extension) file; absent fields take defaults.
+    /// The defaults of `algo`: [`TrainConfig::default`] with `algo` and that algorithm's own
+    /// defaults, the paper's configuration of it (MAMBPO: G = 10 gradient steps per env step;
+    /// MASAC: G = 1). What a bare `train --algo A` runs.
+    pub fn defaults_for(algo: Algo) -> Self {
+        let grad_steps = match algo {
+            Algo::Masac => 1,
+            Algo::Mambpo => 10,
+        };
+        Self {
+            algo,
+            grad_steps,
+            ..Self::default()
+        }
+    }
+
+    /// Reads a TOML (`.toml`) or JSON (any other extension) file; absent fields take the
+    /// defaults of the algorithm the file names ([`TrainConfig::defaults_for`]; MASAC when it
+    /// names none).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let table = Self::read_fields(path)?;
+        let algo = Self::algo_of(&table).map_err(|message| ConfigError::Parse {
+            path: path.display().to_string(),
+            message,
+        })?;
+        Self::defaults_for(algo.unwrap_or(Algo::Masac))
+            .with_fields(table)
+            .map_err(|e| ConfigError::Parse {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            })
+    }
+
+    /// The fields a TOML (`.toml`) or JSON (any other extension) file sets, as TOML values.
+    pub fn read_fields(path: &Path) -> Result<toml::Table, ConfigError> {
+        let parse_err = |message: String| ConfigError::Parse {
+            path: path.display().to_string(),
+            message,
+        };
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        let parsed = if path.extension().is_some_and(|e| e == "toml") {
-            toml::from_str(&text).map_err(|e| e.to_string())
+        if path.extension().is_some_and(|e| e == "toml") {
+            toml::from_str(&text).map_err(|e| parse_err(e.to_string()))
         } else {
-            serde_json::from_str(&text).map_err(|e| e.to_string())
-        };
-        parsed.map_err(|message| ConfigError::Parse {
-            path: path.display().to_string(),
-            message,
-        })
+            let json: serde_json::Value =
+                serde_json::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
+            toml::Table::try_from(json).map_err(|e| parse_err(e.to_string()))
+        }
+    }
+
+    /// The algorithm a set of fields names, if any.
+    pub fn algo_of(fields: &toml::Table) -> Result<Option<Algo>, String> {
+        fields
+            .get("algo")
+            .map(|v| {
+                v.clone()
+                    .try_into::<Algo>()
+                    .map_err(|e| format!("algo: {e}"))
+            })
+            .transpose()
+    }
+
+    /// This configuration with the fields of `table` replaced (TOML values, checked by the
+    /// same deserialiser as a config file; an unknown field is an error).
+    pub fn with_fields(&self, fields: toml::Table) -> Result<Self, toml::de::Error> {
+        let mut table: toml::Table =
+            toml::from_str(&self.to_toml()).expect("a config's own TOML parses");
+        table.extend(fields);
+        toml::Value::Table(table).try_into()
     }
 
     /// The configuration as TOML text (what is saved beside the results).
@@ -325,6 +381,10 @@ impl TrainConfig {
             if v == 0 {
                 problems.push(format!("{name} must be at least 1"));
             }
+        }
+        if self.episodes == 0 {
+            problems
+                .push("episodes must be at least 1 (a run of 0 episodes trains nothing)".into());
         }
         if self.grad_steps == 0 {
             problems.push("grad_steps must be at least 1".into());

@@ -213,7 +213,11 @@ enum Command {
         out: PathBuf,
     },
     /// Prints the default configuration (every field, documented in config.rs) as TOML.
-    DefaultConfig,
+    DefaultConfig {
+        /// The defaults of this algorithm (masac or mambpo).
+        #[arg(long, default_value = "masac")]
+        algo: String,
+    },
 }
 
 /// An error with its exit status.
@@ -308,6 +312,38 @@ fn apply_set(cfg: TrainConfig, assignments: &[String]) -> Result<TrainConfig> {
         .map_err(|e| anyhow!("--set: {e}"))
 }
 
+/// The configuration a new run starts from, before the flags: the defaults of its algorithm
+/// ([`TrainConfig::defaults_for`]) with the config file's fields. The algorithm is found first
+/// (`--algo`, then `--set algo=...`, then the file; MASAC when none names one), so that a bare
+/// `train --algo mambpo` gets MAMBPO's documented defaults.
+fn new_run_base(config: Option<&std::path::Path>, o: &Overrides) -> Result<TrainConfig> {
+    let fields = match config {
+        Some(p) => TrainConfig::read_fields(p)?,
+        None => toml::Table::new(),
+    };
+    let from_set = o.set.iter().rev().find_map(|a| {
+        let (k, v) = a.split_once('=')?;
+        (k.trim() == "algo").then(|| v.trim().trim_matches('"').to_string())
+    });
+    let algo = match (o.algo.clone(), from_set) {
+        (Some(a), _) | (None, Some(a)) => Algo::parse(&a)?,
+        (None, None) => TrainConfig::algo_of(&fields)
+            .map_err(|e| {
+                anyhow!(
+                    "{}: {e}",
+                    config.map_or(String::new(), |p| p.display().to_string())
+                )
+            })?
+            .unwrap_or(Algo::Masac),
+    };
+    TrainConfig::defaults_for(algo)
+        .with_fields(fields)
+        .with_context(|| match config {
+            Some(p) => format!("config file {}", p.display()),
+            None => "configuration".into(),
+        })
+}
+
 fn resolve(base: TrainConfig, o: &Overrides) -> Result<TrainConfig> {
     let mut cfg = base;
     if let Some(s) = &o.scenario {
@@ -347,10 +383,7 @@ fn train(
     let base = if resume {
         run::load_run_config(&out)?
     } else {
-        match &config {
-            Some(p) => TrainConfig::from_file(p).map_err(|e| input(e.into()))?,
-            None => TrainConfig::default(),
-        }
+        new_run_base(config.as_deref(), o).map_err(input)?
     };
     let cfg = resolve(base, o).map_err(input)?;
     init_pool(cfg.threads == 1);
@@ -692,10 +725,7 @@ fn bench(
     o: &Overrides,
 ) -> Result<(), Failure> {
     let kernels = Kernels::from_name(kernels).map_err(|e| input(anyhow!(e)))?;
-    let base = match &config {
-        Some(p) => TrainConfig::from_file(p).map_err(|e| input(e.into()))?,
-        None => TrainConfig::default(),
-    };
+    let base = new_run_base(config.as_deref(), o).map_err(input)?;
     let cfg = resolve(base, o).map_err(input)?;
     if cfg.algo == Algo::Mambpo {
         if threads_list.is_some() {
@@ -959,10 +989,9 @@ fn main() -> ExitCode {
                 })
                 .map_err(|e| input(anyhow!(e)))
         }
-        Command::DefaultConfig => {
-            print!("{}", TrainConfig::default().to_toml());
-            Ok(())
-        }
+        Command::DefaultConfig { algo } => Algo::parse(&algo)
+            .map(|a| print!("{}", TrainConfig::defaults_for(a).to_toml()))
+            .map_err(|e| input(anyhow!(e))),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -151,6 +151,15 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
     let mut trainer = if opts.resume {
         let state = checkpoint::load_state(&resume_path(run))
             .map_err(|e| RunError::Input(e.to_string()))?;
+        if state.episode >= cfg.episodes {
+            return Err(RunError::Input(format!(
+                "{} has trained {} episodes already, so --episodes {} leaves nothing to do; give \
+                 a larger --episodes to continue it",
+                run.display(),
+                state.episode,
+                cfg.episodes
+            )));
+        }
         let mut t = Trainer::from_state(cfg.clone(), cx, state.clone())
             .map_err(|e| RunError::Input(format!("{}: {e}", resume_path(run).display())))?;
         if let Some(make) = opts.model_hook {

@@ -307,3 +307,123 @@ fn closed_stdout_is_not_a_panic() {
     assert!(!stderr(&out).contains("panicked"), "{}", stderr(&out));
     assert_eq!(out.status.signal(), Some(13), "{:?}", out.status);
 }
+
+/// The resolved `config.toml` of `train` with exactly `args` (and `--out`): the run is stopped
+/// as soon as it has written it.
+fn resolved_config(dir: &Path, name: &str, args: &[&str]) -> toml::Table {
+    let run = dir.join(name);
+    let mut child = bin()
+        .args(["train", "--out"])
+        .arg(&run)
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let path = run.join("config.toml");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let text = loop {
+        if let Ok(t) = std::fs::read_to_string(&path) {
+            if let Ok(table) = toml::from_str::<toml::Table>(&t) {
+                break table;
+            }
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{name}: no config.toml"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    let _ = child.kill();
+    let _ = child.wait();
+    text
+}
+
+/// Each algorithm's documented defaults are what a bare command gets: `train --algo mambpo`
+/// trains with G = 10 (the paper's MAMBPO), `--algo masac` and no flag at all with G = 1;
+/// a config file or `--set` that names the algorithm gets its defaults too, and an explicit G
+/// wins over them.
+#[test]
+fn each_algorithm_gets_its_documented_defaults() {
+    let dir = scratch("defaults");
+    let g = |t: &toml::Table| {
+        (
+            t["algo"].as_str().unwrap().to_string(),
+            t["grad_steps"].as_integer().unwrap(),
+        )
+    };
+    assert_eq!(
+        g(&resolved_config(&dir, "mambpo", &["--algo", "mambpo"])),
+        ("mambpo".into(), 10)
+    );
+    assert_eq!(
+        g(&resolved_config(&dir, "masac", &["--algo", "masac"])),
+        ("masac".into(), 1)
+    );
+    assert_eq!(g(&resolved_config(&dir, "bare", &[])), ("masac".into(), 1));
+    assert_eq!(
+        g(&resolved_config(&dir, "set", &["--set", "algo=\"mambpo\""])),
+        ("mambpo".into(), 10)
+    );
+    assert_eq!(
+        g(&resolved_config(
+            &dir,
+            "explicit",
+            &["--algo", "mambpo", "--grad-steps", "3"]
+        )),
+        ("mambpo".into(), 3)
+    );
+    let file = dir.join("mambpo.toml");
+    std::fs::write(&file, "algo = \"mambpo\"\nseed = 4\n").unwrap();
+    let from_file = resolved_config(&dir, "file", &["--config", file.to_str().unwrap()]);
+    assert_eq!(g(&from_file), ("mambpo".into(), 10));
+    assert_eq!(from_file["seed"].as_integer(), Some(4));
+    // The defaults the command prints are the same.
+    let printed = bin()
+        .args(["default-config", "--algo", "mambpo"])
+        .output()
+        .unwrap();
+    let printed: toml::Table = toml::from_str(&String::from_utf8_lossy(&printed.stdout)).unwrap();
+    assert_eq!(g(&printed), ("mambpo".into(), 10));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Nothing to train is bad input: `--episodes 0`, and a resume whose target is not past the
+/// episodes already trained. Both say so and exit 2, and the run already on disk is untouched.
+#[test]
+fn nothing_to_train_exits_2() {
+    let dir = scratch("nothing");
+    let o = train(&dir.join("zero"), &["--episodes", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("episodes must be at least 1"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.join("zero").join("metrics.jsonl").exists());
+
+    let run = dir.join("run");
+    let o = train(&run, &["--episodes", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = std::fs::read(run.join("metrics.jsonl")).unwrap();
+    for target in ["2", "1"] {
+        let o = bin()
+            .args(["train", "--resume", "--episodes", target, "--out"])
+            .arg(&run)
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "--episodes {target}: {}",
+            stderr(&o)
+        );
+        assert!(
+            stderr(&o).contains("has trained 2 episodes already"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    assert_eq!(std::fs::read(run.join("metrics.jsonl")).unwrap(), before);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
