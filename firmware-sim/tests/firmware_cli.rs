@@ -102,6 +102,15 @@ fn run_prints_and_writes_the_summary_and_renders_pictures() {
         ]
     );
     assert!(stderr.contains("robot 2: booted, self-test passed"));
+    // Rendered to pixels, every robot's path shows in its own colour.
+    for name in &names {
+        let svg = std::fs::read_to_string(pics.join(name)).unwrap();
+        assert!(!svg.contains("NaN"), "{name}");
+        for colour in ["#1f77b4", "#ff7f0e", "#9467bd"] {
+            let n = pixels_of(&svg, colour);
+            assert!(n >= 50, "{name}: {n} pixels of {colour}");
+        }
+    }
 
     // The same command again gives the same numbers; --stochastic gives other ones.
     let (_, again, _) = run(bin().args([
@@ -291,4 +300,30 @@ fn footprint_reports_memory_and_timing() {
     assert!(doc["timing"]["owned_ns_per_action"].as_f64().unwrap() > 0.0);
     assert_eq!(doc["mcu"]["control_step_stack_bytes"], 1692);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Renders `svg` and counts the opaque pixels within 40 of `colour` on every channel.
+fn pixels_of(svg: &str, colour: &str) -> usize {
+    let tree = resvg::usvg::Tree::from_str(svg, &resvg::usvg::Options::default()).unwrap();
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::default(),
+        &mut pixmap.as_mut(),
+    );
+    let v = u32::from_str_radix(colour.trim_start_matches('#'), 16).unwrap();
+    let want = [
+        (v >> 16) as i32 & 255,
+        (v >> 8) as i32 & 255,
+        v as i32 & 255,
+    ];
+    pixmap
+        .pixels()
+        .iter()
+        .filter(|p| {
+            let got = [p.red() as i32, p.green() as i32, p.blue() as i32];
+            p.alpha() > 200 && got.iter().zip(&want).all(|(a, b)| (a - b).abs() <= 40)
+        })
+        .count()
 }

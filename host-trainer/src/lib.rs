@@ -12,7 +12,7 @@
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
 //! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume);
 //! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`mod@bench`], [`peak`]: the
-//!   program's outputs.
+//!   program's outputs; [`chart`]: the one SVG line-chart writer they and the reports use.
 //!
 //! The MAMBPO world model and its schedule (`model`, with its fused kernels in
 //! [`ensemble_kernels`]; `mambpo`) plug into [`trainer::ModelHook`].
@@ -20,6 +20,7 @@
 pub mod adam;
 pub mod bench;
 pub mod buffer;
+pub mod chart;
 pub mod checkpoint;
 pub mod config;
 pub mod conformance;

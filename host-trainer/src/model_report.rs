@@ -19,7 +19,7 @@
 //! **Report.** `host-trainer model-report RUN` reads `RUN/metrics.jsonl` and writes
 //! `RUN/model_report.svg` (Fig. 5), `RUN/model_report.md` and `RUN/model_report.json`.
 
-use crate::experiments::svg::{Chart, Series};
+use crate::chart::{Chart, Series};
 use crate::masac::{Masac, ACT_DIM, N_AGENTS};
 use crate::model::{ModelError, WorldModel};
 use crate::nets::{actor_deterministic, Compute};

@@ -1,7 +1,8 @@
-//! The learning-curve plot: a hand-written SVG of the per-episode training return and its
-//! trailing moving average over 201 episodes `[i−200, i]` (fewer at the start; SPEC §8).
+//! The learning-curve plot: the per-episode training return and its trailing moving average,
+//! over 201 episodes `[i−200, i]` (fewer at the start; SPEC §8) or, for a short run, over a
+//! tenth of it.
 
-use std::fmt::Write;
+use crate::chart::{Chart, Series};
 
 /// The SPEC §8 window.
 pub const WINDOW: usize = 201;
@@ -20,98 +21,45 @@ pub fn trailing_mean(xs: &[f64], window: usize) -> Vec<f64> {
         .collect()
 }
 
-/// An SVG document plotting `returns` (thin grey) and their moving average (blue).
-pub fn learning_curve_svg(title: &str, returns: &[f64]) -> String {
-    let (w, h, ml, mr, mt, mb) = (800.0, 450.0, 70.0, 20.0, 40.0, 50.0);
-    let ma = trailing_mean(returns, WINDOW);
-    let finite = returns.iter().copied().filter(|v| v.is_finite());
-    let (mut lo, mut hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    if !lo.is_finite() {
-        (lo, hi) = (0.0, 1.0);
-    }
-    if hi - lo < 1e-9 {
-        hi = lo + 1.0;
-    }
-    let n = returns.len().max(2) as f64;
-    let x = |i: usize| ml + (w - ml - mr) * i as f64 / (n - 1.0);
-    let y = |v: f64| mt + (h - mt - mb) * (1.0 - (v - lo) / (hi - lo));
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = write!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#,
-        w / 2.0,
-        escape(title)
-    );
-    // Axes with five ticks each.
-    let _ = write!(
-        s,
-        r#"<path d="M{ml} {mt} V{} H{}" stroke="black" fill="none"/>"#,
-        h - mb,
-        w - mr
-    );
-    for t in 0..=4 {
-        let v = lo + (hi - lo) * t as f64 / 4.0;
-        let _ = write!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="end">{v:.1}</text>"#,
-            ml - 6.0,
-            y(v) + 4.0
-        );
-        let i = ((returns.len().max(1) - 1) as f64 * t as f64 / 4.0).round() as usize;
-        let _ = write!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="middle">{i}</text>"#,
-            x(i),
-            h - mb + 18.0
-        );
-    }
-    let _ = write!(
-        s,
-        r#"<text x="{}" y="{}" text-anchor="middle">training episode</text>"#,
-        (ml + w - mr) / 2.0,
-        h - 10.0
-    );
-    let _ = write!(
-        s,
-        r#"<text transform="translate(16 {}) rotate(-90)" text-anchor="middle">episode return (moving average of {WINDOW})</text>"#,
-        (mt + h - mb) / 2.0
-    );
-    for (series, style) in [
-        (returns, r##"stroke="#bbbbbb" stroke-width="0.6""##),
-        (&ma[..], r##"stroke="#1f5fbf" stroke-width="2""##),
-    ] {
-        if series.is_empty() {
-            continue;
-        }
-        let mut d = String::new();
-        for (i, &v) in series.iter().enumerate() {
-            if v.is_finite() {
-                let _ = write!(
-                    d,
-                    "{}{:.2} {:.2}",
-                    if d.is_empty() { "M" } else { " L" },
-                    x(i),
-                    y(v)
-                );
-            }
-        }
-        let _ = write!(s, r#"<path d="{d}" fill="none" {style}/>"#);
-    }
-    s.push_str("</svg>\n");
-    s
+/// The smoothing window of a learning curve of `n` episodes: the paper's [`WINDOW`] once the run
+/// is ten times as long, else a tenth of the run (at least 1). A 200-episode quickstart smoothed
+/// over 201 episodes is a nearly flat line, whatever the run learnt.
+pub fn smoothing_window(n: usize) -> usize {
+    WINDOW.min((n / 10).max(1))
 }
 
-fn escape(t: &str) -> String {
-    t.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+/// An SVG document plotting `returns` (grey) and their trailing mean (blue) over
+/// [`smoothing_window`] episodes, with round ticks ([`crate::chart`]).
+pub fn learning_curve_svg(title: &str, returns: &[f64]) -> String {
+    let window = smoothing_window(returns.len());
+    let points = |v: &[f64]| -> Vec<(f64, f64)> {
+        v.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect()
+    };
+    let series = |label: String, color, values: &[f64]| Series {
+        label,
+        color,
+        points: points(values),
+        band: None,
+        right_axis: false,
+        dashed: false,
+    };
+    Chart {
+        title: title.to_string(),
+        x_label: "training episode".into(),
+        y_label: "episode return".into(),
+        y2_label: None,
+        y2_range: None,
+        series: vec![
+            series("return of each training episode".into(), "#bbbbbb", returns),
+            series(
+                format!("trailing mean over {window} episodes"),
+                "#1f5fbf",
+                &trailing_mean(returns, window),
+            ),
+        ],
+        notes: Vec::new(),
+    }
+    .to_svg()
 }
 
 #[cfg(test)]
@@ -132,7 +80,15 @@ mod tests {
     fn svg_is_well_formed_and_has_both_series() {
         let svg = learning_curve_svg("a <b>", &[1.0, 3.0, 2.0]);
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-        assert_eq!(svg.matches("<path d=\"M").count(), 3); // axes + two series
+        assert_eq!(svg.matches("<polyline").count(), 2);
         assert!(svg.contains("a &lt;b&gt;"));
+    }
+
+    #[test]
+    fn the_window_fits_the_run() {
+        assert_eq!(smoothing_window(200), 20);
+        assert_eq!(smoothing_window(5002), WINDOW);
+        assert_eq!(smoothing_window(3), 1);
+        assert_eq!(smoothing_window(0), 1);
     }
 }

@@ -7,7 +7,6 @@
 //! * [`aggregate`]: the arithmetic (moving average, mean ± SEM, threshold crossing, success
 //!   rates), as pure functions;
 //! * [`report`]: Fig. 3, the sample-efficiency ratio, Table 1, Fig. 5, Table 3 and `SUMMARY.md`;
-//! * [`svg`]: the hand-written line charts;
 //! * [`paper`]: the published numbers everything is compared against;
 //! * [`cost`]: what a manifest costs, from `host-trainer bench` measurements;
 //! * [`cli`]: the `sweep` and `report` subcommands (arguments and drivers);
@@ -22,5 +21,4 @@ pub mod paper;
 pub mod report;
 pub mod rundata;
 pub mod rundir;
-pub mod svg;
 pub mod sweep;

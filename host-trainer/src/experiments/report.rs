@@ -24,7 +24,7 @@ use super::aggregate::{
 };
 use super::paper;
 use super::rundata::{scenario_stem, scenario_title, GroupKey, RunData};
-use super::svg::{Chart, Series};
+use crate::chart::{Chart, Series};
 
 /// Why a report could not be produced.
 #[derive(Debug, Error)]
@@ -518,7 +518,10 @@ pub fn fig5_chart(report: &Report, scenario: ScenarioName) -> Option<Chart> {
         x_label: "training episodes".into(),
         y_label: "episode return (moving average)".into(),
         y2_label: Some("R² (one-step, sampled)".into()),
-        y2_range: None,
+        // The paper's range: the untrained checkpoint 0 (reward R² about −18 in navigation)
+        // would otherwise squeeze the range that matters into a sliver; it is marked on the
+        // edge instead.
+        y2_range: Some((0.0, 1.0)),
         series,
         notes: vec![format!(
             "R² at each checkpoint from 250 deterministic episodes per run, mean over up to {runs} run(s)."

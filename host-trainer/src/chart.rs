@@ -1,5 +1,13 @@
 //! A small hand-written SVG line chart: series with optional shaded bands, axes with round
-//! ticks, a legend, and an optional second y axis (for Fig. 5's R² next to the return).
+//! ticks, a legend, and an optional second y axis (for Fig. 5's R² next to the return). Every
+//! chart the trainer writes goes through it: the learning curve (`plot`), Fig. 3 and Fig. 5
+//! (`experiments::report`, `model_report`).
+//!
+//! Two rules keep a chart truthful:
+//! - a value that is not finite leaves a gap in its line; no coordinate is ever NaN (an SVG
+//!   renderer drops a whole polyline with one NaN point);
+//! - on an axis with a fixed range, a value outside the range is drawn on the range's edge as
+//!   a triangle pointing the way it lies, and a note under the chart counts them.
 //!
 //! No plotting dependency: the output is a few hundred lines of plain SVG that any browser shows.
 
@@ -53,10 +61,27 @@ const LEGEND_LINE: f64 = 16.0;
 impl Chart {
     /// Renders the chart as a complete SVG document.
     pub fn to_svg(&self) -> String {
+        let mut notes = self.notes.clone();
+        if let Some((lo, hi)) = self.y2_range {
+            let outside = self
+                .series
+                .iter()
+                .filter(|s| s.right_axis)
+                .flat_map(|s| &s.points)
+                .filter(|(x, y)| x.is_finite() && y.is_finite() && (*y < lo || *y > hi))
+                .count();
+            if outside > 0 {
+                notes.push(format!(
+                    "{outside} point(s) outside the right axis's range {} to {} are drawn on its edge as triangles.",
+                    fmt_tick(lo),
+                    fmt_tick(hi)
+                ));
+            }
+        }
         // Legend and notes go under the plot, one line each, so they never hide a curve.
         let legend_top = HEIGHT - 8.0;
         let notes_top = legend_top + LEGEND_LINE * self.series.len() as f64 + 4.0;
-        let height = notes_top + NOTE_LINE * self.notes.len() as f64;
+        let height = notes_top + NOTE_LINE * notes.len() as f64;
         let plot_w = WIDTH - LEFT - RIGHT;
         let plot_h = HEIGHT - TOP - BOTTOM;
         let (x_min, x_max) = padded_range(self.series.iter().flat_map(xs), false);
@@ -155,58 +180,106 @@ impl Chart {
                 escape(label)
             );
         }
-        // Bands first so that every line is drawn over every band.
+        // On a fixed range a value is drawn on the edge it lies beyond.
+        let (y_lo, y_hi) = (y_min, y_max);
+        let range_of = |series: &Series| {
+            if series.right_axis {
+                (y2_min, y2_max)
+            } else {
+                (y_lo, y_hi)
+            }
+        };
+        // Bands first so that every line is drawn over every band; a band is cut where a
+        // value or its half-width is not finite.
         for series in &self.series {
             let scale_y = |y: f64| if series.right_axis { sy2(y) } else { sy(y) };
+            let (lo, hi) = range_of(series);
             if let Some(band) = &series.band {
-                let mut d = String::new();
-                for (i, ((x, y), b)) in series.points.iter().zip(band).enumerate() {
-                    let _ = write!(
-                        d,
-                        "{}{:.2},{:.2} ",
-                        if i == 0 { "M" } else { "L" },
-                        sx(*x),
-                        scale_y(y + b)
+                let banded: Vec<(f64, f64, f64)> = series
+                    .points
+                    .iter()
+                    .zip(band)
+                    .map(|(&(x, y), &b)| (x, y, b))
+                    .collect();
+                for run in
+                    banded.split(|(x, y, b)| !(x.is_finite() && y.is_finite() && b.is_finite()))
+                {
+                    if run.is_empty() {
+                        continue;
+                    }
+                    let mut d = String::new();
+                    for (i, (x, y, b)) in run.iter().enumerate() {
+                        let _ = write!(
+                            d,
+                            "{}{:.2},{:.2} ",
+                            if i == 0 { "M" } else { "L" },
+                            sx(*x),
+                            scale_y((y + b).clamp(lo, hi))
+                        );
+                    }
+                    for (x, y, b) in run.iter().rev() {
+                        let _ = write!(d, "L{:.2},{:.2} ", sx(*x), scale_y((y - b).clamp(lo, hi)));
+                    }
+                    let _ = writeln!(
+                        s,
+                        r#"<path d="{}Z" fill="{}" fill-opacity="0.2" stroke="none"/>"#,
+                        d, series.color
                     );
                 }
-                for ((x, y), b) in series.points.iter().zip(band).rev() {
-                    let _ = write!(d, "L{:.2},{:.2} ", sx(*x), scale_y(y - b));
-                }
-                let _ = writeln!(
-                    s,
-                    r#"<path d="{}Z" fill="{}" fill-opacity="0.2" stroke="none"/>"#,
-                    d, series.color
-                );
             }
         }
         for series in &self.series {
             let scale_y = |y: f64| if series.right_axis { sy2(y) } else { sy(y) };
-            let pts: Vec<String> = series
-                .points
-                .iter()
-                .map(|(x, y)| format!("{:.2},{:.2}", sx(*x), scale_y(*y)))
-                .collect();
+            let (lo, hi) = range_of(series);
             let dash = if series.dashed {
                 r#" stroke-dasharray="6 4""#
             } else {
                 ""
             };
-            if pts.len() == 1 {
-                let (x, y) = series.points[0];
-                let _ = writeln!(
-                    s,
-                    r#"<circle cx="{:.2}" cy="{:.2}" r="3" fill="{}"/>"#,
-                    sx(x),
-                    scale_y(y),
-                    series.color
-                );
-            } else {
+            // A gap wherever a coordinate is not finite.
+            for run in series
+                .points
+                .split(|(x, y)| !(x.is_finite() && y.is_finite()))
+                .filter(|run| !run.is_empty())
+            {
+                if let [(x, y)] = run {
+                    let _ = writeln!(
+                        s,
+                        r#"<circle cx="{:.2}" cy="{:.2}" r="3" fill="{}"/>"#,
+                        sx(*x),
+                        scale_y(y.clamp(lo, hi)),
+                        series.color
+                    );
+                    continue;
+                }
+                let pts: Vec<String> = run
+                    .iter()
+                    .map(|(x, y)| format!("{:.2},{:.2}", sx(*x), scale_y(y.clamp(lo, hi))))
+                    .collect();
                 let _ = writeln!(
                     s,
                     r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="1.6"{dash}/>"#,
                     pts.join(" "),
                     series.color
                 );
+            }
+            // Values beyond the range: a triangle on the edge, pointing the way they lie.
+            for &(x, y) in series
+                .points
+                .iter()
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+            {
+                if y < lo || y > hi {
+                    let (cx, cy) = (sx(x), scale_y(y.clamp(lo, hi)));
+                    let tip = if y < lo { cy + 6.0 } else { cy - 6.0 };
+                    let _ = writeln!(
+                        s,
+                        r#"<path d="M{:.2},{cy:.2} L{:.2},{cy:.2} L{cx:.2},{tip:.2} Z" fill="{}"/>"#,
+                        cx - 5.0,
+                        cx + 5.0,
+                        series.color
+                    );
+                }
             }
         }
         for (i, series) in self.series.iter().enumerate() {
@@ -227,7 +300,7 @@ impl Chart {
                 escape(&series.label)
             );
         }
-        for (i, note) in self.notes.iter().enumerate() {
+        for (i, note) in notes.iter().enumerate() {
             let _ = writeln!(
                 s,
                 r#"<text x="{LEFT}" y="{:.1}" font-size="11" fill="gray">{}</text>"#,
