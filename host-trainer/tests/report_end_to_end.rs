@@ -81,8 +81,7 @@ fn sweep_then_report_on_real_runs() {
         mambpo.model_quality.keys()
     );
     assert!(mambpo.returns_gap_at.is_none());
-    // Resuming the finished run measures that checkpoint again, replacing its line: one line
-    // with "episode": 2, byte for byte the same (the timing-free measurement is deterministic).
+    // That line is there once, with "episode": 2.
     let metrics = mambpo.dir.join("metrics.jsonl");
     let final_line = |text: &str| -> Vec<String> {
         text.lines()
@@ -94,16 +93,15 @@ fn sweep_then_report_on_real_runs() {
             .collect()
     };
     let before = std::fs::read_to_string(&metrics).unwrap();
+    assert_eq!(final_line(&before).len(), 1, "{before}");
+    // Resuming the finished run has nothing to train: exit 2, and the log stays as it is.
     let status = Command::new(exe)
         .args(["train", "--resume", "--out"])
         .arg(&mambpo.dir)
         .status()
         .unwrap();
-    assert!(status.success());
-    let after = std::fs::read_to_string(&metrics).unwrap();
-    assert_eq!(final_line(&before).len(), 1, "{before}");
-    assert_eq!(final_line(&before), final_line(&after));
-    assert_eq!(before.lines().count(), after.lines().count());
+    assert_eq!(status.code(), Some(2));
+    assert_eq!(std::fs::read_to_string(&metrics).unwrap(), before);
 
     let report_dir = root.join("report");
     let status = Command::new(exe)
