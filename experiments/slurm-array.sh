@@ -7,7 +7,13 @@
 #
 # (0-29: the 30 runs of the five-seed manifest; `host-trainer sweep FILE --dry-run` lists them
 # with their indices.) Run it from the repository root so runs_dir resolves the same way as on
-# a workstation.
+# a workstation: a task starts in the directory sbatch was called from, and writes its
+# slurm-<job>_<task>.out there. `host-trainer` must be on the PATH sbatch is called with (sbatch
+# passes the caller's environment on by default; at a site that sets SBATCH_EXPORT=NONE, submit
+# with --export=ALL or --export=ALL,PATH=<dir of host-trainer>:$PATH). Options on the sbatch
+# command line override the #SBATCH lines below (e.g. --mem, --time, --partition).
+# host-trainer/tests/slurm_cluster.rs runs this script on a single-node Slurm and checks that
+# the array's runs and report equal those of `host-trainer sweep MANIFEST --jobs 1`.
 #SBATCH --job-name=mambpo-sweep
 #SBATCH --cpus-per-task=1
 #SBATCH --mem=4G

@@ -3,7 +3,7 @@
 
 This is NOT the authors' code (their own learner is timed by authors_bench.py next to this file).
 It is a plain PyTorch implementation of the same computation, written from
-../shared/spec/SPEC.md for one purpose: to time, on this machine and in the same session as
+docs/SPEC.md for one purpose: to time, on this machine and in the same session as
 `host-trainer bench`, what a straightforward PyTorch version of the reference work costs, on the
 CPU or (`--device cuda`) on a GPU. Where a choice exists it takes the faster one, so the
 baseline favours PyTorch:

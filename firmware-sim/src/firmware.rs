@@ -22,6 +22,7 @@ use policy_core::{BlobError, BlobMeta, Policy, SelfTestError, SpreadActor, TagAc
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+use crate::manifest::{check_swarm, ManifestError, SwarmDifference, SwarmManifest, MANIFEST_FILE};
 use crate::world::{
     episode_rng, Env, EnvConfig, EpisodeOutcome, EpisodeTracker, ObsBuf, Scenario, StepInfo, Vec2,
     ACT_DIM, EPISODE_LEN, N_AGENTS,
@@ -88,6 +89,15 @@ pub enum FirmwareError {
         path: PathBuf,
     },
     /// The blob directory itself cannot be listed.
+    #[error("the blobs do not form one swarm: {}", .differences.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    MixedSwarm {
+        /// Every difference found.
+        differences: Vec<SwarmDifference>,
+    },
+    /// The manifest beside the blobs could not be read.
+    #[error("swarm manifest: {0}")]
+    Manifest(#[from] ManifestError),
+    /// The blob directory could not be listed.
     #[error("cannot list blob directory {path}: {cause}")]
     Directory {
         /// The directory.
@@ -375,6 +385,25 @@ pub fn read_blob_dir(dir: &Path) -> Result<[Vec<u8>; N_AGENTS], FirmwareError> {
     Ok(blobs)
 }
 
+/// What to do with blobs that do not form one swarm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mixing {
+    /// Refuse to start ([`FirmwareError::MixedSwarm`]): the default everywhere.
+    Refuse,
+    /// Start anyway and report the differences (experiments with mixed teams).
+    Allow,
+}
+
+/// What the swarm check of a blob directory found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SwarmCheck {
+    /// Whether a `swarm.json` was there to check against (else robot 0's header was the
+    /// reference and the blobs' CRCs were not checked).
+    pub manifest: bool,
+    /// Every difference found (empty: one swarm).
+    pub differences: Vec<SwarmDifference>,
+}
+
 /// Everything recorded about one episode, for pictures and closed-loop checks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeTrace {
@@ -422,13 +451,38 @@ impl Swarm {
         Ok(Swarm { scenario, robots })
     }
 
-    /// Reads the blobs of `dir` ([`read_blob_dir`]) and boots them.
+    /// Reads the blobs of `dir` ([`read_blob_dir`]), boots them, and refuses them unless they
+    /// form one swarm ([`crate::manifest::check_swarm`], against `swarm.json` when present).
     pub fn load_dir(
         dir: &Path,
         scenario: Scenario,
         noise_seed: Option<u64>,
     ) -> Result<Self, FirmwareError> {
-        Swarm::boot(&read_blob_dir(dir)?, scenario, noise_seed)
+        Swarm::load_dir_checked(dir, scenario, noise_seed, Mixing::Refuse).map(|(swarm, _)| swarm)
+    }
+
+    /// [`Swarm::load_dir`], with the choice of what to do with a mixed swarm; returns what the
+    /// swarm check found (under [`Mixing::Allow`] the differences are not an error).
+    pub fn load_dir_checked(
+        dir: &Path,
+        scenario: Scenario,
+        noise_seed: Option<u64>,
+        mixing: Mixing,
+    ) -> Result<(Self, SwarmCheck), FirmwareError> {
+        let blobs = read_blob_dir(dir)?;
+        let manifest = SwarmManifest::read_if_present(&dir.join(MANIFEST_FILE))?;
+        let swarm = Swarm::boot(&blobs, scenario, noise_seed)?;
+        let metas: Vec<BlobMeta> = swarm.robots.iter().map(|r| *r.meta()).collect();
+        let check = SwarmCheck {
+            manifest: manifest.is_some(),
+            differences: check_swarm(&metas, &blobs, manifest.as_ref()),
+        };
+        match mixing {
+            Mixing::Refuse if !check.differences.is_empty() => Err(FirmwareError::MixedSwarm {
+                differences: check.differences,
+            }),
+            _ => Ok((swarm, check)),
+        }
     }
 
     /// The scenario.

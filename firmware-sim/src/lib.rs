@@ -1,11 +1,15 @@
 //! The particle world of the paper's MPE fork, and the firmware runner.
 //!
+//! “SPEC §n” (or “SPEC.md §n”) in this crate refers to `docs/SPEC.md` in the repository.
+//!
 //! - [`world`]: the two scenarios (`simple_spread`, `simple_tag_coop`) behind one [`world::Env`]
 //!   interface shared by the trainer, the firmware runner, replay and the benchmark;
 //! - [`replay`]: the conformance/debugging replay of a JSON trace (`firmware-sim replay`);
 //! - [`bench`](mod@bench): the environment-throughput benchmark (`firmware-sim bench`);
 //! - [`firmware`]: one `policy-core` firmware instance per robot, booted from its own blob and
 //!   acting on its own observation only, and the swarm that runs them (`firmware-sim run`);
+//! - [`manifest`]: `swarm.json`, written beside the blobs at export, and the check that a set of
+//!   blobs is one co-trained swarm (same run and checkpoint, the exported blobs);
 //! - [`validate`] with the [`trajectory`] file type: onboard actions and closed-loop episodes
 //!   against the trainer's (`firmware-sim validate`);
 //! - [`footprint`]: blob size, RAM per robot instance and time per action (`firmware-sim
@@ -17,6 +21,7 @@ pub mod atomic_file;
 pub mod bench;
 pub mod firmware;
 pub mod footprint;
+pub mod manifest;
 pub mod provenance;
 pub mod render;
 pub mod replay;

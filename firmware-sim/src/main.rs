@@ -81,6 +81,10 @@ struct RunArgs {
     /// Sample actions with a per-robot seeded generator instead of tanh(mean).
     #[arg(long)]
     stochastic: bool,
+    /// Run blobs that do not form one swarm (other runs or checkpoints, blobs that are not the
+    /// ones `swarm.json` lists), reporting each difference, instead of refusing them.
+    #[arg(long)]
+    allow_mixed_swarm: bool,
     /// Write one SVG picture per episode into this directory.
     #[arg(long)]
     render: Option<PathBuf>,
@@ -107,6 +111,10 @@ struct ValidateArgs {
     /// Tolerance on the closed-loop position divergence (world units).
     #[arg(long, default_value_t = firmware_sim::validate::DEFAULT_POSITION_TOLERANCE)]
     position_tolerance: f64,
+    /// Run blobs that do not form one swarm (other runs or checkpoints, blobs that are not the
+    /// ones `swarm.json` lists), reporting each difference, instead of refusing them.
+    #[arg(long)]
+    allow_mixed_swarm: bool,
     /// Also write the report JSON to this file (atomically).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -246,8 +254,44 @@ fn emit_json(doc: &impl serde::Serialize, out: Option<&Path>) -> anyhow::Result<
     Ok(())
 }
 
+/// Boots the swarm of a blob directory, refusing blobs that are not one swarm unless
+/// `allow_mixed`, and says what the swarm check could and could not check.
+fn load_swarm(
+    dir: &std::path::Path,
+    scenario: firmware_sim::world::Scenario,
+    noise_seed: Option<u64>,
+    allow_mixed: bool,
+) -> anyhow::Result<firmware_sim::firmware::Swarm> {
+    use firmware_sim::firmware::{FirmwareError, Mixing, Swarm};
+    let mixing = if allow_mixed {
+        Mixing::Allow
+    } else {
+        Mixing::Refuse
+    };
+    let (swarm, check) = Swarm::load_dir_checked(dir, scenario, noise_seed, mixing)
+        .map_err(|e| match e {
+            FirmwareError::MixedSwarm { .. } => {
+                anyhow::anyhow!("{e}\n(pass --allow-mixed-swarm to run them together anyway)")
+            }
+            other => other.into(),
+        })
+        .with_context(|| format!("cannot start the swarm from {}", dir.display()))
+        .map_err(input_error)?;
+    if !check.manifest {
+        eprintln!(
+            "note: no {} beside the blobs: checked only that their headers agree (run, \
+             checkpoint, scenario, algorithm, seed), not that they are the exported blobs",
+            firmware_sim::manifest::MANIFEST_FILE
+        );
+    }
+    for difference in &check.differences {
+        eprintln!("warning: mixed swarm: {difference}");
+    }
+    Ok(swarm)
+}
+
 fn run_swarm(args: &RunArgs) -> anyhow::Result<()> {
-    use firmware_sim::firmware::{summarize, Swarm};
+    use firmware_sim::firmware::summarize;
     use firmware_sim::world::{Env, EnvConfig};
     if args.episodes == 0 {
         return Err(input_error(anyhow::anyhow!(
@@ -255,9 +299,12 @@ fn run_swarm(args: &RunArgs) -> anyhow::Result<()> {
         )));
     }
     let noise_seed = args.stochastic.then_some(args.seed);
-    let mut swarm = Swarm::load_dir(&args.blobs, args.scenario, noise_seed)
-        .with_context(|| format!("cannot start the swarm from {}", args.blobs.display()))
-        .map_err(input_error)?;
+    let mut swarm = load_swarm(
+        &args.blobs,
+        args.scenario,
+        noise_seed,
+        args.allow_mixed_swarm,
+    )?;
     for robot in swarm.robots() {
         eprintln!(
             "robot {}: booted, self-test passed on {} golden pairs (max abs error {:e})",
@@ -291,7 +338,6 @@ fn run_swarm(args: &RunArgs) -> anyhow::Result<()> {
 }
 
 fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
-    use firmware_sim::firmware::Swarm;
     use firmware_sim::validate::{validate, TrajectoryFile};
     for (name, v) in [
         ("--tolerance", args.tolerance),
@@ -304,9 +350,7 @@ fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
         }
     }
     let file = TrajectoryFile::read(&args.trajectories).map_err(input_error)?;
-    let swarm = Swarm::load_dir(&args.blobs, file.scenario, None)
-        .with_context(|| format!("cannot start the swarm from {}", args.blobs.display()))
-        .map_err(input_error)?;
+    let swarm = load_swarm(&args.blobs, file.scenario, None, args.allow_mixed_swarm)?;
     let report =
         validate(&swarm, &file, args.tolerance, args.position_tolerance).map_err(input_error)?;
     emit_json(&report, args.out.as_deref())?;

@@ -1,5 +1,5 @@
-//! The 12 reference episodes recorded from the paper's MPE fork (testdata/mpe_traces.json, a copy
-//! of /work/shared/conformance/mpe_traces.json), checked to 1e-9 both through the library and
+//! The 12 reference episodes recorded from the paper's MPE fork (testdata/mpe_traces.json, recorded
+//! with the authors' particle world), checked to 1e-9 both through the library and
 //! through the replay code path.
 
 use firmware_sim::replay;

@@ -91,23 +91,32 @@ pub struct TrainConfig {
     /// baseline). See [`TrainConfig::defaults_for`].
     pub grad_steps: u32,
     /// Discount γ. Default 0.95.
+    #[serde(serialize_with = "shortest_f32")]
     pub gamma: f32,
     /// Soft target-update rate τ, applied after every gradient step. Default 0.01.
+    #[serde(serialize_with = "shortest_f32")]
     pub tau: f32,
     /// Actor Adam learning rate. Default 0.003.
+    #[serde(serialize_with = "shortest_f32")]
     pub lr_actor: f32,
     /// Critic Adam learning rate (each of the twin critics has its own Adam). Default 0.003.
+    #[serde(serialize_with = "shortest_f32")]
     pub lr_critic: f32,
     /// log α Adam learning rate. Default 0.003 (= lr_actor in the code).
+    #[serde(serialize_with = "shortest_f32")]
     pub lr_alpha: f32,
     /// Actor coupled L2 weight decay (added to the gradient after clipping). Default 1e-4.
+    #[serde(serialize_with = "shortest_f32")]
     pub actor_weight_decay: f32,
     /// Global L2 gradient-norm clip over all actor parameters. Default 0.5.
+    #[serde(serialize_with = "shortest_f32")]
     pub actor_grad_clip: f32,
     /// Initial log α of every agent. Default 0 (α = 1, what the code ran); the paper's "0.1" is
     /// `ln 0.1 = -2.302585` (§10.1).
+    #[serde(serialize_with = "shortest_f32")]
     pub log_alpha_init: f32,
     /// Target entropy H̄ of the α auto-tuning. Default −2 (= −action dimension).
+    #[serde(serialize_with = "shortest_f32")]
     pub target_entropy: f32,
     /// Rows per actor-critic batch. Default 256.
     pub batch_size: usize,
@@ -124,8 +133,10 @@ pub struct TrainConfig {
     /// Width of both hidden layers of each critic. Default 256.
     pub critic_hidden: usize,
     /// Lower log-std clamp of the actor head. Default −20.
+    #[serde(serialize_with = "shortest_f32")]
     pub log_std_min: f32,
     /// Upper log-std clamp of the actor head. Default 2.
+    #[serde(serialize_with = "shortest_f32")]
     pub log_std_max: f32,
     /// Also store the 25th transition of each episode (the code drops it; §10.10). Default false.
     pub store_final_transition: bool,
@@ -143,8 +154,10 @@ pub struct TrainConfig {
     /// Ensemble members (MAMBPO); all are trained and used. Default 10.
     pub model_ensemble: usize,
     /// World-model Adam (amsgrad) learning rate. Default 0.01.
+    #[serde(serialize_with = "shortest_f32")]
     pub model_lr: f32,
     /// World-model coupled L2 weight decay. Default 0.001.
+    #[serde(serialize_with = "shortest_f32")]
     pub model_weight_decay: f32,
     /// Learner calls between world-model trainings. Default 250.
     pub model_train_every: u64,
@@ -163,6 +176,31 @@ pub struct TrainConfig {
     /// Deterministic evaluation episodes of the one-step R² measured at every checkpoint
     /// (MAMBPO, SPEC §8; 0 turns the measurement off). Default 250.
     pub model_r2_episodes: u64,
+    /// Minutes of training between resume points: besides the checkpoints, `resume.state` is
+    /// rewritten at the first episode end after this much wall time, so a killed run loses at
+    /// most about this much work (0 turns it off: resume points at checkpoints only). Default 10.
+    ///
+    /// It decides when the run can be continued from, never what the run computes, so it is
+    /// an operational setting: it lives in `config.toml` and `--set` like every field, but not
+    /// in the checkpoints' copy of the configuration nor in the run id (see
+    /// [`TrainConfig::OPERATIONAL_FIELDS`]); a run resumed with another value gives the same bits.
+    #[serde(skip, default = "default_resume_every_minutes")]
+    pub resume_every_minutes: f64,
+}
+
+/// An f32 setting in a config file is the shortest decimal that reads back as the same f32
+/// (`gamma = 0.95`, not its f64 widening `0.949999988079071`), as a user would write it; binary
+/// formats (the configuration inside checkpoints) keep its four bytes.
+fn shortest_f32<S: serde::Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+    if s.is_human_readable() {
+        s.serialize_f64(v.to_string().parse::<f64>().unwrap_or(f64::from(*v)))
+    } else {
+        s.serialize_f32(*v)
+    }
+}
+
+fn default_resume_every_minutes() -> f64 {
+    10.0
 }
 
 impl Default for TrainConfig {
@@ -205,6 +243,7 @@ impl Default for TrainConfig {
             model_chosen_member_only: true,
             model_drawn_rows_only: true,
             model_r2_episodes: 250,
+            resume_every_minutes: default_resume_every_minutes(),
         }
     }
 }
@@ -297,17 +336,48 @@ impl TrainConfig {
             .transpose()
     }
 
+    /// Fields that change how a run is operated but never its results; they are kept out of
+    /// the serialised configuration inside checkpoints (whose format therefore does not
+    /// depend on them) and out of [`TrainConfig::identity_toml`].
+    pub const OPERATIONAL_FIELDS: [&'static str; 1] = ["resume_every_minutes"];
+
     /// This configuration with the fields of `table` replaced (TOML values, checked by the
     /// same deserialiser as a config file; an unknown field is an error).
     pub fn with_fields(&self, fields: toml::Table) -> Result<Self, toml::de::Error> {
         let mut table: toml::Table =
             toml::from_str(&self.to_toml()).expect("a config's own TOML parses");
         table.extend(fields);
-        toml::Value::Table(table).try_into()
+        let resume_every = table.remove("resume_every_minutes");
+        let mut cfg: Self = toml::Value::Table(table).try_into()?;
+        if let Some(v) = resume_every {
+            cfg.resume_every_minutes = match v {
+                toml::Value::Float(f) => f,
+                toml::Value::Integer(i) => i as f64,
+                other => {
+                    return Err(serde::de::Error::custom(format!(
+                        "resume_every_minutes: expected a number of minutes, found {}",
+                        other.type_str()
+                    )))
+                }
+            };
+        }
+        Ok(cfg)
     }
 
-    /// The configuration as TOML text (what is saved beside the results).
+    /// The configuration as TOML text (what is saved beside the results): every field, the
+    /// operational ones last.
     pub fn to_toml(&self) -> String {
+        let mut text = self.identity_toml();
+        text.push_str(&format!(
+            "resume_every_minutes = {:?}\n",
+            self.resume_every_minutes
+        ));
+        text
+    }
+
+    /// The fields that decide what a run computes, as TOML text: [`TrainConfig::to_toml`]
+    /// without the [`TrainConfig::OPERATIONAL_FIELDS`]. The run id of exported blobs hashes it.
+    pub fn identity_toml(&self) -> String {
         toml::to_string(self).expect("a flat struct of numbers and enums always serialises")
     }
 
@@ -395,6 +465,12 @@ impl TrainConfig {
         if self.model_train_every == 0 {
             problems.push("model_train_every must be at least 1".into());
         }
+        if !(self.resume_every_minutes.is_finite() && self.resume_every_minutes >= 0.0) {
+            problems.push(format!(
+                "resume_every_minutes must be a finite number of minutes >= 0, got {}",
+                self.resume_every_minutes
+            ));
+        }
         if self.prey_policy == PreyPolicyName::Flee && self.scenario == ScenarioName::SimpleSpread {
             problems.push("prey_policy = flee only applies to simple_tag_coop".into());
         }
@@ -426,13 +502,46 @@ mod tests {
     #[test]
     fn toml_round_trip_and_partial_files() {
         let c = TrainConfig::default();
-        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        let back = TrainConfig::default()
+            .with_fields(toml::from_str(&c.to_toml()).unwrap())
+            .unwrap();
         assert_eq!(back, c);
         let partial: TrainConfig =
             toml::from_str("scenario = \"simple_tag_coop\"\ngrad_steps = 10\n").unwrap();
         assert_eq!(partial.scenario, ScenarioName::SimpleTagCoop);
         assert_eq!(partial.grad_steps, 10);
         assert_eq!(partial.gamma, 0.95);
+    }
+
+    #[test]
+    fn settings_print_as_a_user_writes_them_and_read_back_exactly() {
+        let text = TrainConfig::default().to_toml();
+        for line in [
+            "gamma = 0.95\n",
+            "lr_actor = 0.003\n",
+            "actor_weight_decay = 0.0001\n",
+        ] {
+            assert!(text.contains(line), "{line:?} in\n{text}");
+        }
+        // Values without a short decimal still read back as the same f32.
+        let odd = TrainConfig {
+            tau: 0.1f32.next_up(),
+            gamma: f32::MIN_POSITIVE,
+            ..TrainConfig::default()
+        };
+        let back = TrainConfig::default()
+            .with_fields(toml::from_str(&odd.to_toml()).unwrap())
+            .unwrap();
+        assert_eq!(
+            (back.tau.to_bits(), back.gamma.to_bits()),
+            (odd.tau.to_bits(), odd.gamma.to_bits())
+        );
+        // The binary form inside checkpoints keeps four bytes per f32.
+        let a = postcard::to_allocvec(&TrainConfig::default()).unwrap();
+        let b = postcard::to_allocvec(&odd).unwrap();
+        assert_eq!(a.len(), b.len());
+        let back: TrainConfig = postcard::from_bytes(&b).unwrap();
+        assert_eq!(back, odd);
     }
 
     #[test]

@@ -82,6 +82,17 @@ pub fn deterministic_episode(
 
 /// Evaluates `ckpt` for `episodes` deterministic episodes seeded `seed`.
 pub fn evaluate(cx: &Compute, ckpt: &PolicyCheckpoint, episodes: u64, seed: u64) -> EvalReport {
+    evaluate_with_progress(cx, ckpt, episodes, seed, |_| {})
+}
+
+/// [`evaluate`], calling `done(n)` after each of the `n` episodes finished so far.
+pub fn evaluate_with_progress(
+    cx: &Compute,
+    ckpt: &PolicyCheckpoint,
+    episodes: u64,
+    seed: u64,
+    mut done: impl FnMut(u64),
+) -> EvalReport {
     let cfg = &ckpt.config;
     let mut env = Env::new(env_config(cfg));
     let clamp = LogStdClamp {
@@ -101,6 +112,7 @@ pub fn evaluate(cx: &Compute, ckpt: &PolicyCheckpoint, episodes: u64, seed: u64)
             Some(NavFailure::Both) => both += 1,
             None => {}
         }
+        done(e + 1);
     }
     let n = episodes.max(1) as f64;
     let nav = (cfg.scenario == crate::config::ScenarioName::SimpleSpread).then(|| {

@@ -1,5 +1,6 @@
-//! Export of a policy checkpoint for the robots: one policy-core blob per robot and a trajectory
-//! file for `firmware-sim validate`.
+//! Export of a policy checkpoint for the robots: one policy-core blob per robot, the swarm
+//! manifest `swarm.json` that ties them together, and a trajectory file for `firmware-sim
+//! validate`.
 //!
 //! Blob weights are in PyTorch `nn.Linear` order `W[out][in]` row-major (W1, b1, W2, b2, W_mean,
 //! b_mean, W_logstd, b_logstd); the trainer stores `W[in][out]`, so every weight is transposed
@@ -15,6 +16,7 @@ use crate::masac::N_AGENTS;
 use crate::nets::{actor_deterministic, actor_sample, Compute, LogStdClamp, Net};
 use crate::rng::{fill_normal, stream_rng, Stream};
 use crate::trainer::env_config;
+use firmware_sim::manifest::{SwarmManifest, MANIFEST_FILE};
 use firmware_sim::trajectory::{
     ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryFile, TRAJECTORY_FORMAT_VERSION,
 };
@@ -53,6 +55,8 @@ pub struct ExportSummary {
     pub blobs: Vec<PathBuf>,
     /// The trajectory file.
     pub trajectories: PathBuf,
+    /// The swarm manifest (`swarm.json`).
+    pub manifest: PathBuf,
     /// Closed-loop episodes recorded.
     pub episodes: usize,
 }
@@ -73,10 +77,11 @@ pub fn blob_weights(actor: &Net) -> Vec<f32> {
     out
 }
 
-/// A 16-byte run identifier: hex of an FNV-1a hash of the run's configuration.
+/// A 16-byte run identifier: hex of an FNV-1a hash of the settings that decide what the run
+/// computes ([`crate::config::TrainConfig::identity_toml`]).
 fn run_id(ckpt: &PolicyCheckpoint) -> [u8; 16] {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in ckpt.config.to_toml().bytes() {
+    for b in ckpt.config.identity_toml().bytes() {
         h ^= b as u64;
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
@@ -263,9 +268,24 @@ pub fn export(
         })?;
         blobs.push(path);
     }
+    // The manifest last: until it is replaced, a half-finished re-export into the same
+    // directory is refused by the swarm check instead of running a mixed swarm.
+    let metas = encoded
+        .iter()
+        .map(|bytes| blob::inspect(bytes))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|source| ExportError::Blob { robot: 0, source })?;
+    let manifest = dir.join(MANIFEST_FILE);
+    SwarmManifest::describe(&metas, &encoded)
+        .write(&manifest)
+        .map_err(|e| ExportError::Write {
+            path: manifest.clone(),
+            message: e.to_string(),
+        })?;
     Ok(ExportSummary {
         blobs,
         trajectories,
+        manifest,
         episodes: episodes as usize,
     })
 }

@@ -1,5 +1,7 @@
 //! MASAC and MAMBPO training for decentralized multi-robot policies.
 //!
+//! “SPEC §n” in this crate refers to `docs/SPEC.md` in the repository.
+//!
 //! Layers, bottom to top:
 //! - [`rng`]: the seeded random streams; [`config`]: every hyperparameter;
 //! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
@@ -10,7 +12,8 @@
 //! - [`conformance`]: the learner against vectors recorded from the authors' own code;
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
 //! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
-//! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume);
+//! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume); [`progress`]:
+//!   a bar with rate and ETA on a terminal, plain lines in logs;
 //! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`mod@bench`], [`peak`]: the
 //!   program's outputs; [`chart`]: the one SVG line-chart writer they and the reports use.
 //!
@@ -43,6 +46,7 @@ pub mod nets;
 pub mod parallel;
 pub mod peak;
 pub mod plot;
+pub mod progress;
 pub mod rng;
 pub mod run;
 pub mod scratch;

@@ -293,23 +293,22 @@ fn apply_set(cfg: TrainConfig, assignments: &[String]) -> Result<TrainConfig> {
     if assignments.is_empty() {
         return Ok(cfg);
     }
-    let mut table: toml::Table = toml::from_str(&cfg.to_toml()).context("config as TOML")?;
+    let known: toml::Table = toml::from_str(&cfg.to_toml()).context("config as TOML")?;
+    let mut fields = toml::Table::new();
     for a in assignments {
         let (key, value) = a
             .split_once('=')
             .ok_or_else(|| anyhow!("--set {a:?}: expected FIELD=VALUE"))?;
         let key = key.trim();
-        if !table.contains_key(key) {
+        if !known.contains_key(key) {
             return Err(anyhow!("--set {a:?}: unknown config field {key:?}"));
         }
         let parsed: toml::Table = toml::from_str(&format!("v = {}", value.trim()))
             .or_else(|_| toml::from_str(&format!("v = {:?}", value.trim())))
             .with_context(|| format!("--set {a:?}: value is not valid TOML"))?;
-        table.insert(key.to_string(), parsed["v"].clone());
+        fields.insert(key.to_string(), parsed["v"].clone());
     }
-    toml::Value::Table(table)
-        .try_into()
-        .map_err(|e| anyhow!("--set: {e}"))
+    cfg.with_fields(fields).map_err(|e| anyhow!("--set: {e}"))
 }
 
 /// The configuration a new run starts from, before the flags: the defaults of its algorithm
@@ -394,11 +393,14 @@ fn train(
     };
     static STOP: AtomicBool = AtomicBool::new(false);
     ctrlc::set_handler(|| {
+        // Ctrl-C, or SIGTERM/SIGHUP from a scheduler's preemption or a closed session.
         if STOP.swap(true, Ordering::SeqCst) {
-            eprintln!("second Ctrl-C: exiting without a checkpoint");
+            eprintln!("second stop signal: exiting without a checkpoint");
             std::process::exit(130);
         }
-        eprintln!("Ctrl-C: finishing this episode and writing a checkpoint ...");
+        eprintln!(
+            "stop signal (Ctrl-C or SIGTERM): finishing this episode and writing a checkpoint ..."
+        );
     })
     .map_err(|e| Failure {
         status: 1,
@@ -476,8 +478,15 @@ fn eval(
         return Err(input(anyhow!("--episodes must be at least 1")));
     }
     let ckpt = load_checkpoint(run, which)?;
-    let report =
-        host_trainer::eval::evaluate(&host_trainer::nets::Compute::flex(), &ckpt, episodes, seed);
+    let progress = host_trainer::progress::Progress::new(episodes, 0, "ep");
+    let report = host_trainer::eval::evaluate_with_progress(
+        &host_trainer::nets::Compute::flex(),
+        &ckpt,
+        episodes,
+        seed,
+        |n| progress.set(n, String::new),
+    );
+    progress.finish();
     let out = out.unwrap_or_else(|| {
         run.join("eval")
             .join(format!("ep_{:06}_seed_{seed}.json", ckpt.episode))
@@ -555,6 +564,10 @@ fn export(
         "wrote {} ({} closed-loop episodes, seed {seed})",
         summary.trajectories.display(),
         summary.episodes
+    );
+    println!(
+        "wrote {} (the swarm manifest: run id, checkpoint and each robot's blob CRC)",
+        summary.manifest.display()
     );
     Ok(())
 }

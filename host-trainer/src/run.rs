@@ -8,7 +8,10 @@
 //!                            checkpoint adds one line with that checkpoint's R² only
 //! RUN/checkpoints/ep_NNNNNN.ckpt   weights after NNNNNN episodes (every `checkpoint_every`,
 //!                            plus the final or interrupted episode count)
-//! RUN/resume.state           full state at the latest checkpoint (for --resume)
+//! RUN/resume.state           full state at the newest resume point (for --resume): every
+//!                            checkpoint, and the first episode end after each
+//!                            `resume_every_minutes` of wall time in between; only the
+//!                            newest is kept
 //! RUN/curve.svg              learning curve, written at the end (or by `host-trainer plot`)
 //! ```
 
@@ -17,10 +20,11 @@ use crate::config::TrainConfig;
 use crate::metrics::{episode_line, read_returns, MetricsWriter};
 use crate::nets::Compute;
 use crate::plot::learning_curve_svg;
+use crate::progress::Progress;
 use crate::trainer::{ModelHook, TrainError, Trainer};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Why a run could not start or continue.
 #[derive(Debug, thiserror::Error)]
@@ -56,7 +60,7 @@ pub struct RunOptions<'a> {
     pub resume: bool,
     /// Set (e.g. by Ctrl-C) to stop after the current episode with a checkpoint.
     pub stop: &'a AtomicBool,
-    /// Draw an interactive progress bar (else a plain line every `log_every` episodes).
+    /// Draw a progress bar with rate and ETA (else a plain line every `log_every` episodes).
     pub progress_bar: bool,
     /// Episodes between plain progress lines.
     pub log_every: u64,
@@ -102,6 +106,13 @@ fn write_policy_checkpoint(run: &Path, t: &Trainer) -> Result<(), RunError> {
 
 fn write_checkpoints(run: &Path, t: &Trainer, wall: f64) -> Result<(), RunError> {
     write_policy_checkpoint(run, t)?;
+    write_resume_point(run, t, wall)
+}
+
+/// Replaces `resume.state` with the trainer's state now (atomically, so a kill during the
+/// write leaves the previous resume point intact). The metrics lines up to this episode are
+/// already flushed, so a resumed run keeps them and rewrites only what came after.
+fn write_resume_point(run: &Path, t: &Trainer, wall: f64) -> Result<(), RunError> {
     checkpoint::save_state(&resume_path(run), &t.state(wall))
         .map_err(|e| RunError::Runtime(e.to_string()))
 }
@@ -199,28 +210,30 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
         .map_err(|e| RunError::Input(format!("{}: {e}", run.join("metrics.jsonl").display())))?;
 
     let total = trainer.cfg.episodes;
-    let bar = opts.progress_bar.then(|| {
-        let b = indicatif::ProgressBar::new(total);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} ep  {msg}",
-            )
-            .expect("static template")
-            .progress_chars("=> "),
-        );
-        b.set_position(trainer.episode);
-        b
-    });
+    let progress = Progress::with_bar(opts.progress_bar, total, trainer.episode, "ep");
     // A resumed session starts exactly at its checkpoint, which is already on disk.
     let start_episode = trainer.episode;
     let started = Instant::now();
     let wall_before = trainer.wall_time_before_s;
     let wall = |t0: &Instant| wall_before + t0.elapsed().as_secs_f64();
     let mut recent: std::collections::VecDeque<f64> = Default::default();
+    // Resume points by wall time, between the checkpoints: the state is the same whenever it
+    // is saved (an episode boundary), so they change what a kill loses, not the results.
+    let resume_every = (trainer.cfg.resume_every_minutes > 0.0)
+        .then(|| Duration::from_secs_f64(trainer.cfg.resume_every_minutes * 60.0));
+    let mut last_resume_point = Instant::now();
     let end = loop {
         let e = trainer.episode;
-        if e % trainer.cfg.checkpoint_every == 0 && !(opts.resume && e == start_episode) {
+        let at_checkpoint = e % trainer.cfg.checkpoint_every == 0;
+        if at_checkpoint && !(opts.resume && e == start_episode) {
             write_checkpoints(run, &trainer, wall(&started))?;
+            last_resume_point = Instant::now();
+        } else if !at_checkpoint
+            && e < total
+            && resume_every.is_some_and(|every| last_resume_point.elapsed() >= every)
+        {
+            write_resume_point(run, &trainer, wall(&started))?;
+            last_resume_point = Instant::now();
         }
         if e >= total {
             if e % trainer.cfg.checkpoint_every != 0 {
@@ -254,21 +267,13 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
             "{sps:6.0} steps/s  return(100) {mean_ret:8.2}  alpha {:.3} {:.3} {:.3}",
             report.alpha[0], report.alpha[1], report.alpha[2]
         );
-        match &bar {
-            Some(b) => {
-                b.set_position(trainer.episode);
-                b.set_message(msg);
-            }
-            None => {
-                if trainer.episode % opts.log_every == 0 || trainer.episode == total {
-                    println!("episode {}/{total}  {msg}", trainer.episode);
-                }
-            }
+        if progress.is_bar() {
+            progress.set(trainer.episode, || msg);
+        } else if trainer.episode % opts.log_every == 0 || trainer.episode == total {
+            println!("episode {}/{total}  {msg}", trainer.episode);
         }
     };
-    if let Some(b) = bar {
-        b.finish();
-    }
+    progress.finish();
     write_plot(run)?;
     Ok(end)
 }

@@ -262,12 +262,13 @@ impl Trainer {
         let comparable = TrainConfig {
             episodes: state.config.episodes,
             threads: state.config.threads,
+            resume_every_minutes: state.config.resume_every_minutes,
             ..cfg.clone()
         };
         if comparable != state.config {
             return Err(TrainError::Mismatch(
                 "the run's saved config.toml differs from the configuration given (only \
-                 `episodes` and `threads` may change on resume)"
+                 `episodes`, `threads` and `resume_every_minutes` may change on resume)"
                     .into(),
             ));
         }

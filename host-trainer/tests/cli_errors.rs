@@ -235,7 +235,18 @@ fn metrics_without_times(run: &Path) -> Vec<serde_json::Value> {
 
 #[test]
 fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
-    let dir = scratch("sigint");
+    stop_signal_checkpoints_and_resume_matches_an_uninterrupted_run("-INT");
+}
+
+/// What a scheduler sends on preemption or `scancel` (Slurm: SIGTERM, then SIGKILL after its
+/// KillWait): the same clean stop as Ctrl-C, so a preempted job loses nothing.
+#[test]
+fn sigterm_checkpoints_like_ctrl_c() {
+    stop_signal_checkpoints_and_resume_matches_an_uninterrupted_run("-TERM");
+}
+
+fn stop_signal_checkpoints_and_resume_matches_an_uninterrupted_run(signal: &str) {
+    let dir = scratch(&format!("signal{signal}"));
     let run = dir.join("run");
     let child = bin()
         .args(["train", "--episodes", "100000", "--out"])
@@ -255,7 +266,7 @@ fn ctrl_c_checkpoints_and_resume_matches_an_uninterrupted_run() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([signal, &child.id().to_string()])
         .status()
         .unwrap();
     assert!(status.success());

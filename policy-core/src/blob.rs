@@ -6,8 +6,8 @@
 //! * the fixed 76-byte header, a serde struct whose fields are all fixed-width under postcard
 //!   (`u8`, byte arrays, `f32`), so the header is postcard-encoded yet has constant offsets;
 //! * [`inspect`]: full validation without knowing the actor type (tools, firmware dispatch);
-//! * [`decode_into`] (fills an owned [`Actor`] in place) and [`view`] (zero-copy [`ActorView`]
-//!   over the bytes, for blobs kept in flash);
+//! * [`decode_into`] (fills an owned [`Actor`] in place) and [`view`] / [`view_aligned`]
+//!   (zero-copy [`ActorView`] over the bytes, for blobs kept in flash);
 //! * [`self_test`]: the boot check against the trainer's golden pairs;
 //! * the encoder ([`encode_into`], and [`encode`] with the `alloc` feature).
 //!
@@ -157,6 +157,39 @@ pub struct BlobMeta {
     pub episodes_trained: u64,
     /// Opaque run identifier (e.g. 16 bytes of a hash or ASCII, zero-padded).
     pub run_id: [u8; 16],
+}
+
+impl BlobMeta {
+    /// The run id as text, the form the swarm manifest and the MCU's boot line show.
+    pub fn run_id_text(&self) -> RunIdText<'_> {
+        RunIdText(&self.run_id)
+    }
+}
+
+/// A run id as text: its bytes up to the zero padding when they are printable ASCII (the
+/// trainer writes 16 hex digits), otherwise `0x` and the 32 hex digits of all 16 bytes, so
+/// that two different ids never print the same.
+#[derive(Clone, Copy, Debug)]
+pub struct RunIdText<'a>(pub &'a [u8; 16]);
+
+impl core::fmt::Display for RunIdText<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let id = self.0;
+        let end = id.iter().position(|&b| b == 0).unwrap_or(id.len());
+        let printable = end > 0
+            && id[..end].iter().all(|b| (0x21..=0x7e).contains(b))
+            && id[end..].iter().all(|&b| b == 0)
+            && !id.starts_with(b"0x");
+        if printable {
+            for &b in &id[..end] {
+                write!(f, "{}", b as char)?;
+            }
+            Ok(())
+        } else {
+            write!(f, "0x")?;
+            id.iter().try_for_each(|b| write!(f, "{b:02x}"))
+        }
+    }
 }
 
 /// One self-test pair: an observation and the trainer's deterministic action tanh(μ) for it.
@@ -347,6 +380,7 @@ struct Parsed<'a> {
     golden: &'a [u8],
 }
 
+#[inline]
 fn read_f32(chunk: &[u8]) -> f32 {
     let mut b = [0u8; 4];
     b.copy_from_slice(chunk);
@@ -502,45 +536,78 @@ pub fn decode_into<const OBS: usize, const H1: usize, const H2: usize, const ACT
 }
 
 /// Validates `bytes` and returns an actor that reads its weights in place from them.
+///
+/// The bytes may start at any address. Where the blob can be placed 4-byte aligned (firmware:
+/// [`Aligned`] around an `include_bytes!`), [`view_aligned`] gives the same actions bit for bit
+/// with about 10 % fewer instructions on a Cortex-M4, whose FPU cannot load from an address the
+/// compiler does not know to be aligned (each weight then passes through an integer register).
 pub fn view<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
     bytes: &[u8],
 ) -> Result<(ActorView<'_, OBS, H1, H2, ACT>, BlobInfo<OBS, ACT>), BlobError> {
-    let (parsed, info) = parse_typed::<OBS, H1, H2, ACT>(bytes)?;
-    let w = parsed.weights;
-    let (w1, w) = w.split_at(4 * H1 * OBS);
-    let (b1, w) = w.split_at(4 * H1);
-    let (w2, w) = w.split_at(4 * H2 * H1);
-    let (b2, w) = w.split_at(4 * H2);
-    let (w_mean, w) = w.split_at(4 * ACT * H2);
-    let (b_mean, w) = w.split_at(4 * ACT);
-    let (w_log_std, b_log_std) = w.split_at(4 * ACT * H2);
-    let actor = ActorView {
-        w1,
-        b1,
-        w2,
-        b2,
-        w_mean,
-        b_mean,
-        w_log_std,
-        b_log_std,
-        log_std_min: info.meta.log_std_min,
-        log_std_max: info.meta.log_std_max,
-    };
+    let (_, info) = parse_typed::<OBS, H1, H2, ACT>(bytes)?;
+    let actor = ActorView::new(Store::Bytes(bytes), &info.meta);
     Ok((actor, info))
 }
 
+/// A value placed at a 4-byte aligned address; as `Aligned<[u8]>` it holds a blob for
+/// [`view_aligned`]. Firmware embeds one without copying or `unsafe`:
+///
+/// ```
+/// use policy_core::blob::Aligned;
+/// static BLOB: &Aligned<[u8]> = &Aligned(*b"MAMBPOpb..."); // or *include_bytes!("robot_0.blob")
+/// assert_eq!(BLOB.0.as_ptr() as usize % 4, 0);
+/// ```
+#[repr(C, align(4))]
+#[derive(Debug, PartialEq, Eq)]
+pub struct Aligned<B: ?Sized>(pub B);
+
+/// [`view`] for a blob at a 4-byte aligned address: the same validation and bit-identical
+/// actions, but the compiler knows every weight to be an aligned word, so a Cortex-M4F loads it
+/// from flash straight into an FPU register.
+pub fn view_aligned<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
+    blob: &Aligned<[u8]>,
+) -> Result<(ActorView<'_, OBS, H1, H2, ACT>, BlobInfo<OBS, ACT>), BlobError> {
+    let (_, info) = parse_typed::<OBS, H1, H2, ACT>(&blob.0)?;
+    let actor = ActorView::new(Store::Aligned(blob), &info.meta);
+    Ok((actor, info))
+}
+
+/// The validated blob an [`ActorView`] reads, with what is known about its address.
+#[derive(Clone, Copy)]
+enum Store<'a> {
+    Bytes(&'a [u8]),
+    Aligned(&'a Aligned<[u8]>),
+}
+
+/// Blob bytes addressed in 4-byte words from the start of the blob. The two implementations
+/// return the same bytes; through [`Aligned`] the compiler also knows that they are 4-aligned.
+trait Words {
+    /// The `len` words from word `start` on; `None` if out of range, which a validated blob of
+    /// the view's sizes never is. (Not an empty slice: its dangling address would hide the
+    /// alignment from the compiler.)
+    fn words(&self, start: usize, len: usize) -> Option<&[u8]>;
+}
+
+impl Words for [u8] {
+    #[inline(always)]
+    fn words(&self, start: usize, len: usize) -> Option<&[u8]> {
+        let end = start.checked_add(len)?.checked_mul(4)?;
+        self.get(start.checked_mul(4)?..end)
+    }
+}
+
+impl Words for Aligned<[u8]> {
+    #[inline(always)]
+    fn words(&self, start: usize, len: usize) -> Option<&[u8]> {
+        self.0.words(start, len)
+    }
+}
+
 /// An actor whose weights are the validated blob bytes themselves (e.g. in flash), read in the
-/// blob's `[out][in]` order; only activations use RAM. Built by [`view`].
+/// blob's `[out][in]` order; only activations use RAM. Built by [`view`] or [`view_aligned`].
 #[derive(Clone, Copy)]
 pub struct ActorView<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> {
-    w1: &'a [u8],
-    b1: &'a [u8],
-    w2: &'a [u8],
-    b2: &'a [u8],
-    w_mean: &'a [u8],
-    b_mean: &'a [u8],
-    w_log_std: &'a [u8],
-    b_log_std: &'a [u8],
+    store: Store<'a>,
     log_std_min: f32,
     log_std_max: f32,
 }
@@ -552,57 +619,206 @@ impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> core:
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("ActorView")
             .field("sizes", &[OBS, H1, H2, ACT])
+            .field("aligned", &matches!(self.store, Store::Aligned(_)))
             .field("log_std_bounds", &(self.log_std_min, self.log_std_max))
             .finish_non_exhaustive()
     }
 }
 
-/// `out[j] = b[j] + W[j]·x` with W `[out][in]` little-endian bytes.
-fn dense_le<const IN: usize, const OUT: usize>(
-    w: &[u8],
-    b: &[u8],
-    x: &[f32; IN],
-    out: &mut [f32; OUT],
-) {
-    for ((o, row), bias) in out
-        .iter_mut()
-        .zip(w.chunks_exact(4 * IN))
-        .zip(b.chunks_exact(4))
-    {
-        *o = read_f32(bias) + dot_le(row, x);
-    }
+/// Independent accumulators per row: the view's summation order, see [`dense_le`].
+const LANES: usize = 8;
+/// Chunks of [`LANES`] inputs that a `u32` per lane can mark; wider layers test the inputs.
+const MASK_CHUNKS: usize = 32;
+/// Chunks of one lane that [`dot_rows`] writes out per loop step (the number of literals in
+/// `unroll!`): all of a 128-wide layer.
+const UNROLL: usize = 16;
+
+/// Which inputs of a layer are nonzero: bit `c` of `active[k]` stands for input `8c + k`.
+type Active = [u32; LANES];
+
+/// Runs `$body` with `$step` = 0, 1, …, [`UNROLL`] − 1, written out: LLVM does not fully unroll
+/// a loop body this large by itself.
+macro_rules! unroll {
+    (|$step:ident| $body:block) => {
+        unroll!(@ $step $body 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
+    };
+    (@ $step:ident $body:block $($n:literal)*) => {
+        $({
+            let $step: usize = $n;
+            $body
+        })*
+    };
 }
 
-/// Dot product of little-endian f32 bytes with `x`, eight independent accumulators (so the
-/// additions do not wait on each other and LLVM can keep them in vector registers).
-fn dot_le(row: &[u8], x: &[f32]) -> f32 {
-    let mut acc = [0.0f32; 8];
-    let rows = row.chunks_exact(32);
-    let xs = x.chunks_exact(8);
-    let (row_tail, x_tail) = (rows.remainder(), xs.remainder());
-    for (r, xc) in rows.zip(xs) {
-        for ((a, w), &xi) in acc.iter_mut().zip(r.chunks_exact(4)).zip(xc) {
-            *a += read_f32(w) * xi;
+/// `out[j] = b[j] + W[j]·x` with W (`OUT × IN`, `[out][in]`) and b read from `src` at word
+/// offsets `w` and `b`, in the view's fixed summation order: input `i` goes to accumulator
+/// `i % 8` (each summed from +0 in input order), the eight accumulators are added in lane order,
+/// then the `IN % 8` tail inputs in order, then the bias. The order fixes the result bit for
+/// bit; the schedule is free, so rows are taken eight at a time, lane by lane: each input is
+/// loaded once for eight rows, and one lane's eight accumulators stay in registers next to the
+/// eight row totals.
+///
+/// Inputs that `active` marks as zero (about half of a ReLU's outputs) are skipped. That changes
+/// no bit: the product of ±0 and a finite weight (`parse` rejects others) is ±0, an accumulator
+/// starts at +0 and can never become −0 (in round-to-nearest a sum is −0 only if both terms
+/// are), and adding ±0 to anything but −0 leaves it unchanged.
+fn dense_le<const IN: usize, const OUT: usize, S: Words + ?Sized>(
+    src: &S,
+    (w, b): (usize, usize),
+    x: &[f32; IN],
+    active: &Active,
+    out: &mut [f32; OUT],
+) {
+    let (Some(w), Some(b)) = (src.words(w, OUT * IN), src.words(b, OUT)) else {
+        return;
+    };
+    let (w, b, out) = row_groups::<IN, 8>(w, b, x, active, out);
+    let (w, b, out) = row_groups::<IN, 2>(w, b, x, active, out);
+    row_groups::<IN, 1>(w, b, x, active, out);
+}
+
+/// [`dense_le`] for as many whole groups of `R` rows as there are; returns the rows left over.
+#[inline(always)]
+fn row_groups<'w, 'o, const IN: usize, const R: usize>(
+    w: &'w [u8],
+    b: &'w [u8],
+    x: &[f32; IN],
+    active: &Active,
+    out: &'o mut [f32],
+) -> (&'w [u8], &'w [u8], &'o mut [f32]) {
+    let (w_groups, b_groups) = (w.chunks_exact(4 * IN * R), b.chunks_exact(4 * R));
+    let (w_rest, b_rest) = (w_groups.remainder(), b_groups.remainder());
+    let mut out_groups = out.chunks_exact_mut(R);
+    for ((g, bias), o) in w_groups.zip(b_groups).zip(&mut out_groups) {
+        let rows: [&[u8]; R] = core::array::from_fn(|r| &g[4 * IN * r..4 * IN * (r + 1)]);
+        let total = dot_rows::<IN, R>(&rows, x, active);
+        for ((o, t), bias) in o.iter_mut().zip(total).zip(bias.chunks_exact(4)) {
+            *o = read_f32(bias) + t;
         }
     }
-    let mut total = acc.iter().sum::<f32>();
-    for (r, &xi) in row_tail.chunks_exact(4).zip(x_tail) {
-        total += read_f32(r) * xi;
+    (w_rest, b_rest, out_groups.into_remainder())
+}
+
+/// `W[r]·x` for `R` rows of `4·IN` bytes each, in the order [`dense_le`] documents.
+#[inline(always)]
+fn dot_rows<const IN: usize, const R: usize>(
+    rows: &[&[u8]; R],
+    x: &[f32; IN],
+    active: &Active,
+) -> [f32; R] {
+    let chunks = IN / LANES;
+    let mut total = [0.0f32; R];
+    for (lane, &mask) in active.iter().enumerate() {
+        let mut acc = [0.0f32; R];
+        // Written out so that each weight's offset from its row is a constant: a Cortex-M4 FPU
+        // load takes an immediate offset but no register offset, so a rolled loop would spend
+        // an extra add per weight.
+        let mut first = 0;
+        while first < chunks {
+            unroll!(|step| {
+                let c = first + step;
+                let i = c * LANES + lane;
+                let nonzero = c < chunks
+                    && if chunks <= MASK_CHUNKS {
+                        mask & (1 << c) != 0
+                    } else {
+                        x[i] != 0.0
+                    };
+                if nonzero {
+                    for (a, row) in acc.iter_mut().zip(rows) {
+                        *a += read_f32(&row[4 * i..4 * i + 4]) * x[i];
+                    }
+                }
+            });
+            first += UNROLL;
+        }
+        // −0 + a is a for every a, so the sum of the lanes may start from the first lane.
+        for (t, a) in total.iter_mut().zip(acc) {
+            *t = if lane == 0 { a } else { *t + a };
+        }
+    }
+    for i in chunks * LANES..IN {
+        for (t, row) in total.iter_mut().zip(rows) {
+            *t += read_f32(&row[4 * i..4 * i + 4]) * x[i];
+        }
     }
     total
 }
 
-impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
-    ActorView<'_, OBS, H1, H2, ACT>
+/// Marks the input `i` as nonzero in `active`, where a mask can hold it.
+#[inline(always)]
+fn mark(active: &mut Active, i: usize) {
+    if i / LANES < MASK_CHUNKS {
+        active[i % LANES] |= 1 << (i / LANES);
+    }
+}
+
+/// ReLU in place, returning the [`Active`] mask of the outputs. Equal to `f32::max(v, 0.0)` for
+/// every v (NaN → 0; −0 may come out as +0, which no later sum can tell apart), without the
+/// `fmaxf` library call a Cortex-M4 makes for `max`.
+fn relu_mask<const N: usize>(x: &mut [f32; N]) -> Active {
+    let mut active = [0; LANES];
+    for (i, v) in x.iter_mut().enumerate() {
+        if *v > 0.0 {
+            mark(&mut active, i);
+        } else {
+            *v = 0.0;
+        }
+    }
+    active
+}
+
+impl<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
+    ActorView<'a, OBS, H1, H2, ACT>
 {
-    fn hidden(&self, obs: &[f32; OBS]) -> [f32; H2] {
+    /// Word offsets of (weights, biases) of each layer in the blob, in `FORMAT.md` order.
+    const L1: (usize, usize) = (HEADER_LEN / 4, HEADER_LEN / 4 + H1 * OBS);
+    const L2: (usize, usize) = (Self::L1.1 + H1, Self::L1.1 + H1 + H2 * H1);
+    const MEAN: (usize, usize) = (Self::L2.1 + H2, Self::L2.1 + H2 + ACT * H2);
+    const LOG_STD: (usize, usize) = (Self::MEAN.1 + ACT, Self::MEAN.1 + ACT + ACT * H2);
+
+    fn new(store: Store<'a>, meta: &BlobMeta) -> Self {
+        Self {
+            store,
+            log_std_min: meta.log_std_min,
+            log_std_max: meta.log_std_max,
+        }
+    }
+
+    /// Post-ReLU layer-2 activation and its mask of nonzero values.
+    fn hidden<S: Words + ?Sized>(src: &S, obs: &[f32; OBS]) -> ([f32; H2], Active) {
         let mut h1 = [0.0f32; H1];
-        dense_le(self.w1, self.b1, obs, &mut h1);
-        h1.iter_mut().for_each(|v| *v = v.max(0.0));
+        // Observations are not tested for zeros: in a layer this narrow the tests would split
+        // each lane's straight run of loads into branches, which costs more than it skips.
+        dense_le(src, Self::L1, obs, &[u32::MAX; LANES], &mut h1);
+        let active = relu_mask(&mut h1);
         let mut h2 = [0.0f32; H2];
-        dense_le(self.w2, self.b2, &h1, &mut h2);
-        h2.iter_mut().for_each(|v| *v = v.max(0.0));
-        h2
+        dense_le(src, Self::L2, &h1, &active, &mut h2);
+        let active = relu_mask(&mut h2);
+        (h2, active)
+    }
+
+    // Not inlined: the alignment of `src` is known to the compiler only from a parameter's type,
+    // not from the reference loaded out of the `Store` enum.
+    #[inline(never)]
+    fn mean_from<S: Words + ?Sized>(src: &S, obs: &[f32; OBS]) -> [f32; ACT] {
+        let (h2, active) = Self::hidden(src, obs);
+        let mut mean = [0.0; ACT];
+        dense_le(src, Self::MEAN, &h2, &active, &mut mean);
+        mean
+    }
+
+    #[inline(never)]
+    fn heads_from<S: Words + ?Sized>(&self, src: &S, obs: &[f32; OBS]) -> Heads<ACT> {
+        let (h2, active) = Self::hidden(src, obs);
+        let mut mean = [0.0; ACT];
+        dense_le(src, Self::MEAN, &h2, &active, &mut mean);
+        let mut log_std = [0.0; ACT];
+        dense_le(src, Self::LOG_STD, &h2, &active, &mut log_std);
+        log_std
+            .iter_mut()
+            .for_each(|v| *v = v.clamp(self.log_std_min, self.log_std_max));
+        Heads { mean, log_std }
     }
 }
 
@@ -610,22 +826,17 @@ impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> Polic
     for ActorView<'_, OBS, H1, H2, ACT>
 {
     fn mean(&self, obs: &[f32; OBS]) -> [f32; ACT] {
-        let h2 = self.hidden(obs);
-        let mut mean = [0.0; ACT];
-        dense_le(self.w_mean, self.b_mean, &h2, &mut mean);
-        mean
+        match self.store {
+            Store::Bytes(bytes) => Self::mean_from(bytes, obs),
+            Store::Aligned(blob) => Self::mean_from(blob, obs),
+        }
     }
 
     fn heads(&self, obs: &[f32; OBS]) -> Heads<ACT> {
-        let h2 = self.hidden(obs);
-        let mut mean = [0.0; ACT];
-        dense_le(self.w_mean, self.b_mean, &h2, &mut mean);
-        let mut log_std = [0.0; ACT];
-        dense_le(self.w_log_std, self.b_log_std, &h2, &mut log_std);
-        log_std
-            .iter_mut()
-            .for_each(|v| *v = v.clamp(self.log_std_min, self.log_std_max));
-        Heads { mean, log_std }
+        match self.store {
+            Store::Bytes(bytes) => self.heads_from(bytes, obs),
+            Store::Aligned(blob) => self.heads_from(blob, obs),
+        }
     }
 }
 

@@ -1,5 +1,7 @@
 //! Onboard actor inference for one robot, and the policy blob format.
 //!
+//! “SPEC §n” in this crate refers to `docs/SPEC.md` in the repository.
+//!
 //! This crate is what runs on each robot: `#![no_std]`, no heap, no `unsafe`. It has three
 //! layers:
 //! * [`actor`]: the decentralised actor of SPEC §5 (`obs → 128 → ReLU → 128 → ReLU → mean,
@@ -8,7 +10,9 @@
 //!   [`Policy::sample`] with a caller-supplied `rand_core` generator and [`normal`]).
 //! * [`blob`]: the versioned, CRC-checked weight file the trainer writes and the firmware reads
 //!   (byte layout in `FORMAT.md`), decoded either into an owned [`Actor`] in place or as a
-//!   zero-copy [`blob::ActorView`] over the bytes, plus the boot [`blob::self_test`].
+//!   zero-copy [`blob::ActorView`] over the bytes ([`blob::view`], or [`blob::view_aligned`] for
+//!   a 4-aligned blob in flash, about as fast as the owned actor on a Cortex-M4F), plus the boot
+//!   [`blob::self_test`].
 //! * small leaves: [`crc`], [`normal`], [`error`].
 //!
 //! # Memory budget (scenario sizes 18-128-128-2; tag's 16-128-128-2 is 1 KiB smaller)
@@ -16,9 +20,9 @@
 //!   log-std bounds; checked by a `size_of` test) kept in a `static`/`Box`/caller buffer and
 //!   filled in place, or not in RAM at all with [`blob::ActorView`] reading flash.
 //! * Stack per action: the two hidden activations, `4·(128+128)` = 1 KiB, plus the owned
-//!   actor's list of nonzero layer inputs (`[u16; 128]`, 256 bytes) and a few scalars; the budget
-//!   is 2 KiB. Decoding copies at most [`blob::MAX_GOLDEN`] golden pairs
-//!   (8·20·4 = 640 bytes) into the returned [`blob::BlobInfo`].
+//!   actor's list of nonzero layer inputs (`[u16; 128]`, 256 bytes) or the view's bit mask of
+//!   them (32 bytes), and a few scalars; the budget is 2 KiB. Decoding copies at most
+//!   [`blob::MAX_GOLDEN`] golden pairs (8·20·4 = 640 bytes) into the returned [`blob::BlobInfo`].
 //!
 //! # Example
 //! ```

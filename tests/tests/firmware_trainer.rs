@@ -7,7 +7,7 @@
 
 mod firmware_support;
 
-use firmware_sim::firmware::{run_swarm, Swarm};
+use firmware_sim::firmware::{run_swarm, FirmwareError, Mixing, Swarm};
 use firmware_sim::validate::{validate, TrajectoryFile};
 use firmware_sim::world::Scenario;
 use firmware_support::{export_to, scratch_dir, short_training};
@@ -111,8 +111,10 @@ fn exported_policies_run_onboard_exactly_as_trained() {
 }
 
 /// A wrong policy that is still a valid blob: robot 1's blob from another seed's run (correct
-/// scenario, agent index and CRC, its own golden pairs, so it boots). Both checks must fail,
-/// open loop for robot 1 only and closed loop, and `firmware-sim validate` must exit 1.
+/// scenario, agent index and CRC, its own golden pairs, so it boots). The swarm check refuses
+/// it (another run); let through for the experiment, both validation checks must still fail,
+/// open loop for robot 1 only and closed loop, and `firmware-sim validate --allow-mixed-swarm`
+/// must exit 1.
 #[test]
 fn a_valid_blob_of_another_run_fails_validation() {
     let dir = scratch_dir("firmware_wrong_blob");
@@ -128,7 +130,12 @@ fn a_valid_blob_of_another_run_fails_validation() {
     );
     std::fs::copy(other.join("robot_1.blob"), mine.join("robot_1.blob")).unwrap();
 
-    let swarm = Swarm::load_dir(&mine, Scenario::SimpleSpread, None).unwrap();
+    assert!(matches!(
+        Swarm::load_dir(&mine, Scenario::SimpleSpread, None),
+        Err(FirmwareError::MixedSwarm { .. })
+    ));
+    let (swarm, _) =
+        Swarm::load_dir_checked(&mine, Scenario::SimpleSpread, None, Mixing::Allow).unwrap();
     let file = TrajectoryFile::read(&summary.trajectories).unwrap();
     let report = validate(&swarm, &file, 1e-5, 1e-4).unwrap();
     assert!(!report.pass);
@@ -164,7 +171,7 @@ fn a_valid_blob_of_another_run_fails_validation() {
         bin.display()
     );
     let out = std::process::Command::new(&bin)
-        .args(["validate", "--blobs"])
+        .args(["validate", "--allow-mixed-swarm", "--blobs"])
         .arg(&mine)
         .arg("--trajectories")
         .arg(&summary.trajectories)

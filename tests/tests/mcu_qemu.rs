@@ -18,6 +18,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use firmware_sim::firmware::{blob_path, Robot};
+use firmware_sim::manifest::SwarmManifest;
 use firmware_sim::testkit::ReferencePolicy;
 use firmware_sim::validate::TrajectoryFile;
 use firmware_sim::world::{Scenario, MAX_OBS_DIM};
@@ -223,6 +224,27 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
     println!("{log}");
     assert_eq!(code, 0, "image failed:\n{log}");
     assert!(log.contains("selftest pass"), "{log}");
+    // The boot line names the swarm as the export's manifest does.
+    let manifest = SwarmManifest::read_if_present(&summary.manifest)
+        .unwrap()
+        .unwrap();
+    let boot = log
+        .lines()
+        .find(|l| l.starts_with("policy-mcu "))
+        .unwrap_or_else(|| panic!("no boot line:\n{log}"));
+    for field in [
+        format!("run_id={}", manifest.run_id),
+        format!("checkpoint={}", manifest.checkpoint_episodes),
+        format!("seed={}", manifest.seed),
+        format!("crc32={}", manifest.robots[0].crc32),
+        format!("blob_bytes={}", manifest.robots[0].bytes),
+        "agent=0".to_string(),
+    ] {
+        assert!(
+            boot.split(' ').any(|f| f == field),
+            "{field} not in the boot line {boot:?}"
+        );
+    }
     let mcu = parse_actions(&log);
     assert_eq!(mcu.len(), ROWS);
 

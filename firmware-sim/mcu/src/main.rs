@@ -6,7 +6,7 @@
 //! action for each observation of a fixed list and reports it over semihosting:
 //!
 //! ```text
-//! policy-mcu scenario=<0|1> agent=<i> blob_bytes=<n> observations=<k>
+//! policy-mcu scenario=<0|1> agent=<i> run_id=<text> checkpoint=<episodes> seed=<n> crc32=<hex> blob_bytes=<n> observations=<k>
 //! selftest pass pairs=<n> max_abs_error=<f32 bits, hex>
 //! action <row> <a0 bits hex> <a1 bits hex>
 //! stack control_step_bytes=<n>
@@ -26,11 +26,12 @@ use cortex_m::peripheral::SYST;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use panic_semihosting as _;
-use policy_core::blob::{self, GoldenPair, Scenario, SELF_TEST_TOLERANCE};
+use policy_core::blob::{self, Aligned, GoldenPair, Scenario, SELF_TEST_TOLERANCE};
 use policy_core::Policy;
 
-/// The robot's blob, copied from `POLICY_BLOB` by `build.rs`.
-static BLOB: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/policy.blob"));
+/// The robot's blob, copied from `POLICY_BLOB` by `build.rs`, 4-byte aligned so that the view
+/// can load each weight from flash straight into an FPU register.
+static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/policy.blob")));
 /// Little-endian f32 observations (`POLICY_OBS`), possibly empty.
 static OBSERVATIONS: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/observations.bin"));
 
@@ -59,7 +60,7 @@ fn main() -> ! {
 }
 
 fn run() -> bool {
-    let meta = match blob::inspect(BLOB) {
+    let meta = match blob::inspect(&BLOB.0) {
         Ok(meta) => meta,
         Err(e) => {
             hprintln!("error: invalid policy blob: {}", e);
@@ -67,11 +68,20 @@ fn run() -> bool {
         }
     };
     let obs_dim = meta.scenario.obs_dim();
+    // Which swarm this robot belongs to, in the form of the export's swarm.json, so that a
+    // flashed fleet can be checked against its manifest from the boot logs (FORMAT.md).
+    let crc = BLOB.0.len().checked_sub(4).map_or(0, |at| {
+        u32::from_le_bytes([BLOB.0[at], BLOB.0[at + 1], BLOB.0[at + 2], BLOB.0[at + 3]])
+    });
     hprintln!(
-        "policy-mcu scenario={} agent={} blob_bytes={} observations={}",
+        "policy-mcu scenario={} agent={} run_id={} checkpoint={} seed={} crc32={:08x} blob_bytes={} observations={}",
         meta.scenario.id(),
         meta.agent_index,
-        BLOB.len(),
+        meta.run_id_text(),
+        meta.episodes_trained,
+        meta.seed,
+        crc,
+        BLOB.0.len(),
         OBSERVATIONS.len() / 4 / obs_dim
     );
     match meta.scenario {
@@ -81,7 +91,7 @@ fn run() -> bool {
 }
 
 fn run_actor<const OBS: usize>() -> bool {
-    let (view, info) = match blob::view::<OBS, 128, 128, 2>(BLOB) {
+    let (view, info) = match blob::view_aligned::<OBS, 128, 128, 2>(BLOB) {
         Ok(v) => v,
         Err(e) => {
             hprintln!("error: invalid policy blob: {}", e);
@@ -91,7 +101,7 @@ fn run_actor<const OBS: usize>() -> bool {
     #[cfg(feature = "ram-weights")]
     if OBS == 18 {
         if let Some(actor) = ram_weights::spread_actor() {
-            return match blob::decode_into(BLOB, actor) {
+            return match blob::decode_into(&BLOB.0, actor) {
                 Ok(info) => {
                     hprintln!("weights in RAM (owned actor)");
                     evaluate(&*actor, &info.golden)

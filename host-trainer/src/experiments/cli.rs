@@ -10,7 +10,8 @@ use super::cost;
 use super::manifest::{command_line, Manifest, ManifestError};
 use super::report::{self, Provenance, ReportError};
 use super::rundir::{self, RunDirError};
-use super::sweep::{self, describe, SweepError};
+use super::sweep::{self, describe, PlannedRun, SweepError, SweepReport};
+use crate::progress::Progress;
 
 /// Arguments of `host-trainer sweep`.
 #[derive(clap::Args, Debug)]
@@ -107,10 +108,13 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
         let jobs = args.jobs.unwrap_or_else(default_jobs);
         return print_listing(&estimate_text(&manifest.name, &runs, &args.estimate, jobs)?);
     }
-    let mut planned = sweep::plan(&runs)?;
-    if let Some(i) = args.index {
-        planned = sweep::select_index(planned, i)?;
-    }
+    // One scheduler job plans only its own run: the other runs' directories, being written
+    // by other jobs (or damaged), are none of its business.
+    let runs = match args.index {
+        Some(i) => sweep::select_index(runs, i)?,
+        None => runs,
+    };
+    let planned = sweep::plan(&runs)?;
     let program = match &args.trainer {
         Some(p) => p.clone(),
         None => std::env::current_exe()
@@ -149,14 +153,15 @@ pub fn sweep(args: &SweepArgs) -> Result<(), CliError> {
         planned.len()
     );
     static STOP: AtomicBool = AtomicBool::new(false);
-    // The trainers get the terminal's Ctrl-C themselves and write a checkpoint; the sweep only
+    // The trainers get the terminal's Ctrl-C (or the scheduler's SIGTERM, sent to every process
+    // of the job) themselves and write a checkpoint; the sweep only
     // stops starting new work and waits for them, so the report below is complete.
     ctrlc::set_handler(|| {
         STOP.store(true, Ordering::SeqCst);
-        eprintln!("Ctrl-C: starting nothing new, waiting for running trainers to checkpoint");
+        eprintln!("stop signal: starting nothing new, waiting for running trainers to checkpoint");
     })
     .map_err(|e| CliError::Failed(format!("installing the Ctrl-C handler: {e}")))?;
-    let report = sweep::execute(&program, &planned, jobs, &|line| eprintln!("{line}"), &STOP)?;
+    let report = execute_with_progress(&program, &planned, jobs, &STOP)?;
     let failed = report.failures();
     if failed.is_empty() {
         eprintln!(
@@ -274,4 +279,90 @@ pub fn report(args: &ReportArgs, command: String, commit: Option<String>) -> Res
         eprintln!("note: {note}");
     }
     Ok(())
+}
+
+/// [`sweep::execute`] with the sweep's progress: on a terminal, a bar over the training
+/// episodes of every run still to train (rate and ETA), refreshed from the runs' metrics files
+/// while the start and finish lines scroll above it; elsewhere those lines only.
+fn execute_with_progress(
+    program: &Path,
+    planned: &[PlannedRun],
+    jobs: usize,
+    stop: &AtomicBool,
+) -> Result<SweepReport, SweepError> {
+    let training: Vec<&PlannedRun> = planned
+        .iter()
+        .filter(|p| p.state != sweep::RunState::Complete)
+        .collect();
+    let total: u64 = training.iter().map(|p| u64::from(p.spec.episodes)).sum();
+    let mut counters: Vec<EpisodeCounter> = training
+        .iter()
+        .map(|p| EpisodeCounter::new(p.spec.dir.join(rundir::METRICS_FILE), p.spec.episodes))
+        .collect();
+    let mut episodes_done = || counters.iter_mut().map(EpisodeCounter::count).sum::<u64>();
+    let progress = Progress::new(total, episodes_done(), "ep");
+    let finished = AtomicBool::new(false);
+    let report = std::thread::scope(|scope| {
+        if progress.is_bar() {
+            scope.spawn(|| {
+                let mut ticks = 0u32;
+                while !finished.load(Ordering::SeqCst) {
+                    if ticks.is_multiple_of(20) {
+                        let done = episodes_done();
+                        progress.set(done, || format!("{} runs", training.len()));
+                    }
+                    ticks += 1;
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                }
+            });
+        }
+        let report = sweep::execute(program, planned, jobs, &|line| progress.line(line), stop);
+        finished.store(true, Ordering::SeqCst);
+        report
+    });
+    progress.finish();
+    report
+}
+
+/// Episodes a run has logged, counted from its `metrics.jsonl` incrementally: only the bytes
+/// appended since the last count are read (a file that shrank, as a resumed run's does, is
+/// counted again), so polling a long run costs almost nothing.
+struct EpisodeCounter {
+    path: PathBuf,
+    cap: u64,
+    offset: u64,
+    lines: u64,
+}
+
+impl EpisodeCounter {
+    fn new(path: PathBuf, episodes: u32) -> Self {
+        EpisodeCounter {
+            path,
+            cap: u64::from(episodes),
+            offset: 0,
+            lines: 0,
+        }
+    }
+
+    /// Lines logged so far (at most the run's episodes); 0 while the file does not exist.
+    fn count(&mut self) -> u64 {
+        use std::io::{Read, Seek, SeekFrom};
+        let Ok(mut file) = std::fs::File::open(&self.path) else {
+            return 0;
+        };
+        let len = file.metadata().map_or(0, |m| m.len());
+        if len < self.offset {
+            (self.offset, self.lines) = (0, 0);
+        }
+        if file.seek(SeekFrom::Start(self.offset)).is_ok() {
+            let mut tail = Vec::new();
+            if file.read_to_end(&mut tail).is_ok() {
+                // Count only complete lines; a partly written last line is counted next time.
+                let complete = tail.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+                self.lines += tail[..complete].iter().filter(|&&b| b == b'\n').count() as u64;
+                self.offset += complete as u64;
+            }
+        }
+        self.lines.min(self.cap)
+    }
 }

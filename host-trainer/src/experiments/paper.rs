@@ -1,5 +1,5 @@
 //! The numbers the paper reports, so that every measured figure can be printed next to its
-//! published counterpart. Source: the paper text in `shared/seed/` (Fig. 3 captions, Sec. IV-C,
+//! published counterpart. Source: the paper (Willemsen et al., MAMBPO; Fig. 3 captions, Sec. IV-C,
 //! Table 1, Table 3).
 
 use crate::config::ScenarioName;

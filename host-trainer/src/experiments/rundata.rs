@@ -90,7 +90,8 @@ const NOT_A_VARIANT: [&str; 6] = [
 /// except those in `NOT_A_VARIANT`, sorted and joined with ", ". Runs are grouped by it, so runs of
 /// different settings are never averaged together.
 pub fn variant_of(config: &TrainConfig) -> String {
-    let table = |c: &TrainConfig| toml::from_str::<toml::Table>(&c.to_toml()).unwrap_or_default();
+    let table =
+        |c: &TrainConfig| toml::from_str::<toml::Table>(&c.identity_toml()).unwrap_or_default();
     let (this, default) = (table(config), table(&TrainConfig::default()));
     this.iter()
         .filter(|(k, v)| !NOT_A_VARIANT.contains(&k.as_str()) && default.get(*k) != Some(*v))

@@ -241,14 +241,15 @@ pub fn execute(
     })
 }
 
-/// Selects the single run at `index` (for schedulers that start one job per run).
-pub fn select_index(planned: Vec<PlannedRun>, index: usize) -> Result<Vec<PlannedRun>, SweepError> {
-    let runs = planned.len();
-    planned
-        .into_iter()
+/// Selects the single run at `index` (for schedulers that start one job per run); works on
+/// the manifest's runs before planning (so one job reads no other run's directory) as on
+/// planned runs.
+pub fn select_index<T>(runs: Vec<T>, index: usize) -> Result<Vec<T>, SweepError> {
+    let count = runs.len();
+    runs.into_iter()
         .nth(index)
         .map(|p| vec![p])
-        .ok_or(SweepError::IndexOutOfRange { index, runs })
+        .ok_or(SweepError::IndexOutOfRange { index, runs: count })
 }
 
 fn run_child(program: &Path, dir: &PathBuf, args: &[String]) -> RunOutcome {
