@@ -1,0 +1,350 @@
+//! `host-trainer`: train, evaluate, export and benchmark MASAC and MAMBPO policies.
+//!
+//! The command line only: this file declares the commands and dispatches them, one module per
+//! command does its part (parse, call the library, print), and the logic is in the library.
+//! `sweep`, `report` and `import-authors` are driven by the library's `experiments` module.
+//!
+//! Exit status: 0 success, 1 training failure (divergence), 2 bad input (flags, config, files).
+
+use anyhow::anyhow;
+use clap::{Parser, Subcommand};
+use host_trainer::config::{Algo, TrainConfig};
+use host_trainer::run;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+mod bench;
+mod conformance;
+mod evaluate;
+mod export;
+mod failure;
+mod quickstart;
+mod train;
+
+use bench::{bench, peak};
+use conformance::conformance;
+use evaluate::eval;
+use export::export;
+use failure::{experiment_failure, input, Failure};
+use quickstart::quickstart;
+use train::{train, Overrides};
+
+#[derive(Parser)]
+#[command(
+    name = "host-trainer",
+    version,
+    about = "MASAC/MAMBPO trainer for the MAMBPO particle-world tasks"
+)]
+struct Cli {
+    /// Keep IEEE subnormal floats instead of flushing them to zero (slower on long runs; for
+    /// comparison and for bit-compatibility with builds before the flush was introduced).
+    #[arg(long, global = true)]
+    keep_subnormals: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train (or resume) a run.
+    Train {
+        /// Run directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Config file (TOML or JSON); flags override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Continue the run in --out from its last checkpoint (its config.toml is the base).
+        #[arg(long)]
+        resume: bool,
+        /// Compute device: flex (pure-Rust CPU) or cuda (needs the `cuda` build feature).
+        #[arg(long, default_value = "flex")]
+        device: String,
+        /// Network kernels on the CPU: fused (hand-fused host kernels) or burn (burn's
+        /// operations and autodiff, the reference). Same functions, equal to rounding.
+        #[arg(long, default_value = "fused")]
+        kernels: String,
+        #[command(flatten)]
+        overrides: Overrides,
+    },
+    /// Deterministic evaluation of a checkpoint (success metric of SPEC §8), printed and written
+    /// as JSON (default RUN/eval/ep_K_seed_S.json).
+    Eval {
+        /// Run directory.
+        run: PathBuf,
+        /// Checkpoint: episodes trained (e.g. 1250), or `last`.
+        #[arg(long, default_value = "last")]
+        checkpoint: String,
+        /// Evaluation episodes.
+        #[arg(long, default_value_t = 250)]
+        episodes: u64,
+        /// Evaluation seed (episode e uses episode_rng(seed, e)).
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+        /// JSON output path.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Exports a checkpoint: robot_<i>.blob per robot and trajectories.json for
+    /// `firmware-sim validate`.
+    Export {
+        /// Run directory.
+        run: PathBuf,
+        /// Checkpoint: episodes trained, or `last`.
+        #[arg(long, default_value = "last")]
+        checkpoint: String,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Closed-loop evaluation episodes recorded in the trajectory file.
+        #[arg(long, default_value_t = 3)]
+        episodes: u64,
+        /// Seed of those episodes.
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+    },
+    /// A short end-to-end demo: train a few hundred episodes, evaluate, export blobs.
+    Quickstart {
+        /// Task: simple_spread or simple_tag_coop.
+        #[arg(long, default_value = "simple_spread")]
+        scenario: String,
+        /// Run directory (the export goes to RUN/export).
+        #[arg(long, default_value = "runs/quickstart")]
+        out: PathBuf,
+        /// Training episodes (the first 100 are the warm-up of SPEC §7).
+        #[arg(long, default_value_t = 200)]
+        episodes: u64,
+        /// Run seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Writes RUN/curve.svg from RUN/metrics.jsonl.
+    Plot {
+        /// Run directory.
+        run: PathBuf,
+    },
+    /// Milliseconds per env step after warm-up, by phase, vs the FLOP floor.
+    Bench {
+        /// Episodes measured per repeat (25 env steps each).
+        #[arg(long, default_value_t = 4)]
+        measure_episodes: u64,
+        /// Repeats per thread count (median reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// MASAC only: thread counts to measure, the first is the baseline [default: 1,2]. A
+        /// MAMBPO bench measures one thread count, `--threads` (or the config's `threads`).
+        #[arg(long, value_delimiter = ',')]
+        threads_list: Option<Vec<usize>>,
+        /// MAMBPO only: env steps measured per repeat and shortcut combination.
+        #[arg(long, default_value_t = 5)]
+        mambpo_env_steps: usize,
+        /// MAMBPO only: model Adam steps measured (then amortised as 500 per 250 calls).
+        #[arg(long, default_value_t = 20)]
+        mambpo_train_steps: u32,
+        /// MAMBPO only: measure the default path (both shortcuts on) alone, without the
+        /// reference and single-shortcut combinations (quick A/B of builds or kernels).
+        #[arg(long)]
+        default_path_only: bool,
+        /// Network kernels: fused or burn (see `train --kernels`).
+        #[arg(long, default_value = "fused")]
+        kernels: String,
+        /// JSON report path (written atomically).
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Config file (TOML or JSON); flags override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        overrides: Overrides,
+    },
+    /// Measures this machine's f32 FMA peak (AVX2 and AVX-512, 1 and N threads): the rate
+    /// that FLOP floors should be divided by.
+    Peak {
+        /// FMA loop iterations per thread (12 chains each).
+        #[arg(long, default_value_t = 200_000_000)]
+        iters: u64,
+        /// Thread counts to measure.
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads_list: Vec<usize>,
+        /// JSON report path (written atomically).
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Runs a manifest of training runs as child processes (skips complete runs, resumes
+    /// interrupted ones); see experiments/README.md.
+    Sweep(host_trainer::experiments::cli::SweepArgs),
+    /// The paper's figures and tables (Fig. 3, ratio, Table 1, Fig. 5, Table 3, SUMMARY.md)
+    /// from run directories.
+    Report(host_trainer::experiments::cli::ReportArgs),
+    /// MAMBPO world-model report of a run: RUN/model_report.svg (R² over the learning curve,
+    /// Fig. 5), RUN/model_report.md and .json (R² per checkpoint, reward-bias table, Table 3).
+    ModelReport {
+        /// Run directory.
+        run: PathBuf,
+    },
+    /// Replays learner calls recorded from the authors' own code (vector files of
+    /// experiments/conformance/authors_vectors.py) through this trainer and prints the error of
+    /// every tensor; exit 1 if any is above the tolerance (docs/CONFORMANCE.md).
+    Conformance {
+        /// Vector files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Print only the summary line of each file, not every tensor.
+        #[arg(long)]
+        summary: bool,
+    },
+    /// Imports a run of the authors' own code (the output folder of
+    /// experiments/authors-reference/authors_train.py) as a run directory: config.toml,
+    /// metrics.jsonl and a policy checkpoint per recorded actor set, for eval, export and report.
+    ImportAuthors {
+        /// The authors' run folder (metrics.jsonl, actors/ep_*.json).
+        src: PathBuf,
+        /// Run directory to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Prints the default configuration (every field, documented in config.rs) as TOML.
+    DefaultConfig {
+        /// The defaults of this algorithm (masac or mambpo).
+        #[arg(long, default_value = "masac")]
+        algo: String,
+    },
+}
+
+/// Builds the thread pool that burn's matrix kernels use, with this thread's floating-point
+/// setting on every worker. `single` keeps the kernels on the calling thread: a trainer with
+/// `threads = 1` then uses exactly one core. Measured (results/bench/README.md): one-thread
+/// MASAC 23.3 ms per env step with a one-thread pool against 26.7 ms with the default pool of
+/// one worker per core; with `threads = 2` the default pool is faster. Results are identical
+/// either way (the kernels split work by output tiles). `RAYON_NUM_THREADS`, if set, wins.
+fn init_pool(single: bool) {
+    let fp = host_trainer::fpenv::current();
+    let mut builder =
+        rayon::ThreadPoolBuilder::new().start_handler(move |_| host_trainer::fpenv::apply(fp));
+    if single && std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        builder = builder.num_threads(1);
+    }
+    // Fails only if the pool already exists; it is built once, before any computation.
+    let _ = builder.build_global();
+}
+
+fn main() -> ExitCode {
+    // A closed stdout (`host-trainer eval RUN | head -1`) ends the process quietly, as it does
+    // other Unix tools, instead of a panic at the next print. Results are files written
+    // atomically, so each is either complete or absent.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: restores the default disposition of one signal, before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    let cli = Cli::parse();
+    // Before any computation: subnormals flushed to zero on this thread, and from it on every
+    // thread the trainer starts (see `host_trainer::fpenv` for why).
+    if !cli.keep_subnormals {
+        host_trainer::fpenv::flush_subnormals();
+    }
+    // Freed tensor buffers stay in the heap instead of going back to the kernel
+    // (`host_trainer::heap`); a refusal only costs speed.
+    host_trainer::heap::keep_freed_memory();
+    // `train` builds the pool once its configuration (and so its thread count) is known.
+    if !matches!(cli.command, Command::Train { .. }) {
+        init_pool(false);
+    }
+    let result = match cli.command {
+        Command::Train {
+            out,
+            config,
+            resume,
+            device,
+            kernels,
+            overrides,
+        } => train(out, config, resume, (&device, &kernels), &overrides),
+        Command::Plot { run } => run::write_plot(&run)
+            .map(|p| println!("wrote {}", p.display()))
+            .map_err(Failure::from),
+        Command::Peak {
+            iters,
+            threads_list,
+            json,
+        } => peak(iters, &threads_list, json),
+        Command::Bench {
+            measure_episodes,
+            repeats,
+            threads_list,
+            mambpo_env_steps,
+            mambpo_train_steps,
+            default_path_only,
+            kernels,
+            json,
+            config,
+            overrides,
+        } => bench(
+            measure_episodes,
+            (mambpo_env_steps, mambpo_train_steps, default_path_only),
+            repeats,
+            threads_list.as_deref(),
+            (&kernels, json),
+            config,
+            &overrides,
+        ),
+        Command::Sweep(args) => {
+            host_trainer::experiments::cli::sweep(&args).map_err(experiment_failure)
+        }
+        Command::Report(args) => {
+            // The program by its name, not by where this copy of it lies.
+            let command = std::iter::once("host-trainer".to_string())
+                .chain(std::env::args().skip(1))
+                .collect::<Vec<_>>()
+                .join(" ");
+            let commit = Some(firmware_sim::provenance::git_commit()).filter(|c| c != "unknown");
+            host_trainer::experiments::cli::report(&args, command, commit)
+                .map_err(experiment_failure)
+        }
+        Command::Eval {
+            run,
+            checkpoint,
+            episodes,
+            seed,
+            out,
+        } => eval(&run, &checkpoint, episodes, seed, out).map(|_| ()),
+        Command::Export {
+            run,
+            checkpoint,
+            out,
+            episodes,
+            seed,
+        } => export(&run, &checkpoint, &out, episodes, seed),
+        Command::Quickstart {
+            scenario,
+            out,
+            episodes,
+            seed,
+        } => quickstart(&scenario, &out, episodes, seed),
+        Command::ModelReport { run } => host_trainer::model_report::write_model_report(&run)
+            .map(|paths| paths.iter().for_each(|p| println!("wrote {}", p.display())))
+            .map_err(|e| input(anyhow!(e))),
+        Command::Conformance { files, summary } => conformance(&files, summary),
+        Command::ImportAuthors { src, out } => {
+            host_trainer::experiments::authors::import(&src, &out)
+                .map(|done| {
+                    println!(
+                        "wrote {}: {} episodes of metrics, checkpoints {:?}",
+                        out.display(),
+                        done.episodes,
+                        done.checkpoints
+                    )
+                })
+                .map_err(|e| input(anyhow!(e)))
+        }
+        Command::DefaultConfig { algo } => Algo::parse(&algo)
+            .map(|a| print!("{}", TrainConfig::defaults_for(a).to_toml()))
+            .map_err(|e| input(anyhow!(e))),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {:#}", f.error);
+            ExitCode::from(f.status)
+        }
+    }
+}
