@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 mod common;
-use common::scratch;
+use common::{metrics_without_times, scratch};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_host-trainer"))
@@ -216,21 +216,6 @@ fn train_eval_export_resume_end_to_end() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-/// Metrics lines without the timing fields, which legitimately differ between runs.
-fn metrics_without_times(run: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            let o = v.as_object_mut().unwrap();
-            o.remove("charts/wall_time");
-            o.remove("charts/steps_per_sec");
-            v
-        })
-        .collect()
 }
 
 #[test]

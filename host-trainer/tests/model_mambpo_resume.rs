@@ -2,6 +2,9 @@
 //! run, and a run resumed from a saved state (networks, buffer, all random streams, the world
 //! model and its AMSGrad state) continues exactly like the run that was never interrupted.
 
+mod common;
+use common::metrics_without_times;
+
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
 use host_trainer::mambpo::make_hook;
 use host_trainer::nets::Compute;
@@ -120,22 +123,6 @@ const TINY_FLAGS: [&str; 18] = [
 
 fn bin() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_host-trainer"))
-}
-
-/// Metrics lines without the wall-clock tags, which differ from run to run.
-fn metrics_without_times(run: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            let o = v.as_object_mut().unwrap();
-            o.retain(|k, _| {
-                !k.starts_with("time/") && k != "charts/wall_time" && k != "charts/steps_per_sec"
-            });
-            v
-        })
-        .collect()
 }
 
 /// A MAMBPO run killed with SIGKILL in the middle (after its second checkpoint, past a model

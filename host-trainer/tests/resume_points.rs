@@ -2,6 +2,9 @@
 //! `resume_every_minutes`, so a run killed with SIGKILL loses at most about that much work, and
 //! the resumed run still ends with the bits of a run that was never interrupted.
 
+mod common;
+use common::metrics_without_times;
+
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -35,21 +38,6 @@ fn bin() -> Command {
 
 fn lines(run: &Path) -> usize {
     std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count())
-}
-
-/// Metrics lines without the wall-clock tags, which differ from run to run.
-fn metrics_without_times(run: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().retain(|k, _| {
-                !k.starts_with("time/") && k != "charts/wall_time" && k != "charts/steps_per_sec"
-            });
-            v
-        })
-        .collect()
 }
 
 /// A moment that differs from run to run of the test: the kill may land anywhere in an

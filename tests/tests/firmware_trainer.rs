@@ -10,10 +10,9 @@ mod firmware_support;
 use firmware_sim::firmware::{run_swarm, FirmwareError, Mixing, Swarm};
 use firmware_sim::validate::{validate, TrajectoryFile};
 use firmware_sim::world::Scenario;
-use firmware_support::{export_to, scratch_dir, short_training};
+use firmware_support::{export_to, firmware_sim_binary, scratch_dir, short_training};
 use host_trainer::config::ScenarioName;
 use host_trainer::nets::{Compute, Net};
-use std::path::Path;
 
 /// The trainer's `W[in][out]` layers rewritten in the blob's `W[out][in]` order, written here
 /// independently of the exporter.
@@ -157,19 +156,7 @@ fn a_valid_blob_of_another_run_fails_validation() {
         report.episodes
     );
 
-    // The firmware-sim binary of the same build (`cargo test --workspace` builds it for its
-    // own package's tests): target/<profile>/firmware-sim, next to this test's deps/ folder.
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe
-        .parent()
-        .and_then(Path::parent)
-        .unwrap()
-        .join("firmware-sim");
-    assert!(
-        bin.exists(),
-        "{} is missing: run the workspace's tests (cargo test --workspace)",
-        bin.display()
-    );
+    let bin = firmware_sim_binary();
     let out = std::process::Command::new(&bin)
         .args(["validate", "--allow-mixed-swarm", "--blobs"])
         .arg(&mine)

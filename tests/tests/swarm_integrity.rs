@@ -8,27 +8,12 @@ mod firmware_support;
 use firmware_sim::firmware::{FirmwareError, Mixing, Swarm};
 use firmware_sim::manifest::{Reference, SwarmDifference, SwarmManifest, MANIFEST_FILE};
 use firmware_sim::world::Scenario;
-use firmware_support::{export_to, scratch_dir, short_training};
+use firmware_support::{
+    export_to, firmware_sim_binary as firmware_sim, scratch_dir, short_training,
+};
 use host_trainer::config::ScenarioName;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
-
-/// The firmware-sim binary of the same build (`cargo test --workspace` builds it for its own
-/// package's tests), next to this test's deps/ folder.
-fn firmware_sim() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe
-        .parent()
-        .and_then(Path::parent)
-        .unwrap()
-        .join("firmware-sim");
-    assert!(
-        bin.exists(),
-        "{} is missing: run the workspace's tests (cargo test --workspace)",
-        bin.display()
-    );
-    bin
-}
 
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();

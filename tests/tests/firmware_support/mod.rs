@@ -59,3 +59,21 @@ pub fn export_to(ckpt: &PolicyCheckpoint, dir: &Path, episodes: u64, seed: u64) 
     )
     .unwrap()
 }
+
+/// The firmware-sim binary of the same build (`cargo test --workspace` builds it for its own
+/// package's tests): target/<profile>/firmware-sim, next to the running test's deps/ folder.
+#[allow(dead_code)] // not every test file that shares this module runs the binary
+pub fn firmware_sim_binary() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .join("firmware-sim");
+    assert!(
+        bin.exists(),
+        "{} is missing: run the workspace's tests (cargo test --workspace)",
+        bin.display()
+    );
+    bin
+}
