@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Runs the actor benchmark (timings + callgrind instruction counts) and writes
-# results/policy-core-bench.txt atomically. Usage, from the workspace root:
+# results/bench/policy-core-bench.txt atomically. Usage, from the workspace root:
 #   policy-core/benches/run_bench.sh
 set -euo pipefail
-out=results/policy-core-bench.txt
-tmp=$(mktemp results/.policy-core-bench.XXXXXX)
+out=results/bench/policy-core-bench.txt
+tmp=$(mktemp results/bench/.policy-core-bench.XXXXXX)
 trap 'rm -f "$tmp"' EXIT
 mkdir -p results
 cargo build --release -p policy-core --example bench_actor

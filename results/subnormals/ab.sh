@@ -2,11 +2,11 @@
 # A/B of the subnormal flush on a resumed run: per-episode wall time of episodes 1503.. on a copy of
 # runs/masac_g1_tag_s1 at its 1500-episode checkpoint.
 set -e
-src=/tmp/A
+src=SCRATCH_DIR/A
 for round in 1 2; do
-for cfg in "avx2-ieee:/tmp/ht-avx2:" "avx512-ieee:/tmp/ht-new:--keep-subnormals" "avx512-ftz:/tmp/ht-new:"; do
+for cfg in "avx2-ieee:host-trainer-avx2:" "avx512-ieee:host-trainer-new:--keep-subnormals" "avx512-ftz:host-trainer-new:"; do
   name=${cfg%%:*}; rest=${cfg#*:}; bin=${rest%%:*}; flag=${rest#*:}
-  d=/tmp/subn_${name}_${round}; rm -rf $d; mkdir -p $d
+  d=SCRATCH_DIR/subn_${name}_${round}; rm -rf $d; mkdir -p $d
   cp -r $src/config.toml $src/checkpoints $src/resume.state $d/
   head -n 1500 $src/metrics.jsonl > $d/metrics.jsonl
   timeout 40 $bin $flag train --out $d --resume --episodes 1600 > $d.log 2>&1 || true
