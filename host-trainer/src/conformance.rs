@@ -33,12 +33,12 @@
 //! its values are beyond the tolerance. A real difference (a missing term, a wrong batch, a
 //! member out of order) moves every value.
 
-use crate::adam::AdamState;
 use crate::buffer::{ReplayBuffer, RowDims, TransitionSource};
 use crate::config::{ScenarioName, TrainConfig};
 use crate::mambpo::{Mambpo, MambpoSettings, RolloutDraws};
 use crate::masac::{AgentState, ACT_DIM, N_AGENTS};
 use crate::nets::{Compute, Net};
+use crate::optim::AdamState;
 use crate::rng::{stream_rng, Draws, Stream};
 use crate::trainer::{TrainState, Trainer};
 use base64::Engine;

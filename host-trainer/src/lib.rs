@@ -5,7 +5,8 @@
 //! Layers, bottom to top:
 //! - [`rng`]: the seeded random streams; [`config`]: every hyperparameter;
 //! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
-//! - [`adam`]: PyTorch Adam with coupled L2 and global-norm clipping; [`nets`]: flat parameters and
+//! - [`optim`]: the one Adam (PyTorch's arithmetic, coupled L2, global-norm clipping, AMSGrad
+//!   for the world model); [`nets`]: flat parameters and
 //!   the kernel functions, computed by [`fused_nets`] (hand-fused host kernels on [`dense`]) or by
 //!   burn, their temporaries reused through [`scratch`]; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
 //!   tensor memory kept for reuse;
@@ -20,7 +21,6 @@
 //! The MAMBPO world model and its schedule (`model`, with its fused kernels in
 //! [`ensemble_kernels`]; `mambpo`) plug into [`trainer::ModelHook`].
 
-pub mod adam;
 pub mod bench;
 pub mod buffer;
 pub mod chart;
@@ -43,6 +43,7 @@ pub mod metrics;
 pub mod model;
 pub mod model_report;
 pub mod nets;
+pub mod optim;
 pub mod parallel;
 pub mod peak;
 pub mod plot;

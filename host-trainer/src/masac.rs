@@ -8,7 +8,6 @@
 //! sequential order: every random number is drawn up front on the calling thread, in agent order,
 //! and each task only writes its own agent's state.
 
-use crate::adam::{AdamConfig, AdamState};
 use crate::buffer::{
     draw_batch_rows, fill_batch, Batch, Needs, ReplayBuffer, RowDims, TransitionSource,
 };
@@ -17,6 +16,7 @@ use crate::nets::{
     actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, Compute,
     LogStdClamp, Net,
 };
+use crate::optim::{AdamConfig, AdamState};
 use crate::parallel::for_each_parallel;
 use crate::rng::{Draws, Rng};
 use serde::{Deserialize, Serialize};
@@ -283,10 +283,10 @@ impl Masac {
             actor_opt: AdamConfig {
                 weight_decay: cfg.actor_weight_decay,
                 clip_norm: Some(cfg.actor_grad_clip),
-                ..AdamConfig::new(cfg.lr_actor)
+                ..AdamConfig::new(f64::from(cfg.lr_actor))
             },
-            critic_opt: AdamConfig::new(cfg.lr_critic),
-            alpha_opt: AdamConfig::new(cfg.lr_alpha),
+            critic_opt: AdamConfig::new(f64::from(cfg.lr_critic)),
+            alpha_opt: AdamConfig::new(f64::from(cfg.lr_alpha)),
             threads: cfg.threads,
         };
         let half = rows / 2;
@@ -1021,7 +1021,7 @@ mod tests {
             let mut stats = AgentStats::default();
             alpha_step(&h, mean, &mut m.agents[i], &mut stats);
             let g = -(want_mean + h.target_entropy as f64);
-            let want = before - h.alpha_opt.lr as f64 * g / (g.abs() + 1e-8);
+            let want = before - h.alpha_opt.lr * g / (g.abs() + 1e-8);
             let got = m.agents[i].log_alpha as f64;
             assert!(
                 (got - want).abs() < 1e-6,
@@ -1038,7 +1038,7 @@ mod tests {
             let mean2 = 3.0 * g - h.target_entropy as f64;
             alpha_step(&h, mean2, &mut m.agents[i], &mut stats);
             let g2 = -(mean2 + h.target_entropy as f64);
-            let lr = h.alpha_opt.lr as f64;
+            let lr = h.alpha_opt.lr;
             let (m1, v1) = (0.1 * g, 0.001 * g * g);
             let (m2, v2) = (0.9 * m1 + 0.1 * g2, 0.999 * v1 + 0.001 * g2 * g2);
             let step2 = lr * (m2 / (1.0 - 0.81)) / ((v2 / (1.0 - 0.999f64.powi(2))).sqrt() + 1e-8);

@@ -19,10 +19,11 @@
 //! # Training
 //! [`WorldModel::train_step`] is one step of the §6 loss (Gaussian NLL, means over batch and the
 //! `D_o+1` dims jointly, summed over members) with one Adam (amsgrad, coupled L2) over every
-//! parameter; [`AmsgradAdam`] is that optimiser, written out so its update is exactly PyTorch's.
+//! parameter; [`crate::optim::AdamTensors`] is that optimiser (the trainer's one Adam, with AMSGrad).
 
 use crate::dense::Kernels;
 use crate::ensemble_kernels::{self, Net, Workspace};
+use crate::optim::{AdamConfig, AdamTensors};
 use burn::tensor::activation::{relu, softplus};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand_core::RngCore;
@@ -108,6 +109,20 @@ impl Default for ModelConfig {
 }
 
 impl ModelConfig {
+    /// The ensemble's optimiser: PyTorch's `Adam(amsgrad=True, weight_decay=λ)` with this rate,
+    /// betas and ε (the f32 element arithmetic takes λ and ε rounded to f32).
+    pub fn optimizer(&self) -> AdamConfig {
+        AdamConfig {
+            lr: self.learning_rate,
+            beta1: self.beta1,
+            beta2: self.beta2,
+            eps: self.epsilon as f32,
+            weight_decay: self.weight_decay as f32,
+            clip_norm: None,
+            amsgrad: true,
+        }
+    }
+
     /// Rejects configurations that cannot describe a network or an optimiser.
     pub fn validate(&self) -> Result<(), ModelError> {
         let bad = |m: &str| Err(ModelError::Config(m.to_string()));
@@ -193,114 +208,6 @@ pub struct Prediction {
     pub log_var: Vec<f32>,
 }
 
-/// One Adam with AMSGrad and coupled L2, exactly PyTorch's `torch.optim.Adam(amsgrad=True,
-/// weight_decay=λ)`:
-///
-/// ```text
-/// g ← g + λ·θ ;  m ← β₁m + (1−β₁)g ;  v ← β₂v + (1−β₂)g² ;  v̂ ← max(v̂, v)
-/// θ ← θ − (lr / (1−β₁ᵗ)) · m / (√v̂ / √(1−β₂ᵗ) + ε)
-/// ```
-///
-/// burn's own Adam computes the same update, but it optimises `Module`s and lives behind the
-/// `optim` feature; the ensemble's parameters are plain host vectors, so the update is written
-/// out here, one fused pass per tensor, and tested against a hand-computed step.
-#[derive(Debug, Clone)]
-pub struct AmsgradAdam {
-    /// Learning rate.
-    pub learning_rate: f64,
-    /// Coupled L2 coefficient λ.
-    pub weight_decay: f64,
-    /// β₁.
-    pub beta1: f64,
-    /// β₂.
-    pub beta2: f64,
-    /// ε.
-    pub epsilon: f64,
-    /// Completed steps t.
-    pub step: u64,
-    first_moment: Vec<Vec<f32>>,
-    second_moment: Vec<Vec<f32>>,
-    max_second_moment: Vec<Vec<f32>>,
-}
-
-impl AmsgradAdam {
-    /// A fresh optimiser (zero moments) for parameter tensors of `lens` values each.
-    pub fn new(config: &ModelConfig, lens: &[usize]) -> Self {
-        let zeros: Vec<Vec<f32>> = lens.iter().map(|&n| vec![0.0; n]).collect();
-        Self {
-            learning_rate: config.learning_rate,
-            weight_decay: config.weight_decay,
-            beta1: config.beta1,
-            beta2: config.beta2,
-            epsilon: config.epsilon,
-            step: 0,
-            first_moment: zeros.clone(),
-            second_moment: zeros.clone(),
-            max_second_moment: zeros,
-        }
-    }
-
-    /// Applies one update to every parameter in place, given its gradient. Element arithmetic
-    /// is f32 with the bias corrections computed in f64, as PyTorch does.
-    ///
-    /// # Panics
-    /// If `params` or `grads` do not have the shapes the optimiser was built for.
-    pub fn update(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) {
-        assert_eq!(params.len(), self.first_moment.len(), "parameter tensors");
-        assert_eq!(grads.len(), self.first_moment.len(), "gradient tensors");
-        self.step += 1;
-        let t = self.step as i32;
-        let bias1 = 1.0 - self.beta1.powi(t);
-        let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
-        let step_size = (self.learning_rate / bias1) as f32;
-        // As PyTorch: the complements formed in f64 before rounding (see `crate::adam`).
-        let coefs = [
-            (1.0 - self.beta1) as f32,
-            self.beta2 as f32,
-            (1.0 - self.beta2) as f32,
-            self.weight_decay as f32,
-            self.epsilon as f32,
-            step_size,
-            bias2_sqrt as f32,
-        ];
-        for (i, (p, g)) in params.iter_mut().zip(grads).enumerate() {
-            let (m, v, v_max) = (
-                &mut self.first_moment[i],
-                &mut self.second_moment[i],
-                &mut self.max_second_moment[i],
-            );
-            assert!(p.len() == m.len() && g.len() == m.len(), "tensor {i} size");
-            amsgrad_update(p, g, m, v, v_max, coefs);
-        }
-    }
-}
-
-crate::wide_fn! {
-    /// The element-wise AMSGrad update of one tensor, in PyTorch's operations (as
-    /// `crate::adam`'s Adam, with `v̂ = max(v̂, v)` in the denominator); `coefs` = `[1 − β1,
-    /// β2, 1 − β2, weight decay, ε, step size, √(1 − β2^t)]`.
-    fn amsgrad_update(
-        p: &mut [f32],
-        g: &[f32],
-        m: &mut [f32],
-        v: &mut [f32],
-        v_max: &mut [f32],
-        coefs: [f32; 7],
-    ) {
-        let [one_minus_b1, b2, one_minus_b2, wd, eps, step_size, bias2_sqrt] = coefs;
-        // Zipped iterators, no indexing: the loop compiles to vector instructions.
-        let moments = m.iter_mut().zip(v.iter_mut()).zip(v_max.iter_mut());
-        for ((pk, &gk), ((mk, vk), vmk)) in p.iter_mut().zip(g.iter()).zip(moments) {
-            let gk = gk + wd * *pk;
-            *mk += one_minus_b1 * (gk - *mk);
-            *vk = *vk * b2 + one_minus_b2 * gk * gk;
-            *vmk = vmk.max(*vk);
-            let denom = vmk.sqrt() / bias2_sqrt + eps;
-            *pk -= step_size * *mk / denom;
-        }
-    }
-}
-
 /// A contiguous group of members with its own parameters and optimiser state. Members are
 /// independent, so shards can train and predict on separate threads with results identical to a
 /// single shard (each member's arithmetic is the same; only the order in which the reported loss
@@ -314,7 +221,7 @@ struct Shard {
     /// `[w_0, b_0, w_1, b_1, …, w_head, b_head]` on the host, weights `[E_s, in, out]`, biases
     /// `[E_s, 1, out]`, row-major.
     params: Vec<Vec<f32>>,
-    optimizer: AmsgradAdam,
+    optimizer: AdamTensors,
     /// Gradients of the last step, same layout (reused from step to step).
     grads: Vec<Vec<f32>>,
     /// Buffers of the fused training step.
@@ -847,7 +754,7 @@ impl WorldModel {
 
     /// Everything needed to resume training bit for bit: parameters and optimiser state.
     pub fn state(&self) -> Result<ModelState, ModelError> {
-        let gather = |pick: fn(&AmsgradAdam) -> &Vec<Vec<f32>>| -> Vec<Vec<f32>> {
+        let gather = |pick: fn(&AdamTensors) -> &Vec<Vec<f32>>| -> Vec<Vec<f32>> {
             concat_members(
                 self.shards
                     .iter()
@@ -928,7 +835,7 @@ impl WorldModel {
             };
             let params = part(&state.parameters);
             let lens: Vec<usize> = params.iter().map(Vec::len).collect();
-            let mut optimizer = AmsgradAdam::new(&state.config, &lens);
+            let mut optimizer = AdamTensors::new(state.config.optimizer(), &lens);
             optimizer.step = state.optimizer_steps;
             optimizer.first_moment = part(&state.first_moment);
             optimizer.second_moment = part(&state.second_moment);
@@ -1317,7 +1224,7 @@ mod tests {
             weight_decay: 0.001,
             ..ModelConfig::default()
         };
-        let mut adam = AmsgradAdam::new(&config, &[1]);
+        let mut adam = AdamTensors::new(config.optimizer(), &[1]);
         // Gradients chosen so that v shrinks at step 2 (|g2| < |g1|), where AMSGrad's max matters.
         let (g1, g2) = (2.0f64, 0.1f64);
         let mut p = vec![vec![0.5f32]];

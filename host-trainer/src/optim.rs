@@ -1,5 +1,13 @@
-//! PyTorch's `torch.optim.Adam` with *coupled* L2 weight decay, plus `clip_grad_norm_`, on flat
-//! host-side parameter vectors (SPEC §5 "Optimisers").
+//! The one Adam of the trainer: PyTorch's `torch.optim.Adam` with *coupled* L2 weight decay,
+//! optionally AMSGrad, plus `clip_grad_norm_`, on flat host-side parameter vectors (SPEC §5
+//! "Optimisers"; the world model's AMSGrad, SPEC §6; PyTorch's arithmetic, SPEC §13.1).
+//!
+//! - [`AdamConfig`]: the hyperparameters, with the `amsgrad` flag; [`AdamConfig::coefficients`]
+//!   forms the step's scalars in f64 as PyTorch does in Python floats, in one place for both
+//!   variants;
+//! - [`AdamState`]: Adam on one flat vector (the actors, critics and temperatures of MASAC);
+//! - [`AdamTensors`]: AMSGrad on a list of tensors that share one step counter (the world
+//!   model's ensemble, whose parameters are one tensor per layer).
 //!
 //! burn's optimisers are not used because the spec needs exactly this order — global-L2 clip over
 //! *all* parameters of a network, then `g + wd·θ`, then the moment updates — and because keeping
@@ -10,8 +18,8 @@ use serde::{Deserialize, Serialize};
 /// Hyperparameters of one optimiser.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdamConfig {
-    /// Learning rate.
-    pub lr: f32,
+    /// Learning rate (f64, as PyTorch holds it; the f32 settings of MASAC widen exactly).
+    pub lr: f64,
     /// First-moment decay β1 (f64, as PyTorch holds it: `1 − β1` is formed in f64 and only
     /// then rounded to f32, which is 0.1 exactly where `1 − 0.9f32` is 0.10000002).
     pub beta1: f64,
@@ -24,11 +32,16 @@ pub struct AdamConfig {
     pub weight_decay: f32,
     /// Global L2 norm clip applied to the raw gradient first, if any.
     pub clip_norm: Option<f32>,
+    /// AMSGrad: divide by the running maximum of the second moment instead of the second
+    /// moment itself (PyTorch's `amsgrad=True`; the world model's optimiser). Steps that keep
+    /// no maximum ([`AdamState`]) refuse it.
+    pub amsgrad: bool,
 }
 
 impl AdamConfig {
-    /// PyTorch defaults (β = (0.9, 0.999), eps = 1e-8) with the given rate, no decay, no clip.
-    pub fn new(lr: f32) -> Self {
+    /// PyTorch defaults (β = (0.9, 0.999), eps = 1e-8) with the given rate, no decay, no clip,
+    /// no AMSGrad.
+    pub fn new(lr: f64) -> Self {
         Self {
             lr,
             beta1: 0.9,
@@ -36,7 +49,26 @@ impl AdamConfig {
             eps: 1e-8,
             weight_decay: 0.0,
             clip_norm: None,
+            amsgrad: false,
         }
+    }
+
+    /// The scalars of step `t` (1-based), formed in f64 as PyTorch computes them in Python
+    /// floats and only then rounded to f32: `[1 − β1, β2, 1 − β2, weight decay, ε, step size
+    /// lr / (1 − β1^t), √(1 − β2^t)]`.
+    pub fn coefficients(&self, t: u64) -> [f32; 7] {
+        let t = i32::try_from(t).unwrap_or(i32::MAX);
+        let bias1 = 1.0 - self.beta1.powi(t);
+        let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
+        [
+            (1.0 - self.beta1) as f32,
+            self.beta2 as f32,
+            (1.0 - self.beta2) as f32,
+            self.weight_decay,
+            self.eps,
+            (self.lr / bias1) as f32,
+            bias2_sqrt as f32,
+        ]
     }
 }
 
@@ -105,26 +137,13 @@ impl AdamState {
     /// gradient); its finiteness is checked inside the update pass either way.
     pub fn step(&mut self, cfg: &AdamConfig, params: &mut [f32], grads: &mut [f32]) -> StepReport {
         debug_assert!(params.len() == grads.len() && params.len() == self.m.len());
+        assert!(
+            !cfg.amsgrad,
+            "AMSGrad keeps a maximum per value: use AdamTensors"
+        );
         let norm = cfg.clip_norm.map(|max| clip_grad_norm(grads, max));
         self.step += 1;
-        // Scalars in f64 as PyTorch computes them in Python floats.
-        let t = self.step as i32;
-        let bias1 = 1.0 - cfg.beta1.powi(t);
-        let bias2_sqrt = (1.0 - cfg.beta2.powi(t)).sqrt();
-        let step_size = (cfg.lr as f64 / bias1) as f32;
-        let bias2_sqrt = bias2_sqrt as f32;
-        let (one_minus_b1, b2) = ((1.0 - cfg.beta1) as f32, cfg.beta2 as f32);
-        let one_minus_b2 = (1.0 - cfg.beta2) as f32;
-        let (wd, eps) = (cfg.weight_decay, cfg.eps);
-        let coefs = [
-            one_minus_b1,
-            b2,
-            one_minus_b2,
-            wd,
-            eps,
-            step_size,
-            bias2_sqrt,
-        ];
+        let coefs = cfg.coefficients(self.step);
         let finite = adam_update(params, grads, &mut self.m, &mut self.v, coefs);
         StepReport {
             norm,
@@ -172,6 +191,88 @@ crate::wide_fn! {
             *p -= step_size * *m / denom;
         }
         bad == 0
+    }
+}
+
+/// AMSGrad on a list of tensors that take their steps together (one step counter), as one
+/// PyTorch optimiser over several parameters: the world model's ensemble, one tensor per layer
+/// weight and bias. Its moments are saved by the model's own state (`model::ModelState`).
+#[derive(Debug, Clone)]
+pub struct AdamTensors {
+    /// The hyperparameters (`amsgrad` set).
+    pub config: AdamConfig,
+    /// Completed steps t.
+    pub step: u64,
+    /// First moments, one vector per tensor.
+    pub first_moment: Vec<Vec<f32>>,
+    /// Second moments.
+    pub second_moment: Vec<Vec<f32>>,
+    /// Running maxima of the second moments.
+    pub max_second_moment: Vec<Vec<f32>>,
+}
+
+impl AdamTensors {
+    /// A fresh optimiser (zero moments) for tensors of `lens` values each.
+    ///
+    /// # Panics
+    /// If `config` is not AMSGrad (the only variant this form serves) or clips (the model's
+    /// optimiser does not).
+    pub fn new(config: AdamConfig, lens: &[usize]) -> Self {
+        assert!(config.amsgrad && config.clip_norm.is_none());
+        let zeros: Vec<Vec<f32>> = lens.iter().map(|&n| vec![0.0; n]).collect();
+        Self {
+            config,
+            step: 0,
+            first_moment: zeros.clone(),
+            second_moment: zeros.clone(),
+            max_second_moment: zeros,
+        }
+    }
+
+    /// Applies one step to every tensor in place, given its gradient.
+    ///
+    /// # Panics
+    /// If `params` or `grads` do not have the shapes the optimiser was built for.
+    pub fn update(&mut self, params: &mut [Vec<f32>], grads: &[Vec<f32>]) {
+        assert_eq!(params.len(), self.first_moment.len(), "parameter tensors");
+        assert_eq!(grads.len(), self.first_moment.len(), "gradient tensors");
+        self.step += 1;
+        let coefs = self.config.coefficients(self.step);
+        for (i, (p, g)) in params.iter_mut().zip(grads).enumerate() {
+            let (m, v, v_max) = (
+                &mut self.first_moment[i],
+                &mut self.second_moment[i],
+                &mut self.max_second_moment[i],
+            );
+            assert!(p.len() == m.len() && g.len() == m.len(), "tensor {i} size");
+            amsgrad_update(p, g, m, v, v_max, coefs);
+        }
+    }
+}
+
+crate::wide_fn! {
+    /// The element-wise AMSGrad update of one tensor, in PyTorch's operations (as
+    /// [`AdamState`]'s Adam, with `v̂ = max(v̂, v)` in the denominator); `coefs` as
+    /// [`AdamConfig::coefficients`].
+    fn amsgrad_update(
+        p: &mut [f32],
+        g: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+        v_max: &mut [f32],
+        coefs: [f32; 7],
+    ) {
+        let [one_minus_b1, b2, one_minus_b2, wd, eps, step_size, bias2_sqrt] = coefs;
+        // Zipped iterators, no indexing: the loop compiles to vector instructions.
+        let moments = m.iter_mut().zip(v.iter_mut()).zip(v_max.iter_mut());
+        for ((pk, &gk), ((mk, vk), vmk)) in p.iter_mut().zip(g.iter()).zip(moments) {
+            let gk = gk + wd * *pk;
+            *mk += one_minus_b1 * (gk - *mk);
+            *vk = *vk * b2 + one_minus_b2 * gk * gk;
+            *vmk = vmk.max(*vk);
+            let denom = vmk.sqrt() / bias2_sqrt + eps;
+            *pk -= step_size * *mk / denom;
+        }
     }
 }
 
