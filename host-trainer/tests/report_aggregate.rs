@@ -1,9 +1,9 @@
 //! The aggregation arithmetic against values worked out by hand (in the comments).
 
 use host_trainer::experiments::aggregate::{
-    mean_with_sem, pool_samples, sample_efficiency, sample_std, standard_error, success_cell,
-    trailing_moving_average, AggregateError, CountsError, EvalCounts, FailureCounts, SampleSummary,
-    PAPER_WINDOW,
+    bootstrap_mean_ci, mean, mean_with_sem, pool_samples, sample_efficiency, sample_std,
+    standard_error, success_cell, trailing_moving_average, AggregateError, CountsError, EvalCounts,
+    FailureCounts, SampleSummary, PAPER_WINDOW,
 };
 
 fn close(a: f64, b: f64) -> bool {
@@ -264,4 +264,32 @@ fn pooled_summary_equals_the_summary_of_the_union() {
         2.0 * 5.8f64.sqrt() / 5f64.sqrt()
     ));
     assert_eq!(pool_samples(&[]), None);
+}
+
+#[test]
+fn bootstrap_interval_matches_the_exact_resampling_distribution() {
+    // Five runs, one success rate of 1: a resample's mean is K/5 with K ~ Binomial(5, 1/5).
+    // P(K = 0) = 0.328 > 2.5 %, so the lower bound is 0; P(K <= 2) = 0.942 and
+    // P(K <= 3) = 0.993 straddle 97.5 %, so the upper bound is 3/5.
+    let (lo, hi) = bootstrap_mean_ci(&[0.0, 0.0, 0.0, 0.0, 1.0], 0.95, 20_000, 7).unwrap();
+    assert_eq!((lo, hi), (0.0, 0.6));
+    // Identical values have no spread; the interval holds the mean and lies in the range.
+    assert_eq!(
+        bootstrap_mean_ci(&[0.3; 4], 0.95, 1000, 1),
+        Some((0.3, 0.3))
+    );
+    let xs = [0.02, 0.11, 0.05, 0.19, 0.08];
+    let (lo, hi) = bootstrap_mean_ci(&xs, 0.95, 20_000, 3).unwrap();
+    let m = mean(&xs).unwrap();
+    assert!(
+        0.02 <= lo && lo < m && m < hi && hi <= 0.19,
+        "{lo} {m} {hi}"
+    );
+    // Deterministic for a seed; nothing to resample from one value or a NaN.
+    assert_eq!(
+        bootstrap_mean_ci(&xs, 0.95, 500, 9),
+        bootstrap_mean_ci(&xs, 0.95, 500, 9)
+    );
+    assert_eq!(bootstrap_mean_ci(&[0.5], 0.95, 500, 9), None);
+    assert_eq!(bootstrap_mean_ci(&[0.5, f64::NAN], 0.95, 500, 9), None);
 }

@@ -265,7 +265,12 @@ fn navigation_report_by_hand() {
         md.contains("| 411 episodes | 2.43x | 2980 episodes, 1.7x |"),
         "{md}"
     );
-    assert!(md.contains("4.0% ± 2.0 (n=2) | 0.3% |"), "{md}");
+    // Rates 2 % and 6 %: a resample's mean is 2, 4 or 6 % with probabilities 1/4, 1/2, 1/4,
+    // so the 95 % interval is 2–6 %, and the paper's 0.3 % is outside it.
+    assert!(
+        md.contains("4.0% ± 2.0 (n=2) | 2.0–6.0% | 0.3% | no |"),
+        "{md}"
+    );
     let svg = std::fs::read_to_string(out.join("fig3_spread.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("MAMBPO (10 steps) (n=2)"));
     let json: serde_json::Value =
@@ -307,6 +312,26 @@ fn predator_prey_catch_rate_has_no_breakdown() {
     assert!(close(c.rate, 0.8));
     assert!(close(c.sem.unwrap(), 0.08 / 3f64.sqrt()));
     assert_eq!(c.failure_fractions, None);
+    // The per-seed table, and the bootstrap interval: the mean of three draws from the three
+    // rates is at its lowest (0.72) with probability 1/27 = 3.7 % and at its highest (0.88)
+    // with 1/27 too, both above 2.5 %, so the 95 % interval is (0.72, 0.88); the paper's 43.5 %
+    // is outside it.
+    assert_eq!(t.run_names.len(), 3);
+    for (name, rate) in t.run_names.iter().zip(&c.per_run) {
+        let seed: f64 = name.trim_start_matches("tag-masac-g1-s").parse().unwrap();
+        assert!(close(*rate, 0.72 + 0.08 * seed), "{name} {rate}");
+    }
+    let (lo, hi) = c.ci95.unwrap();
+    assert!(close(lo, 0.72) && close(hi, 0.88), "{lo} {hi}");
+    let json = report::report_json(&r);
+    let row = json["table1"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["episodes"] == 1250)
+        .unwrap();
+    assert_eq!(row["paper_inside_ci"], serde_json::Value::Bool(false));
+    assert_eq!(row["per_run"].as_array().unwrap().len(), 3);
     // Returns 0, 10, 20 → mean 10, SEM = 10/sqrt(3); no MAMBPO, so no ratio.
     assert!(close(r.groups[0].smoothed.mean[249], 10.0));
     assert!(close(

@@ -264,6 +264,46 @@ impl FailureCounts {
     }
 }
 
+/// Resamples of [`bootstrap_mean_ci`] in the report: enough that the interval's bounds move by
+/// well under a tenth of a percentage point between generator seeds.
+pub const BOOTSTRAP_RESAMPLES: usize = 20_000;
+/// The report's generator seed for every bootstrap (a report is deterministic).
+pub const BOOTSTRAP_SEED: u64 = 20_211_129;
+
+/// The percentile-bootstrap confidence interval of the mean of `values` at `level` (0.95 for a
+/// 95 % interval): `resamples` draws of `values.len()` values with replacement from a generator
+/// seeded `seed`, and the `(1 − level)/2` and `(1 + level)/2` quantiles of their means (the
+/// order statistics at those fractions, interpolated linearly). `None` for fewer than two
+/// values, where there is no spread to resample, or for a non-finite value.
+pub fn bootstrap_mean_ci(
+    values: &[f64],
+    level: f64,
+    resamples: usize,
+    seed: u64,
+) -> Option<(f64, f64)> {
+    use crate::rng::Draws;
+    use rand_core::SeedableRng;
+    if values.len() < 2 || resamples == 0 || values.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mut rng = crate::rng::Rng::seed_from_u64(seed);
+    let n = values.len();
+    let mut means: Vec<f64> = (0..resamples)
+        .map(|_| {
+            let sum: f64 = (0..n).map(|_| values[rng.index(n)]).sum();
+            sum / n as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let quantile = |q: f64| {
+        let at = q * (means.len() - 1) as f64;
+        let (lo, frac) = (at.floor() as usize, at - at.floor());
+        let hi = (lo + 1).min(means.len() - 1);
+        means[lo] + frac * (means[hi] - means[lo])
+    };
+    Some((quantile((1.0 - level) / 2.0), quantile((1.0 + level) / 2.0)))
+}
+
 /// One cell of Table 1: the success rate over runs at one checkpoint.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SuccessCell {
@@ -271,6 +311,11 @@ pub struct SuccessCell {
     pub runs: usize,
     /// Mean over runs of each run's success fraction (0..1).
     pub rate: f64,
+    /// Each run's success fraction, in the order of the input.
+    pub per_run: Vec<f64>,
+    /// 95 % percentile-bootstrap interval of the mean over runs ([`bootstrap_mean_ci`] with
+    /// [`BOOTSTRAP_RESAMPLES`] and [`BOOTSTRAP_SEED`]); `None` with one run.
+    pub ci95: Option<(f64, f64)>,
     /// Standard error over runs of the success fraction; `None` with one run.
     pub sem: Option<f64>,
     /// Total evaluation episodes pooled.
@@ -359,9 +404,11 @@ pub fn success_cell(per_run: &[EvalCounts]) -> Result<SuccessCell, CountsError> 
     Ok(SuccessCell {
         runs: per_run.len(),
         rate: mean(&rates).unwrap_or(f64::NAN),
+        ci95: bootstrap_mean_ci(&rates, 0.95, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED),
         sem: standard_error(&rates),
         episodes,
         failure_fractions,
+        per_run: rates,
     })
 }
 

@@ -18,7 +18,7 @@ use crate::checkpoint::write_atomic;
 use crate::config::{Algo, ScenarioName};
 
 use super::aggregate::{
-    mean, mean_with_sem, pool_samples, sample_efficiency, standard_error, success_cell,
+    self, mean, mean_with_sem, pool_samples, sample_efficiency, standard_error, success_cell,
     trailing_moving_average, AggregateError, CountsError, SampleEfficiency, SampleSummary,
     SeedBand, SuccessCell, PAPER_FINAL_EPISODES, PAPER_WINDOW,
 };
@@ -110,6 +110,8 @@ pub struct Table1Entry {
     pub episodes: u64,
     /// The combined cell over the runs that have this evaluation, if any do.
     pub cell: Option<SuccessCell>,
+    /// The runs in the cell, in the order of its `per_run` rates.
+    pub run_names: Vec<String>,
     /// Runs of the group without an evaluation at this checkpoint, with the reason.
     pub missing: Vec<String>,
 }
@@ -353,10 +355,14 @@ fn table1_entry(
     episodes: u64,
 ) -> Result<Table1Entry, ReportError> {
     let mut counts = Vec::new();
+    let mut run_names = Vec::new();
     let mut missing = Vec::new();
     for r in runs {
         match r.evals.get(&episodes) {
-            Some(c) => counts.push(*c),
+            Some(c) => {
+                counts.push(*c);
+                run_names.push(r.name.clone());
+            }
             None if r.episodes_planned < episodes => missing.push(format!(
                 "{} (planned for {} episodes)",
                 r.name, r.episodes_planned
@@ -380,6 +386,7 @@ fn table1_entry(
         key,
         episodes,
         cell,
+        run_names,
         missing,
     })
 }
@@ -688,34 +695,72 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     );
     let _ = writeln!(
         s,
-        "250 deterministic episodes per run and checkpoint; mean over runs ± SEM; `n` = runs evaluated.\n"
+        "250 deterministic episodes per run and checkpoint; mean over runs ± SEM; `n` = runs \
+         evaluated; 95 % CI = percentile bootstrap of the mean over runs ({} resamples, from two \
+         runs on); \"paper in CI\" says whether the paper's value lies inside it.\n",
+        aggregate::BOOTSTRAP_RESAMPLES
     );
     let _ = writeln!(
         s,
-        "| scenario | group | episodes | measured | paper | runs missing |"
+        "| scenario | group | episodes | measured | 95 % CI | paper | paper in CI | runs missing |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for e in &report.table1 {
-        let paper_value = paper_table1(&e.key, e.episodes)
+        let paper = paper_table1(&e.key, e.episodes);
+        let paper_value = paper
             .map(|p| format!("{p:.1}%"))
             .unwrap_or_else(|| "—".into());
         let measured = match &e.cell {
             Some(c) => format!("{} (n={})", pm_percent(c.rate, c.sem), c.runs),
             None => "not available".into(),
         };
+        let ci = e.cell.as_ref().and_then(|c| c.ci95);
+        let ci_text = ci
+            .map(|(lo, hi)| format!("{:.1}–{:.1}%", 100.0 * lo, 100.0 * hi))
+            .unwrap_or_else(|| "—".into());
+        let inside = match paper_inside(paper, ci) {
+            Some(true) => "yes",
+            Some(false) => "no",
+            None => "—",
+        };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
             scenario_stem(e.key.scenario),
             e.key.label(),
             e.episodes,
             measured,
+            ci_text,
             paper_value,
+            inside,
             if e.missing.is_empty() {
                 "none".to_owned()
             } else {
                 e.missing.join("; ")
             }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nPer run (success or catch rate of each run at each checkpoint):\n"
+    );
+    let _ = writeln!(s, "| scenario | group | episodes | runs |");
+    let _ = writeln!(s, "|---|---|---|---|");
+    for e in &report.table1 {
+        let Some(c) = &e.cell else { continue };
+        let runs: Vec<String> = e
+            .run_names
+            .iter()
+            .zip(&c.per_run)
+            .map(|(name, r)| format!("{name} {:.1}%", 100.0 * r))
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            scenario_stem(e.key.scenario),
+            e.key.label(),
+            e.episodes,
+            runs.join(", ")
         );
     }
     let _ = writeln!(s, "\nNavigation failures by cause, as a fraction of the failed episodes (pooled over runs):\n");
@@ -870,6 +915,13 @@ fn pm_percent(v: f64, sem: Option<f64>) -> String {
     }
 }
 
+/// Whether the paper's value (in percent) lies inside a 95 % interval of rates (0..1); `None`
+/// when either is missing.
+fn paper_inside(paper_percent: Option<f64>, ci95: Option<(f64, f64)>) -> Option<bool> {
+    let (p, (lo, hi)) = (paper_percent?, ci95?);
+    Some((lo..=hi).contains(&(p / 100.0)))
+}
+
 /// The report as JSON (every number of the summary, for scripts).
 pub fn report_json(report: &Report) -> serde_json::Value {
     json!({
@@ -911,6 +963,14 @@ pub fn report_json(report: &Report) -> serde_json::Value {
             "runs": e.cell.as_ref().map(|c| c.runs),
             "rate": e.cell.as_ref().map(|c| c.rate),
             "sem": e.cell.as_ref().and_then(|c| c.sem),
+            "ci95": e.cell.as_ref().and_then(|c| c.ci95).map(|(lo, hi)| [lo, hi]),
+            "paper_inside_ci": paper_inside(
+                paper_table1(&e.key, e.episodes),
+                e.cell.as_ref().and_then(|c| c.ci95)
+            ),
+            "per_run": e.cell.as_ref().map(|c| e.run_names.iter().zip(&c.per_run)
+                .map(|(name, rate)| json!({"run": name, "rate": rate}))
+                .collect::<Vec<_>>()),
             "failure_fractions": e.cell.as_ref().and_then(|c| c.failure_fractions),
             "missing": e.missing,
             "paper_percent": paper_table1(&e.key, e.episodes),
