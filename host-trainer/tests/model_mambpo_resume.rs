@@ -3,7 +3,7 @@
 //! model and its AMSGrad state) continues exactly like the run that was never interrupted.
 
 mod common;
-use common::metrics_without_times;
+use common::assert_resume_equals_straight_run;
 
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
 use host_trainer::mambpo::make_hook;
@@ -154,34 +154,7 @@ fn mambpo_killed_and_resumed_through_disk_equals_an_uninterrupted_run() {
     }
     child.kill().unwrap(); // SIGKILL: no checkpoint on the way out
     child.wait().unwrap();
-    let total = "8";
-    let o = bin()
-        .args(["train", "--resume", "--episodes", total, "--out"])
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let straight = dir.join("straight");
-    let o = bin()
-        .args(["train", "--episodes", total, "--out"])
-        .arg(&straight)
-        .args(TINY_FLAGS)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (a, b) = (
-        metrics_without_times(&run),
-        metrics_without_times(&straight),
-    );
-    assert_eq!(a.len(), b.len(), "metrics lines");
-    assert_eq!(a, b, "metrics differ");
-    // The last checkpoint is written after the resume whenever the kill came (a checkpoint
-    // the killed process wrote records its own episode target, 100000, in its config).
-    assert_eq!(
-        std::fs::read(run.join("checkpoints/ep_000008.ckpt")).unwrap(),
-        std::fs::read(straight.join("checkpoints/ep_000008.ckpt")).unwrap(),
-        "final checkpoint differs"
-    );
+    assert_resume_equals_straight_run(&run, &dir.join("straight"), &TINY_FLAGS, 8, "SIGKILL");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -3,7 +3,7 @@
 //! the resumed run still ends with the bits of a run that was never interrupted.
 
 mod common;
-use common::metrics_without_times;
+use common::assert_resume_equals_straight_run;
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -88,34 +88,16 @@ fn a_run_killed_at_a_random_moment_loses_little_and_resumes_to_the_same_bits() {
     );
     assert!(!run.join("checkpoints/ep_000050.ckpt").exists());
 
-    let total = "14";
-    let o = bin()
-        .args(["train", "--resume", "--episodes", total, "--out"])
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The uninterrupted run keeps the default interval (10 minutes: no point in between), so
     // the setting is shown not to change the results.
-    let straight = dir.join("straight");
-    let o = bin()
-        .args(["train", "--episodes", total, "--out"])
-        .arg(&straight)
-        .args(FLAGS)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (a, b) = (
-        metrics_without_times(&run),
-        metrics_without_times(&straight),
+    let metrics = assert_resume_equals_straight_run(
+        &run,
+        &dir.join("straight"),
+        &FLAGS,
+        14,
+        &format!("killed at {logged} episodes"),
     );
-    assert_eq!(a.len(), 14, "metrics lines");
-    assert_eq!(a, b, "metrics differ (killed at {logged} episodes)");
-    assert_eq!(
-        std::fs::read(run.join("checkpoints/ep_000014.ckpt")).unwrap(),
-        std::fs::read(straight.join("checkpoints/ep_000014.ckpt")).unwrap(),
-        "final checkpoint differs (killed at {logged} episodes)"
-    );
+    assert_eq!(metrics.len(), 14, "metrics lines");
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(config.contains("resume_every_minutes = 0.0002"), "{config}");
     std::fs::remove_dir_all(&dir).unwrap();

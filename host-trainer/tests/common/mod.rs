@@ -28,3 +28,48 @@ pub fn metrics_without_times(run: &Path) -> Vec<serde_json::Value> {
         })
         .collect()
 }
+
+/// Resumes the interrupted run `run` to `total` episodes, trains the same configuration
+/// (`flags`) straight to `total` in `straight`, and asserts the two end alike: the same
+/// metrics without their timings, and the same final checkpoint bytes (written after the
+/// resume whenever the interruption came, since a checkpoint records the episode target).
+/// `context` names the interruption in failure messages. Returns the resumed run's metrics.
+#[allow(dead_code)] // not every test file that shares this module interrupts runs
+pub fn assert_resume_equals_straight_run(
+    run: &Path,
+    straight: &Path,
+    flags: &[&str],
+    total: u64,
+    context: &str,
+) -> Vec<serde_json::Value> {
+    let bin = || std::process::Command::new(env!("CARGO_BIN_EXE_host-trainer"));
+    let o = bin()
+        .args([
+            "train",
+            "--resume",
+            "--episodes",
+            &total.to_string(),
+            "--out",
+        ])
+        .arg(run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bin()
+        .args(["train", "--episodes", &total.to_string(), "--out"])
+        .arg(straight)
+        .args(flags)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (a, b) = (metrics_without_times(run), metrics_without_times(straight));
+    assert_eq!(a.len(), b.len(), "metrics lines ({context})");
+    assert_eq!(a, b, "metrics differ ({context})");
+    let last = format!("checkpoints/ep_{total:06}.ckpt");
+    assert_eq!(
+        std::fs::read(run.join(&last)).unwrap(),
+        std::fs::read(straight.join(&last)).unwrap(),
+        "final checkpoint differs ({context})"
+    );
+    a
+}
