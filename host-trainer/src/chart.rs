@@ -13,7 +13,7 @@
 
 use std::fmt::Write as _;
 
-/// One line, optionally with a band `mean ± band` around it.
+/// One line, optionally with a shaded band around it.
 #[derive(Debug, Clone)]
 pub struct Series {
     /// Legend text.
@@ -22,8 +22,9 @@ pub struct Series {
     pub color: &'static str,
     /// Points `(x, y)`.
     pub points: Vec<(f64, f64)>,
-    /// Half-width of the band at each point (same length as `points`), if any.
-    pub band: Option<Vec<f64>>,
+    /// The band's lower and upper edge at each point (same length as `points`), if any; it
+    /// need not be symmetric (a bootstrap interval is not).
+    pub band: Option<Vec<(f64, f64)>>,
     /// Draw on the right-hand axis instead of the left one.
     pub right_axis: bool,
     /// Dashed line (to tell the right-axis series apart).
@@ -190,35 +191,36 @@ impl Chart {
             }
         };
         // Bands first so that every line is drawn over every band; a band is cut where a
-        // value or its half-width is not finite.
+        // value or an edge is not finite.
         for series in &self.series {
             let scale_y = |y: f64| if series.right_axis { sy2(y) } else { sy(y) };
             let (lo, hi) = range_of(series);
             if let Some(band) = &series.band {
-                let banded: Vec<(f64, f64, f64)> = series
+                let banded: Vec<(f64, f64, f64, f64)> = series
                     .points
                     .iter()
                     .zip(band)
-                    .map(|(&(x, y), &b)| (x, y, b))
+                    .map(|(&(x, y), &(lower, upper))| (x, y, lower, upper))
                     .collect();
-                for run in
-                    banded.split(|(x, y, b)| !(x.is_finite() && y.is_finite() && b.is_finite()))
-                {
+                let finite = |p: &(f64, f64, f64, f64)| {
+                    p.0.is_finite() && p.1.is_finite() && p.2.is_finite() && p.3.is_finite()
+                };
+                for run in banded.split(|p| !finite(p)) {
                     if run.is_empty() {
                         continue;
                     }
                     let mut d = String::new();
-                    for (i, (x, y, b)) in run.iter().enumerate() {
+                    for (i, (x, _, _, upper)) in run.iter().enumerate() {
                         let _ = write!(
                             d,
                             "{}{:.2},{:.2} ",
                             if i == 0 { "M" } else { "L" },
                             sx(*x),
-                            scale_y((y + b).clamp(lo, hi))
+                            scale_y(upper.clamp(lo, hi))
                         );
                     }
-                    for (x, y, b) in run.iter().rev() {
-                        let _ = write!(d, "L{:.2},{:.2} ", sx(*x), scale_y((y - b).clamp(lo, hi)));
+                    for (x, _, lower, _) in run.iter().rev() {
+                        let _ = write!(d, "L{:.2},{:.2} ", sx(*x), scale_y(lower.clamp(lo, hi)));
                     }
                     let _ = writeln!(
                         s,
@@ -324,7 +326,7 @@ fn band_extent(s: &Series) -> Vec<f64> {
             .points
             .iter()
             .zip(b)
-            .flat_map(|((_, y), b)| [y - b, y + b])
+            .flat_map(|(&(_, y), &(lo, hi))| [y, lo, hi])
             .collect(),
         None => s.points.iter().map(|p| p.1).collect(),
     }

@@ -5,6 +5,11 @@
 //! agent acts with `tanh(μ)`, and success is read from the world's benchmark flags:
 //! navigation = covered ∧ ¬collision, predator–prey = caught. Navigation failures are broken down
 //! into collision-only, not-covered-only and both, as fractions of the failed episodes.
+//!
+//! Two episode sets (SPEC §8): the paper's fixed set, [`PAPER_EVAL_EPISODES`] episodes of seed
+//! [`PAPER_EVAL_SEED`] shared by every run and checkpoint, and fresh sets of
+//! [`FRESH_EVAL_EPISODES`] episodes whose seed [`fresh_eval_seed`] differs per run and
+//! checkpoint, so that the luck of the one fixed set does not repeat through a whole table.
 
 use crate::checkpoint::PolicyCheckpoint;
 use crate::masac::{ACT_DIM, N_AGENTS};
@@ -14,6 +19,26 @@ use firmware_sim::world::{
     episode_rng, Env, EpisodeOutcome, EpisodeTracker, NavFailure, ObsBuf, EPISODE_LEN, MAX_OBS_DIM,
 };
 use serde::Serialize;
+
+/// Seed of the paper's fixed evaluation episodes.
+pub const PAPER_EVAL_SEED: u64 = 1_000_000;
+
+/// Episodes of the paper's fixed evaluation set.
+pub const PAPER_EVAL_EPISODES: u64 = 250;
+
+/// Episodes of a fresh evaluation set.
+pub const FRESH_EVAL_EPISODES: u64 = 1000;
+
+/// Domain tag that keeps fresh seeds apart from seeds chosen by hand.
+const FRESH_SEED_TAG: u64 = 0xF4E5_4E5E_ED00_0000;
+
+/// The seed of the fresh evaluation episodes of the checkpoint after `checkpoint` episodes of
+/// the run seeded `run_seed`: a draw of the world's episode generator, so different runs and
+/// checkpoints get unrelated episode sets (and, with overwhelming probability, not the paper's).
+pub fn fresh_eval_seed(run_seed: u64, checkpoint: u64) -> u64 {
+    use rand_core::RngCore;
+    episode_rng(run_seed ^ FRESH_SEED_TAG, checkpoint).next_u64()
+}
 
 /// Navigation failure breakdown, fractions of the failed episodes (all 0 when none failed).
 #[derive(Serialize, Debug, Clone, PartialEq)]

@@ -1,9 +1,9 @@
 //! The aggregation arithmetic against values worked out by hand (in the comments).
 
 use host_trainer::experiments::aggregate::{
-    bootstrap_mean_ci, mean, mean_with_sem, pool_samples, sample_efficiency, sample_std,
-    standard_error, success_cell, trailing_moving_average, AggregateError, CountsError, EvalCounts,
-    FailureCounts, SampleSummary, PAPER_WINDOW,
+    bootstrap_curve_band, bootstrap_mean_ci, mean, mean_with_sem, pool_samples, sample_efficiency,
+    sample_efficiency_ci, sample_std, standard_error, success_cell, trailing_moving_average,
+    AggregateError, CountsError, EvalCounts, FailureCounts, SampleSummary, PAPER_WINDOW,
 };
 
 fn close(a: f64, b: f64) -> bool {
@@ -292,4 +292,135 @@ fn bootstrap_interval_matches_the_exact_resampling_distribution() {
     );
     assert_eq!(bootstrap_mean_ci(&[0.5], 0.95, 500, 9), None);
     assert_eq!(bootstrap_mean_ci(&[0.5, f64::NAN], 0.95, 500, 9), None);
+}
+
+#[test]
+fn curve_band_is_the_exact_resampling_interval_at_every_episode() {
+    // Two runs: a resample is {a, a}, {a, b} or {b, b} with probabilities 1/4, 1/2, 1/4, so
+    // the 2.5 % and 97.5 % quantiles of its mean are the lower and the upper run. Three runs:
+    // P(all three draws are the lowest run) = 1/27 > 2.5 %, so again the band spans the runs.
+    // The curves cross, so the lower edge switches runs half-way.
+    let a: Vec<f64> = (0..40).map(|i| -50.0 + i as f64).collect();
+    let b: Vec<f64> = (0..40).map(|i| -10.0 - i as f64).collect();
+    let c: Vec<f64> = (0..40).map(|_| -30.0).collect();
+    for curves in [
+        vec![a.clone(), b.clone()],
+        vec![a.clone(), b.clone(), c.clone()],
+    ] {
+        let band = bootstrap_curve_band(&curves, 0.95, 2000, 11).unwrap();
+        assert_eq!(band.len(), 40);
+        for (i, &(lo, hi)) in band.iter().enumerate() {
+            let column: Vec<f64> = curves.iter().map(|r| r[i]).collect();
+            let min = column.iter().copied().fold(f64::INFINITY, f64::min);
+            let max = column.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert!(close(lo, min) && close(hi, max), "episode {i}: {lo} {hi}");
+        }
+    }
+    // Whole runs are resampled, not episodes one by one: runs that differ by a constant offset
+    // give a band of the same width at every episode.
+    let base: Vec<f64> = (0..300).map(|i| (i as f64 * 0.07).sin() * 20.0).collect();
+    let offsets = [0.0, 3.0, 4.5, 9.0, 10.0];
+    let shifted: Vec<Vec<f64>> = offsets
+        .iter()
+        .map(|o| base.iter().map(|v| v + o).collect())
+        .collect();
+    let band = bootstrap_curve_band(&shifted, 0.95, 2000, 5).unwrap();
+    let width0 = band[0].1 - band[0].0;
+    assert!(width0 > 1.0, "{width0}");
+    for &(lo, hi) in &band {
+        assert!(((hi - lo) - width0).abs() < 1e-9, "{} vs {width0}", hi - lo);
+    }
+    // Longer runs are cut to the common length; one run, NaN or no resamples give no band.
+    let longer = vec![a.clone(), b[..30].to_vec()];
+    assert_eq!(
+        bootstrap_curve_band(&longer, 0.95, 100, 1).unwrap().len(),
+        30
+    );
+    assert_eq!(
+        bootstrap_curve_band(std::slice::from_ref(&a), 0.95, 100, 1),
+        None
+    );
+    let mut with_nan = b.clone();
+    with_nan[7] = f64::NAN;
+    assert_eq!(
+        bootstrap_curve_band(&[a.clone(), with_nan], 0.95, 100, 1),
+        None
+    );
+    assert_eq!(bootstrap_curve_band(&[a, b], 0.95, 0, 1), None);
+}
+
+#[test]
+fn efficiency_interval_from_the_exact_resampling_distribution() {
+    // The baseline's two runs are flat at -10 and -20; a resampled mean is -10, -15 or -20 with
+    // probabilities 1/4, 1/2, 1/4. The candidate ramps as -40 + i/2, so it reaches -20 at index
+    // 40 (41 episodes), -15 at index 50 and -10 at index 60 (61 episodes). Read at episode 100:
+    // ratios 100/41 (1/4), 100/51 (1/2), 100/61 (1/4), so the 95 % interval is 100/61..100/41.
+    let candidate: Vec<f64> = (0..100).map(|i| -40.0 + 0.5 * i as f64).collect();
+    let baselines = vec![vec![-10.0; 100], vec![-20.0; 100]];
+    let ci = sample_efficiency_ci(
+        std::slice::from_ref(&candidate),
+        &baselines,
+        100,
+        1,
+        0.95,
+        2000,
+        3,
+    )
+    .unwrap();
+    assert!(close(ci.ratio.ci.0, 100.0 / 61.0), "{:?}", ci.ratio);
+    assert!(close(ci.ratio.ci.1, 100.0 / 41.0), "{:?}", ci.ratio);
+    assert_eq!(ci.ratio.unreached, 0.0);
+    assert_eq!(
+        ci.at_baseline_final, None,
+        "both curves have the paper's length"
+    );
+    // A run flat at +100 is never reached, nor is the mixed mean +40: 3/4 of the resamples
+    // count as ratio 0 and the upper edge is 100/41. (Binomial(2000, 3/4): sd 0.01.)
+    let baselines = vec![vec![100.0; 100], vec![-20.0; 100]];
+    let ci = sample_efficiency_ci(
+        std::slice::from_ref(&candidate),
+        &baselines,
+        100,
+        1,
+        0.95,
+        2000,
+        3,
+    )
+    .unwrap();
+    assert!((ci.ratio.unreached - 0.75).abs() < 0.05, "{:?}", ci.ratio);
+    assert_eq!(ci.ratio.ci.0, 0.0);
+    assert!(close(ci.ratio.ci.1, 100.0 / 41.0), "{:?}", ci.ratio);
+    // A shorter candidate: the paper-length comparison gets its own interval. The candidate has
+    // 80 episodes, the baseline 100: the main ratio reads the baseline at 80 (flat, same values)
+    // and the final one at 100, giving 80/.. and 100/.. of the same crossings.
+    let baselines = vec![vec![-10.0; 100], vec![-20.0; 100]];
+    let ci = sample_efficiency_ci(
+        &[candidate[..80].to_vec()],
+        &baselines,
+        100,
+        1,
+        0.95,
+        2000,
+        3,
+    )
+    .unwrap();
+    assert!(close(ci.ratio.ci.0, 80.0 / 61.0) && close(ci.ratio.ci.1, 80.0 / 41.0));
+    let f = ci.at_baseline_final.unwrap();
+    assert!(
+        close(f.ci.0, 100.0 / 61.0) && close(f.ci.1, 100.0 / 41.0),
+        "{f:?}"
+    );
+    // One run on each side: nothing to resample.
+    assert_eq!(
+        sample_efficiency_ci(
+            std::slice::from_ref(&candidate),
+            &[vec![-10.0; 100]],
+            100,
+            1,
+            0.95,
+            2000,
+            3
+        ),
+        None
+    );
 }

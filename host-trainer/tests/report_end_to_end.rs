@@ -19,7 +19,7 @@ fn sweep_then_report_on_real_runs() {
     // Two episodes with 16-row batches: learning starts at call 31, the model trains at call 25
     // with 24 stored rows (> 16); evaluation and model R² over 2 episodes keep it to seconds.
     let common = "seeds = [0]\nepisodes = 2\neval_checkpoints = [2]\neval_episodes = 2\n\
-                  [group.overrides]\nthreads = 1\nwarmup_calls = 30\ncheckpoint_every = 2\n\
+                  fresh_eval_episodes = 3\n[group.overrides]\nthreads = 1\nwarmup_calls = 30\ncheckpoint_every = 2\n\
                   batch_size = 16\nreal_rows = 2\n";
     std::fs::write(
         &manifest_path,
@@ -66,6 +66,33 @@ fn sweep_then_report_on_real_runs() {
             eval.failures.is_some(),
             "navigation has a failure breakdown"
         );
+        // The fresh evaluation is `eval` with the run's own fresh seed: the same command by
+        // hand writes the same bytes, and its seed is neither the paper's nor another run's.
+        assert_eq!(d.fresh_evals.get(&2).unwrap().episodes, 3);
+        let seed = host_trainer::eval::fresh_eval_seed(d.seed, 2);
+        assert_ne!(seed, host_trainer::eval::PAPER_EVAL_SEED);
+        let written = rundir::fresh_eval_path(&d.dir, 2, seed);
+        let by_hand = root.join(format!("{}-fresh-by-hand.json", d.name));
+        let status = Command::new(exe)
+            .arg("eval")
+            .arg(&d.dir)
+            .args([
+                "--checkpoint",
+                "2",
+                "--episodes",
+                "3",
+                "--seed",
+                &seed.to_string(),
+            ])
+            .arg("--out")
+            .arg(&by_hand)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        assert_eq!(
+            std::fs::read(&written).unwrap(),
+            std::fs::read(&by_hand).unwrap()
+        );
     }
     let mambpo = data.iter().find(|d| d.algo == Algo::Mambpo).unwrap();
     assert!(
@@ -111,6 +138,13 @@ fn sweep_then_report_on_real_runs() {
         .unwrap();
     assert!(status.success());
     let r = report::build(data).unwrap();
+    for e in r.table1.iter().filter(|e| e.episodes == 2) {
+        let fresh = e
+            .fresh
+            .as_ref()
+            .expect("a fresh cell at the evaluated checkpoint");
+        assert_eq!((fresh.runs, fresh.episodes), (1, 3));
+    }
     assert_eq!(r.efficiency.len(), 1);
     assert_eq!(r.efficiency[0].result.reference_episodes, 2);
     let summary = std::fs::read_to_string(report_dir.join("SUMMARY.md")).unwrap();

@@ -167,6 +167,23 @@ fn navigation_runs(root: &Path) {
 fn navigation_report_by_hand() {
     let root = scratch("report-nav");
     navigation_runs(&root);
+    // Fresh evaluations of the two MASAC runs at 1250: 30 and 50 successes in 1000 episodes.
+    for (run, successes, seed) in [
+        ("spread-masac-g1-s0", 30, 17),
+        ("spread-masac-g1-s1", 50, 18),
+    ] {
+        let dir = rundir::fresh_eval_dir(&root.join(run));
+        std::fs::create_dir_all(&dir).unwrap();
+        let failed = 1000 - successes;
+        std::fs::write(
+            dir.join(format!("ep_001250_seed_{seed}.json")),
+            format!(
+                "{{\"scenario\":\"simple_spread\",\"checkpoint_episode\":1250,\"seed\":{seed},\"episodes\":1000,\"success_rate\":{},\"mean_return\":-1.0,\"nav_failures\":{{\"failed\":{failed},\"collision_only\":1.0,\"not_covered_only\":0.0,\"both\":0.0}}}}",
+                f64::from(successes) / 1000.0
+            ),
+        )
+        .unwrap();
+    }
     let dirs = rundir::expand_run_dirs(std::slice::from_ref(&root)).unwrap();
     assert_eq!(dirs.len(), 4);
     let runs: Vec<_> = dirs.iter().map(|d| rundir::load(d).unwrap()).collect();
@@ -201,6 +218,27 @@ fn navigation_report_by_hand() {
     assert!(close(e.target_value, -145.0));
     assert_eq!(e.crossing_episodes, Some(411));
     assert!(close(e.ratio.unwrap(), 1000.0 / 411.0));
+    // Its interval: MAMBPO's two runs are equal over the common part, so only MASAC's resample
+    // matters: −150, −145 or −140 with probabilities 1/4, 1/2, 1/4. MAMBPO reaches −150 once
+    // i − 299 ≥ 100.5 (401 episodes) and −140 once i − 299 ≥ 120.6 (421 episodes), so the 95 %
+    // interval is 1000/421 .. 1000/401.
+    let ci = r.efficiency[0].ci95.unwrap();
+    assert!(close(ci.ratio.ci.0, 1000.0 / 421.0), "{ci:?}");
+    assert!(close(ci.ratio.ci.1, 1000.0 / 401.0), "{ci:?}");
+    assert_eq!(ci.ratio.unreached, 0.0);
+    // Fig. 3's band for MASAC's two flat runs is the two runs themselves (a resample is one of
+    // them twice with probability 1/2 in all, each at least 1/4 > 2.5 %); MAMBPO's equal runs
+    // give a band of zero width.
+    let band = masac.band95.as_ref().unwrap();
+    assert_eq!(band.len(), 1250);
+    assert!(band
+        .iter()
+        .all(|&(lo, hi)| close(lo, -150.0) && close(hi, -140.0)));
+    let band = mambpo.band95.as_ref().unwrap();
+    assert!(band
+        .iter()
+        .zip(&mambpo.smoothed.mean)
+        .all(|(&(lo, hi), m)| close(lo, *m) && close(hi, *m)));
 
     // Table 1 at 1250: MASAC rates 0.02 and 0.06 → 0.04 ± 0.02; failures pooled
     // (220, 180, 80) of 480. MAMBPO: only seed 0 → 0.2 without SEM, seed 1 listed missing.
@@ -262,17 +300,26 @@ fn navigation_report_by_hand() {
     );
     let md = std::fs::read_to_string(out.join("SUMMARY.md")).unwrap();
     assert!(
-        md.contains("| 411 episodes | 2.43x | 2980 episodes, 1.7x |"),
+        md.contains("| 411 episodes | 2.43x | 2.38–2.49x | 2980 episodes, 1.7x | no |"),
         "{md}"
     );
     // Rates 2 % and 6 %: a resample's mean is 2, 4 or 6 % with probabilities 1/4, 1/2, 1/4,
     // so the 95 % interval is 2–6 %, and the paper's 0.3 % is outside it.
+    // The fresh sets (30 and 50 of 1000): 4.0 % ± 1.0, interval 3–5 % by the same argument.
     assert!(
-        md.contains("4.0% ± 2.0 (n=2) | 2.0–6.0% | 0.3% | no |"),
+        md.contains(
+            "4.0% ± 2.0 (n=2) | 2.0–6.0% | 0.3% | no | 4.0% ± 1.0 (n=2, 1000 ep/run) | 3.0–5.0% | no |"
+        ),
+        "{md}"
+    );
+    assert!(
+        md.contains("| spread | MASAC (1 step) | 1250 (fresh) | spread-masac-g1-s0 3.0%, spread-masac-g1-s1 5.0% |"),
         "{md}"
     );
     let svg = std::fs::read_to_string(out.join("fig3_spread.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("MAMBPO (10 steps) (n=2)"));
+    // MASAC's band is drawn (one shaded path from −140 down to −150), not only described.
+    assert_eq!(svg.matches("fill-opacity=\"0.2\"").count(), 2, "{svg}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(json["efficiency"][0]["crossing_episodes"], 411);

@@ -282,3 +282,71 @@ fn evaluations_follow_training_and_are_skipped_once_written() {
     assert!(e.contains("1300"), "{e}");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn fresh_evaluations_get_a_seed_per_run_and_checkpoint_and_a_directory_of_their_own() {
+    let root = scratch("sweep-fresh");
+    let text = format!(
+        "name = \"f\"\nruns_dir = \"{}\"\n[[group]]\nalgorithm = \"masac\"\ngrad_steps = 1\n\
+         scenarios = [\"spread\"]\nseeds = [3, 4]\nepisodes = 6\neval_checkpoints = [2, 6]\n\
+         fresh_eval_episodes = 1000\n[group.overrides]\ncheckpoint_every = 2\n",
+        root.display()
+    );
+    let runs = Manifest::parse(&text).unwrap().runs().unwrap();
+    let planned = sweep::plan(&runs).unwrap();
+    let cmds = planned[0].commands();
+    assert_eq!(
+        cmds.len(),
+        5,
+        "train, two evaluations, two fresh ones: {cmds:?}"
+    );
+    let dir = runs[0].dir.display().to_string();
+    let seed = host_trainer::eval::fresh_eval_seed(3, 6);
+    let out = runs[0]
+        .dir
+        .join("eval")
+        .join("fresh")
+        .join(format!("ep_000006_seed_{seed}.json"));
+    assert_eq!(
+        cmds[4],
+        [
+            "eval",
+            &dir,
+            "--checkpoint",
+            "6",
+            "--episodes",
+            "1000",
+            "--seed",
+            &seed.to_string(),
+            "--out",
+            &out.display().to_string()
+        ]
+    );
+    // Seeds differ between runs and checkpoints, and none is the paper's fixed set.
+    let seeds: std::collections::BTreeSet<u64> = [(3, 2), (3, 6), (4, 2), (4, 6), (2, 3)]
+        .iter()
+        .map(|&(s, k)| host_trainer::eval::fresh_eval_seed(s, k))
+        .collect();
+    assert_eq!(seeds.len(), 5);
+    assert!(!seeds.contains(&host_trainer::eval::PAPER_EVAL_SEED));
+    // A fixed evaluation does not count as a fresh one, nor the reverse.
+    std::fs::create_dir_all(run_eval_fresh(&runs[0].dir)).unwrap();
+    std::fs::write(out, "{}").unwrap();
+    let p = &sweep::plan(&runs).unwrap()[0];
+    assert_eq!(p.pending_evals, [2, 6]);
+    assert_eq!(p.pending_fresh_evals, [2]);
+    assert!(sweep::describe(p).contains("2 evaluation(s), 1 on fresh episodes"));
+    // Zero fresh episodes is a mistake, not "none".
+    let zero = text.replace("fresh_eval_episodes = 1000", "fresh_eval_episodes = 0");
+    let e = Manifest::parse(&zero)
+        .unwrap()
+        .runs()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("fresh_eval_episodes"), "{e}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+fn run_eval_fresh(dir: &Path) -> std::path::PathBuf {
+    rundir::fresh_eval_dir(dir)
+}

@@ -281,27 +281,163 @@ pub fn bootstrap_mean_ci(
     resamples: usize,
     seed: u64,
 ) -> Option<(f64, f64)> {
-    use crate::rng::Draws;
-    use rand_core::SeedableRng;
     if values.len() < 2 || resamples == 0 || values.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let mut rng = crate::rng::Rng::seed_from_u64(seed);
     let n = values.len();
-    let mut means: Vec<f64> = (0..resamples)
-        .map(|_| {
-            let sum: f64 = (0..n).map(|_| values[rng.index(n)]).sum();
-            sum / n as f64
+    let mut means: Vec<f64> = resampled_runs(n, resamples, seed)
+        .iter()
+        .map(|pick| pick.iter().map(|&r| values[r]).sum::<f64>() / n as f64)
+        .collect();
+    Some(percentile_interval(&mut means, level))
+}
+
+/// Resamples over fewer runs than this are not drawn: there is no spread between runs.
+const MIN_BOOTSTRAP_RUNS: usize = 2;
+
+/// Resamples for the curve-valued bootstraps (Fig. 3's band, the sample-efficiency ratio):
+/// each one averages whole curves, so fewer draws than [`BOOTSTRAP_RESAMPLES`] keep a report
+/// of 5000-episode curves within about a second.
+pub const CURVE_BOOTSTRAP_RESAMPLES: usize = 2_000;
+
+/// `resamples` draws of `n` run indices with replacement from a generator seeded `seed`.
+///
+/// Curve-valued statistics resample whole runs, the same draw for every episode, so that a
+/// resample is a set of runs (an episode-by-episode resampling would mix runs within a curve).
+fn resampled_runs(n: usize, resamples: usize, seed: u64) -> Vec<Vec<usize>> {
+    use crate::rng::Draws;
+    use rand_core::SeedableRng;
+    let mut rng = crate::rng::Rng::seed_from_u64(seed);
+    (0..resamples)
+        .map(|_| (0..n).map(|_| rng.index(n)).collect())
+        .collect()
+}
+
+/// The `(1 − level)/2` and `(1 + level)/2` quantiles of `values` (sorted in place): the order
+/// statistics at those fractions, interpolated linearly. `values` must not be empty.
+fn percentile_interval(values: &mut [f64], level: f64) -> (f64, f64) {
+    values.sort_by(f64::total_cmp);
+    let quantile = |q: f64| {
+        let at = q * (values.len() - 1) as f64;
+        let (lo, frac) = (at.floor() as usize, at - at.floor());
+        let hi = (lo + 1).min(values.len() - 1);
+        values[lo] + frac * (values[hi] - values[lo])
+    };
+    (quantile((1.0 - level) / 2.0), quantile((1.0 + level) / 2.0))
+}
+
+/// The mean over the runs `pick` of `curves`, over the first `len` episodes.
+fn mean_curve(curves: &[Vec<f64>], pick: &[usize], len: usize, out: &mut Vec<f64>) {
+    out.clear();
+    out.resize(len, 0.0);
+    for &r in pick {
+        for (o, v) in out.iter_mut().zip(&curves[r][..len]) {
+            *o += v;
+        }
+    }
+    let n = pick.len() as f64;
+    for o in out.iter_mut() {
+        *o /= n;
+    }
+}
+
+/// Fig. 3's band: at every episode that all runs have, the percentile-bootstrap interval at
+/// `level` of the mean over runs, resampling whole runs ([`resampled_runs`]). `None` for fewer
+/// than two runs, an empty curve or a non-finite value.
+pub fn bootstrap_curve_band(
+    curves: &[Vec<f64>],
+    level: f64,
+    resamples: usize,
+    seed: u64,
+) -> Option<Vec<(f64, f64)>> {
+    let len = curves.iter().map(Vec::len).min()?;
+    if curves.len() < MIN_BOOTSTRAP_RUNS
+        || len == 0
+        || resamples == 0
+        || curves.iter().flatten().any(|v| !v.is_finite())
+    {
+        return None;
+    }
+    let picks = resampled_runs(curves.len(), resamples, seed);
+    let n = curves.len() as f64;
+    let mut column = vec![0.0; resamples];
+    let band = (0..len)
+        .map(|i| {
+            for (c, pick) in column.iter_mut().zip(&picks) {
+                *c = pick.iter().map(|&r| curves[r][i]).sum::<f64>() / n;
+            }
+            percentile_interval(&mut column, level)
         })
         .collect();
-    means.sort_by(f64::total_cmp);
-    let quantile = |q: f64| {
-        let at = q * (means.len() - 1) as f64;
-        let (lo, frac) = (at.floor() as usize, at - at.floor());
-        let hi = (lo + 1).min(means.len() - 1);
-        means[lo] + frac * (means[hi] - means[lo])
+    Some(band)
+}
+
+/// A bootstrap interval of a sample-efficiency ratio.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RatioInterval {
+    /// The percentile interval. Resamples in which the candidate never reaches the target count
+    /// as ratio 0, below every reached ratio, so a lower edge of 0 says "may never reach it".
+    pub ci: (f64, f64),
+    /// Fraction of the resamples in which the candidate never reaches the target.
+    pub unreached: f64,
+}
+
+/// Intervals of the ratios of [`sample_efficiency`], over resamples of both groups' runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EfficiencyInterval {
+    /// Of [`SampleEfficiency::ratio`].
+    pub ratio: RatioInterval,
+    /// Of [`FinalTarget::ratio`], when the point estimate has that comparison.
+    pub at_baseline_final: Option<RatioInterval>,
+}
+
+/// The percentile-bootstrap interval at `level` of the sample-efficiency ratios: each resample
+/// draws the candidate's runs and, independently, the baseline's runs with replacement, averages
+/// each group's (smoothed) curves over the group's common length, and applies
+/// [`sample_efficiency`] to the two means. `None` unless at least one group has two runs or more
+/// (with one run each there is no spread to resample), or when a curve is unusable.
+pub fn sample_efficiency_ci(
+    candidates: &[Vec<f64>],
+    baselines: &[Vec<f64>],
+    paper_final: usize,
+    full_window: usize,
+    level: f64,
+    resamples: usize,
+    seed: u64,
+) -> Option<EfficiencyInterval> {
+    let cand_len = candidates.iter().map(Vec::len).min()?;
+    let base_len = baselines.iter().map(Vec::len).min()?;
+    if candidates.len().max(baselines.len()) < MIN_BOOTSTRAP_RUNS || resamples == 0 {
+        return None;
+    }
+    // One generator per group, so adding runs to one group does not reshuffle the other's.
+    let cand_picks = resampled_runs(candidates.len(), resamples, seed);
+    let base_picks = resampled_runs(baselines.len(), resamples, seed ^ 0xBA5E_11FE);
+    let (mut cand, mut base) = (Vec::new(), Vec::new());
+    let mut ratios = Vec::with_capacity(resamples);
+    let mut final_ratios = Vec::with_capacity(resamples);
+    for (cp, bp) in cand_picks.iter().zip(&base_picks) {
+        mean_curve(candidates, cp, cand_len, &mut cand);
+        mean_curve(baselines, bp, base_len, &mut base);
+        let e = sample_efficiency(&cand, &base, paper_final, full_window).ok()?;
+        ratios.push(e.ratio);
+        if let Some(f) = e.at_baseline_final {
+            final_ratios.push(f.ratio);
+        }
+    }
+    let interval = |ratios: &[Option<f64>]| {
+        let unreached = ratios.iter().filter(|r| r.is_none()).count();
+        let mut values: Vec<f64> = ratios.iter().map(|r| r.unwrap_or(0.0)).collect();
+        RatioInterval {
+            ci: percentile_interval(&mut values, level),
+            unreached: unreached as f64 / ratios.len() as f64,
+        }
     };
-    Some((quantile((1.0 - level) / 2.0), quantile((1.0 + level) / 2.0)))
+    Some(EfficiencyInterval {
+        ratio: interval(&ratios),
+        // Whether this comparison exists depends only on the lengths, the same in every resample.
+        at_baseline_final: (final_ratios.len() == resamples).then(|| interval(&final_ratios)),
+    })
 }
 
 /// One cell of Table 1: the success rate over runs at one checkpoint.

@@ -15,6 +15,8 @@
 //! episodes = 1250
 //! eval_checkpoints = [1250]  # optional; default: Table 1's 1250/2500/5000 up to `episodes`
 //! eval_episodes = 250        # optional; default 250
+//! fresh_eval_episodes = 1000 # optional; default none: also evaluate each checkpoint on this
+//!                            # many fresh episodes (a seed of its own per run and checkpoint)
 //! [group.overrides]         # optional config fields, passed on as `--set field=value`
 //! threads = 1
 //! ```
@@ -125,6 +127,11 @@ pub struct RunGroup {
     /// Deterministic episodes per evaluation. Default 250 (SPEC §8).
     #[serde(default)]
     pub eval_episodes: Option<u32>,
+    /// Episodes of a second evaluation of every evaluation checkpoint on fresh episodes (seed
+    /// `eval::fresh_eval_seed(seed, checkpoint)`), written to `<run dir>/eval/fresh/`. Default:
+    /// none.
+    #[serde(default)]
+    pub fresh_eval_episodes: Option<u32>,
     /// Extra configuration keys, passed to the trainer as `--set key=value`.
     #[serde(default)]
     pub overrides: BTreeMap<String, toml::Value>,
@@ -156,6 +163,8 @@ pub struct RunSpec {
     pub eval_checkpoints: Vec<u64>,
     /// Episodes per evaluation.
     pub eval_episodes: u32,
+    /// Episodes per fresh evaluation; 0 for none.
+    pub fresh_eval_episodes: u32,
 }
 
 impl Manifest {
@@ -211,6 +220,11 @@ impl Manifest {
             if eval_episodes == 0 {
                 return Err(invalid("eval_episodes must be at least 1".into()));
             }
+            if g.fresh_eval_episodes == Some(0) {
+                return Err(invalid(
+                    "fresh_eval_episodes must be at least 1 (leave it out for none)".into(),
+                ));
+            }
             for scenario in &g.scenarios {
                 if !SCENARIOS.contains(&scenario.as_str()) {
                     return Err(invalid(format!(
@@ -237,6 +251,7 @@ impl Manifest {
                         overrides: overrides.clone(),
                         eval_checkpoints: eval_checkpoints.clone(),
                         eval_episodes,
+                        fresh_eval_episodes: g.fresh_eval_episodes.unwrap_or(0),
                     });
                 }
             }
@@ -342,6 +357,29 @@ impl RunSpec {
             "--episodes".to_owned(),
             self.eval_episodes.to_string(),
         ]
+    }
+
+    /// The fresh evaluation's arguments for checkpoint `episodes`, `None` when the run has no
+    /// fresh evaluations. The seed and output path are spelled out, so that any trainer build
+    /// that has `eval --seed --out` runs it.
+    pub fn fresh_eval_args(&self, episodes: u64) -> Option<Vec<String>> {
+        if self.fresh_eval_episodes == 0 {
+            return None;
+        }
+        let seed = crate::eval::fresh_eval_seed(self.seed, episodes);
+        let out = super::rundir::fresh_eval_path(&self.dir, episodes, seed);
+        Some(vec![
+            "eval".to_owned(),
+            self.dir.display().to_string(),
+            "--checkpoint".to_owned(),
+            episodes.to_string(),
+            "--episodes".to_owned(),
+            self.fresh_eval_episodes.to_string(),
+            "--seed".to_owned(),
+            seed.to_string(),
+            "--out".to_owned(),
+            out.display().to_string(),
+        ])
     }
 }
 

@@ -18,9 +18,11 @@ use crate::checkpoint::write_atomic;
 use crate::config::{Algo, ScenarioName};
 
 use super::aggregate::{
-    self, mean, mean_with_sem, pool_samples, sample_efficiency, standard_error, success_cell,
-    trailing_moving_average, AggregateError, CountsError, SampleEfficiency, SampleSummary,
-    SeedBand, SuccessCell, PAPER_FINAL_EPISODES, PAPER_WINDOW,
+    self, bootstrap_curve_band, mean, mean_with_sem, pool_samples, sample_efficiency,
+    sample_efficiency_ci, standard_error, success_cell, trailing_moving_average, AggregateError,
+    CountsError, EfficiencyInterval, EvalCounts, RatioInterval, SampleEfficiency, SampleSummary,
+    SeedBand, SuccessCell, BOOTSTRAP_SEED, CURVE_BOOTSTRAP_RESAMPLES, PAPER_FINAL_EPISODES,
+    PAPER_WINDOW,
 };
 use super::paper;
 use super::rundata::{scenario_stem, scenario_title, GroupKey, RunData};
@@ -88,6 +90,11 @@ pub struct GroupCurves {
     pub runs: Vec<RunEntry>,
     /// Mean ± SEM over runs of the 201-episode trailing moving average.
     pub smoothed: SeedBand,
+    /// Fig. 3's band: the 95 % percentile-bootstrap interval of that mean at every episode of
+    /// it, resampling whole runs; `None` with one run.
+    pub band95: Option<Vec<(f64, f64)>>,
+    /// Each run's smoothed curve, by seed (what the bootstraps resample).
+    pub per_run: Vec<Vec<f64>>,
 }
 
 /// The sample-efficiency comparison of one scenario.
@@ -99,6 +106,9 @@ pub struct EfficiencyRow {
     pub candidate: GroupKey,
     /// The result.
     pub result: SampleEfficiency,
+    /// 95 % bootstrap intervals of its ratios over both groups' runs; `None` when neither group
+    /// has two runs.
+    pub ci95: Option<EfficiencyInterval>,
 }
 
 /// One Table 1 cell with its provenance.
@@ -114,6 +124,11 @@ pub struct Table1Entry {
     pub run_names: Vec<String>,
     /// Runs of the group without an evaluation at this checkpoint, with the reason.
     pub missing: Vec<String>,
+    /// The same checkpoint on fresh episodes (a seed per run and checkpoint), over the runs
+    /// that have such an evaluation.
+    pub fresh: Option<SuccessCell>,
+    /// The runs in `fresh`, in the order of its `per_run` rates.
+    pub fresh_run_names: Vec<String>,
 }
 
 /// Mean model quality over the runs of a group at one checkpoint (Fig. 5).
@@ -250,10 +265,12 @@ pub fn build(runs: Vec<RunData>) -> Result<Report, ReportError> {
         }
         if band.runs < 2 {
             notes.push(format!(
-                "{label}: {} run, so there is no standard-error band",
+                "{label}: {} run, so there is no band over runs",
                 band.runs
             ));
         }
+        let band95 =
+            bootstrap_curve_band(&smoothed, 0.95, CURVE_BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED);
         groups.push(GroupCurves {
             key: key.clone(),
             runs: runs
@@ -266,6 +283,8 @@ pub fn build(runs: Vec<RunData>) -> Result<Report, ReportError> {
                 })
                 .collect(),
             smoothed: band,
+            band95,
+            per_run: smoothed,
         });
         // Table 1's checkpoints, plus any other checkpoint some run was evaluated at.
         let mut checkpoints: Vec<u64> = paper::TABLE1_EPISODES
@@ -273,6 +292,7 @@ pub fn build(runs: Vec<RunData>) -> Result<Report, ReportError> {
             .map(|&e| u64::from(e))
             .collect();
         checkpoints.extend(runs.iter().flat_map(|r| r.evals.keys().copied()));
+        checkpoints.extend(runs.iter().flat_map(|r| r.fresh_evals.keys().copied()));
         checkpoints.sort_unstable();
         checkpoints.dedup();
         for episodes in checkpoints {
@@ -318,6 +338,15 @@ fn efficiency_rows(
                 group: cand.key.label(),
                 source,
             })?;
+            let ci95 = sample_efficiency_ci(
+                &cand.per_run,
+                &baseline.per_run,
+                PAPER_FINAL_EPISODES,
+                PAPER_WINDOW,
+                0.95,
+                CURVE_BOOTSTRAP_RESAMPLES,
+                BOOTSTRAP_SEED,
+            );
             if !result.at_paper_length {
                 notes.push(format!(
                     "{}: MASAC (1 step)'s value is read after {} episodes (last common episode), not after the paper's {PAPER_FINAL_EPISODES}",
@@ -329,6 +358,7 @@ fn efficiency_rows(
                 scenario: baseline.key.scenario,
                 candidate: cand.key.clone(),
                 result,
+                ci95,
             });
         }
     }
@@ -373,21 +403,32 @@ fn table1_entry(
             None => missing.push(format!("{} (checkpoint not evaluated)", r.name)),
         }
     }
-    let cell = if counts.is_empty() {
-        None
-    } else {
-        Some(success_cell(&counts).map_err(|source| ReportError::Counts {
-            group: key.label(),
-            episodes,
-            source,
-        })?)
+    let combine = |counts: &[EvalCounts]| -> Result<Option<SuccessCell>, ReportError> {
+        if counts.is_empty() {
+            return Ok(None);
+        }
+        success_cell(counts)
+            .map(Some)
+            .map_err(|source| ReportError::Counts {
+                group: key.label(),
+                episodes,
+                source,
+            })
     };
+    let cell = combine(&counts)?;
+    let (fresh_counts, fresh_run_names): (Vec<EvalCounts>, Vec<String>) = runs
+        .iter()
+        .filter_map(|r| r.fresh_evals.get(&episodes).map(|c| (*c, r.name.clone())))
+        .unzip();
+    let fresh = combine(&fresh_counts)?;
     Ok(Table1Entry {
         key,
         episodes,
         cell,
         run_names,
         missing,
+        fresh,
+        fresh_run_names,
     })
 }
 
@@ -466,11 +507,11 @@ fn bias_entry(key: GroupKey, runs: &[RunData], notes: &mut Vec<String>) -> Optio
     })
 }
 
-/// Fig. 3 for one scenario: the smoothed mean of every group, with its SEM band.
+/// Fig. 3 for one scenario: the smoothed mean of every group, with its 95 % bootstrap band.
 pub fn fig3_chart(report: &Report, scenario: ScenarioName) -> Chart {
     let mut series = Vec::new();
     let mut notes = vec![format!(
-        "Trailing moving average over {PAPER_WINDOW} episodes; band = ±1 standard error over runs (sample std / sqrt(n))."
+        "Trailing moving average over {PAPER_WINDOW} episodes, mean over runs; band = 95 % percentile bootstrap of that mean over runs ({CURVE_BOOTSTRAP_RESAMPLES} resamples of whole runs)."
     )];
     for g in report.groups.iter().filter(|g| g.key.scenario == scenario) {
         series.push(curve_series(g, color(&g.key), false));
@@ -552,10 +593,9 @@ fn curve_series(g: &GroupCurves, color: &'static str, right_axis: bool) -> Serie
             .map(|&i| ((i + 1) as f64, g.smoothed.mean[i]))
             .collect(),
         band: g
-            .smoothed
-            .sem
+            .band95
             .as_ref()
-            .map(|s| idx.iter().map(|&i| s[i]).collect()),
+            .map(|b| idx.iter().map(|&i| b[i]).collect()),
         right_axis,
         dashed: false,
     }
@@ -594,7 +634,8 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     let _ = writeln!(
         s,
         "Curves: trailing moving average over {PAPER_WINDOW} episodes, mean over runs; ± is one \
-         standard error over runs (sample std with n−1, divided by √n). Paper values are from the \
+         standard error over runs (sample std with n−1, divided by √n); Fig. 3's band is the 95 % \
+         percentile-bootstrap interval of the mean over runs. Paper values are from the \
          paper's text (5 runs × 5000 episodes). Where fewer runs or episodes exist here, the \
          numbers are not comparable one-to-one; the notes say so.\n"
     );
@@ -633,8 +674,16 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             scenario_stem(sc)
         );
     }
-    let _ = writeln!(s, "| scenario | MASAC (1 step) value read at | target return | MAMBPO reaches it after | ratio | paper |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "Ratio = MASAC (1 step)'s episodes / the episodes after which MAMBPO's mean curve first \
+         reaches MASAC's final value. 95 % CI: percentile bootstrap over both groups' runs ({} \
+         resamples; a resample in which MAMBPO never reaches the target counts as ratio 0, and \
+         their share is given).\n",
+        CURVE_BOOTSTRAP_RESAMPLES
+    );
+    let _ = writeln!(s, "| scenario | MASAC (1 step) value read at | target return | MAMBPO reaches it after | ratio | 95 % CI | paper | paper in CI |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for row in &report.efficiency {
         let r = &row.result;
         let reached = match r.crossing_episodes {
@@ -645,9 +694,10 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             .ratio
             .map(|x| format!("{x:.2}x"))
             .unwrap_or_else(|| "—".into());
+        let ci = row.ci95.map(|c| c.ratio);
         let _ = writeln!(
             s,
-            "| {} | {} episodes{} | {:.2} | {} | {} | {} episodes, {:.1}x |",
+            "| {} | {} episodes{} | {:.2} | {} | {} | {} | {} episodes, {:.1}x | {} |",
             scenario_stem(row.scenario),
             r.reference_episodes,
             if r.at_paper_length {
@@ -658,8 +708,10 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             r.target_value,
             reached,
             ratio,
+            ratio_ci_text(ci),
             paper::crossing_episodes(row.scenario),
-            paper::efficiency_ratio(row.scenario)
+            paper::efficiency_ratio(row.scenario),
+            yes_no(ratio_inside(paper::efficiency_ratio(row.scenario), ci))
         );
     }
     if report.efficiency.is_empty() {
@@ -677,12 +729,14 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
                 }
                 _ => "does not reach it".to_string(),
             };
+            let ci = row.ci95.and_then(|c| c.at_baseline_final);
             let _ = writeln!(
                 s,
-                "\n{}: MASAC (1 step)'s {PAPER_FINAL_EPISODES}-episode value is {:.2}; MAMBPO's curve, {} episodes long, {reached} (paper: after {} episodes, {:.1}x).",
+                "\n{}: MASAC (1 step)'s {PAPER_FINAL_EPISODES}-episode value is {:.2}; MAMBPO's curve, {} episodes long, {reached}; 95 % CI {} (paper: after {} episodes, {:.1}x).",
                 scenario_stem(row.scenario),
                 f.target_value,
                 row.result.candidate_episodes,
+                ratio_ci_text(ci),
                 paper::crossing_episodes(row.scenario),
                 paper::efficiency_ratio(row.scenario)
             );
@@ -695,16 +749,19 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     );
     let _ = writeln!(
         s,
-        "250 deterministic episodes per run and checkpoint; mean over runs ± SEM; `n` = runs \
-         evaluated; 95 % CI = percentile bootstrap of the mean over runs ({} resamples, from two \
-         runs on); \"paper in CI\" says whether the paper's value lies inside it.\n",
+        "The paper's protocol: 250 deterministic episodes per run and checkpoint, the same episodes \
+         for every run; mean over runs ± SEM; `n` = runs evaluated; 95 % CI = percentile \
+         bootstrap of the mean over runs ({} resamples, from two runs on); \"paper in CI\" says \
+         whether the paper's value lies inside it. \"Fresh\": the same checkpoint on fresh \
+         episodes, a set of its own per run and checkpoint, so that the luck of the one fixed set \
+         does not repeat down a column.\n",
         aggregate::BOOTSTRAP_RESAMPLES
     );
     let _ = writeln!(
         s,
-        "| scenario | group | episodes | measured | 95 % CI | paper | paper in CI | runs missing |"
+        "| scenario | group | episodes | measured | 95 % CI | paper | paper in CI | fresh episodes | fresh 95 % CI | paper in fresh CI | runs missing |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for e in &report.table1 {
         let paper = paper_table1(&e.key, e.episodes);
         let paper_value = paper
@@ -715,24 +772,30 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             None => "not available".into(),
         };
         let ci = e.cell.as_ref().and_then(|c| c.ci95);
-        let ci_text = ci
-            .map(|(lo, hi)| format!("{:.1}–{:.1}%", 100.0 * lo, 100.0 * hi))
-            .unwrap_or_else(|| "—".into());
-        let inside = match paper_inside(paper, ci) {
-            Some(true) => "yes",
-            Some(false) => "no",
-            None => "—",
+        let ci_text = percent_ci_text(ci);
+        let fresh = match &e.fresh {
+            Some(c) => format!(
+                "{} (n={}, {} ep/run)",
+                pm_percent(c.rate, c.sem),
+                c.runs,
+                c.episodes / c.runs as u32
+            ),
+            None => "—".into(),
         };
+        let fresh_ci = e.fresh.as_ref().and_then(|c| c.ci95);
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             scenario_stem(e.key.scenario),
             e.key.label(),
             e.episodes,
             measured,
             ci_text,
             paper_value,
-            inside,
+            yes_no(paper_inside(paper, ci)),
+            fresh,
+            percent_ci_text(fresh_ci),
+            yes_no(paper_inside(paper, fresh_ci)),
             if e.missing.is_empty() {
                 "none".to_owned()
             } else {
@@ -747,21 +810,33 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     let _ = writeln!(s, "| scenario | group | episodes | runs |");
     let _ = writeln!(s, "|---|---|---|---|");
     for e in &report.table1 {
-        let Some(c) = &e.cell else { continue };
-        let runs: Vec<String> = e
-            .run_names
-            .iter()
-            .zip(&c.per_run)
-            .map(|(name, r)| format!("{name} {:.1}%", 100.0 * r))
-            .collect();
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} |",
-            scenario_stem(e.key.scenario),
-            e.key.label(),
-            e.episodes,
-            runs.join(", ")
-        );
+        let per_run = |cell: &Option<SuccessCell>, names: &[String]| -> Option<String> {
+            let c = cell.as_ref()?;
+            let runs: Vec<String> = names
+                .iter()
+                .zip(&c.per_run)
+                .map(|(name, r)| format!("{name} {:.1}%", 100.0 * r))
+                .collect();
+            Some(runs.join(", "))
+        };
+        if let Some(runs) = per_run(&e.cell, &e.run_names) {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {runs} |",
+                scenario_stem(e.key.scenario),
+                e.key.label(),
+                e.episodes
+            );
+        }
+        if let Some(runs) = per_run(&e.fresh, &e.fresh_run_names) {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} (fresh) | {runs} |",
+                scenario_stem(e.key.scenario),
+                e.key.label(),
+                e.episodes
+            );
+        }
     }
     let _ = writeln!(s, "\nNavigation failures by cause, as a fraction of the failed episodes (pooled over runs):\n");
     let _ = writeln!(s, "| group | episodes | failed episodes | collision only | not covered only | both | paper (5000 episodes) |");
@@ -915,6 +990,38 @@ fn pm_percent(v: f64, sem: Option<f64>) -> String {
     }
 }
 
+fn yes_no(inside: Option<bool>) -> &'static str {
+    match inside {
+        Some(true) => "yes",
+        Some(false) => "no",
+        None => "—",
+    }
+}
+
+fn percent_ci_text(ci: Option<(f64, f64)>) -> String {
+    ci.map(|(lo, hi)| format!("{:.1}–{:.1}%", 100.0 * lo, 100.0 * hi))
+        .unwrap_or_else(|| "—".into())
+}
+
+fn ratio_ci_text(ci: Option<RatioInterval>) -> String {
+    match ci {
+        None => "—".into(),
+        Some(c) if c.unreached > 0.0 => format!(
+            "{:.2}–{:.2}x ({:.0}% of resamples never reach it)",
+            c.ci.0,
+            c.ci.1,
+            100.0 * c.unreached
+        ),
+        Some(c) => format!("{:.2}–{:.2}x", c.ci.0, c.ci.1),
+    }
+}
+
+/// Whether the paper's ratio lies inside a bootstrap interval of the ratio.
+fn ratio_inside(paper_ratio: f64, ci: Option<RatioInterval>) -> Option<bool> {
+    let (lo, hi) = ci?.ci;
+    Some((lo..=hi).contains(&paper_ratio))
+}
+
 /// Whether the paper's value (in percent) lies inside a 95 % interval of rates (0..1); `None`
 /// when either is missing.
 fn paper_inside(paper_percent: Option<f64>, ci95: Option<(f64, f64)>) -> Option<bool> {
@@ -939,6 +1046,7 @@ pub fn report_json(report: &Report) -> serde_json::Value {
             "common_episodes": g.smoothed.common_length(),
             "smoothed_mean": g.smoothed.mean,
             "smoothed_sem": g.smoothed.sem,
+            "smoothed_ci95": g.band95.as_ref().map(|b| b.iter().map(|&(lo, hi)| [lo, hi]).collect::<Vec<_>>()),
         })).collect::<Vec<_>>(),
         "efficiency": report.efficiency.iter().map(|e| json!({
             "scenario": e.scenario.as_str(),
@@ -953,6 +1061,8 @@ pub fn report_json(report: &Report) -> serde_json::Value {
                 "crossing_episodes": f.crossing_episodes,
                 "ratio": f.ratio,
             })),
+            "ratio_ci95": e.ci95.map(|c| ratio_json(c.ratio)),
+            "at_baseline_final_ratio_ci95": e.ci95.and_then(|c| c.at_baseline_final).map(ratio_json),
             "paper_crossing_episodes": paper::crossing_episodes(e.scenario),
             "paper_ratio": paper::efficiency_ratio(e.scenario),
         })).collect::<Vec<_>>(),
@@ -972,6 +1082,17 @@ pub fn report_json(report: &Report) -> serde_json::Value {
                 .map(|(name, rate)| json!({"run": name, "rate": rate}))
                 .collect::<Vec<_>>()),
             "failure_fractions": e.cell.as_ref().and_then(|c| c.failure_fractions),
+            "fresh": e.fresh.as_ref().map(|c| json!({
+                "runs": c.runs,
+                "episodes": c.episodes,
+                "rate": c.rate,
+                "sem": c.sem,
+                "ci95": c.ci95.map(|(lo, hi)| [lo, hi]),
+                "paper_inside_ci": paper_inside(paper_table1(&e.key, e.episodes), c.ci95),
+                "per_run": e.fresh_run_names.iter().zip(&c.per_run)
+                    .map(|(name, rate)| json!({"run": name, "rate": rate}))
+                    .collect::<Vec<_>>(),
+            })),
             "missing": e.missing,
             "paper_percent": paper_table1(&e.key, e.episodes),
             "variant": e.key.variant,
@@ -994,6 +1115,10 @@ pub fn report_json(report: &Report) -> serde_json::Value {
         })).collect::<Vec<_>>(),
         "notes": report.notes,
     })
+}
+
+fn ratio_json(c: RatioInterval) -> serde_json::Value {
+    json!({"lo": c.ci.0, "hi": c.ci.1, "unreached": c.unreached})
 }
 
 /// Writes `SUMMARY.md`, `report.json` and the SVG figures into `out_dir` (each file atomically)

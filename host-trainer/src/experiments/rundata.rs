@@ -37,6 +37,8 @@ pub struct RunData {
     pub returns_gap_at: Option<u64>,
     /// Deterministic evaluations, keyed by the checkpoint's training episodes.
     pub evals: BTreeMap<u64, EvalCounts>,
+    /// Evaluations on fresh episodes (a seed per run and checkpoint), keyed the same way.
+    pub fresh_evals: BTreeMap<u64, EvalCounts>,
     /// World-model quality per checkpoint (MAMBPO runs), keyed by training episodes.
     pub model_quality: BTreeMap<u64, ModelQuality>,
     /// Checkpoints present, in training episodes.

@@ -31,6 +31,9 @@ pub const METRICS_FILE: &str = "metrics.jsonl";
 pub const CHECKPOINT_DIR: &str = "checkpoints";
 /// The evaluation directory.
 pub const EVAL_DIR: &str = "eval";
+
+/// The fresh evaluations' directory, inside [`EVAL_DIR`] (SPEC §8: a seed per run and checkpoint).
+pub const FRESH_EVAL_DIR: &str = "fresh";
 /// The trainer's full resumable state (replay buffer, RNGs, optimisers) at the newest checkpoint.
 pub const RESUME_STATE: &str = "resume.state";
 
@@ -148,7 +151,8 @@ pub fn load(dir: &Path) -> Result<RunData, RunDirError> {
     } else {
         Metrics::default()
     };
-    let evals = read_evals(dir)?;
+    let evals = read_evals(&dir.join(EVAL_DIR))?;
+    let fresh_evals = read_evals(&fresh_eval_dir(dir))?;
     let model_quality = metrics.model_quality;
     Ok(RunData {
         name: dir
@@ -165,6 +169,7 @@ pub fn load(dir: &Path) -> Result<RunData, RunDirError> {
         returns: metrics.returns,
         returns_gap_at: metrics.returns_gap_at,
         evals,
+        fresh_evals,
         model_quality,
         checkpoints: checkpoints(dir)?,
     })
@@ -288,8 +293,9 @@ pub fn checkpoints(dir: &Path) -> Result<Vec<u64>, RunDirError> {
     ))
 }
 
-fn read_evals(dir: &Path) -> Result<BTreeMap<u64, EvalCounts>, RunDirError> {
-    let edir = dir.join(EVAL_DIR);
+/// The evaluation files directly in `edir`, by checkpoint.
+fn read_evals(edir: &Path) -> Result<BTreeMap<u64, EvalCounts>, RunDirError> {
+    let edir = edir.to_owned();
     let mut out = BTreeMap::new();
     if !edir.exists() {
         return Ok(out);
@@ -302,7 +308,11 @@ fn read_evals(dir: &Path) -> Result<BTreeMap<u64, EvalCounts>, RunDirError> {
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| {
-            let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+            let name = p
+                .is_file()
+                .then(|| p.file_name())
+                .flatten()
+                .map(|n| n.to_string_lossy().into_owned());
             name.is_some_and(|n| !n.starts_with('.') && n.ends_with(".json"))
         })
         .collect();
@@ -318,8 +328,27 @@ fn read_evals(dir: &Path) -> Result<BTreeMap<u64, EvalCounts>, RunDirError> {
 
 /// Whether `dir` has an evaluation of the checkpoint after `episodes` episodes.
 pub fn has_eval(dir: &Path, episodes: u64) -> bool {
+    has_eval_in(&dir.join(EVAL_DIR), episodes)
+}
+
+/// Whether `dir` has a fresh evaluation of the checkpoint after `episodes` episodes.
+pub fn has_fresh_eval(dir: &Path, episodes: u64) -> bool {
+    has_eval_in(&fresh_eval_dir(dir), episodes)
+}
+
+/// The directory of a run's fresh evaluations.
+pub fn fresh_eval_dir(dir: &Path) -> PathBuf {
+    dir.join(EVAL_DIR).join(FRESH_EVAL_DIR)
+}
+
+/// Where the fresh evaluation of checkpoint `episodes` with seed `seed` is written.
+pub fn fresh_eval_path(dir: &Path, episodes: u64, seed: u64) -> PathBuf {
+    fresh_eval_dir(dir).join(format!("{}seed_{seed}.json", eval_file_prefix(episodes)))
+}
+
+fn has_eval_in(edir: &Path, episodes: u64) -> bool {
     let prefix = eval_file_prefix(episodes);
-    std::fs::read_dir(dir.join(EVAL_DIR))
+    std::fs::read_dir(edir)
         .into_iter()
         .flatten()
         .filter_map(Result::ok)

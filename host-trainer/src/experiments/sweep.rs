@@ -41,6 +41,9 @@ pub struct PlannedRun {
     pub state: RunState,
     /// Evaluation checkpoints that have no evaluation file yet.
     pub pending_evals: Vec<u64>,
+    /// Evaluation checkpoints that have no fresh evaluation file yet (empty when the run has
+    /// no fresh evaluations).
+    pub pending_fresh_evals: Vec<u64>,
 }
 
 impl PlannedRun {
@@ -54,12 +57,19 @@ impl PlannedRun {
             RunState::Fresh => out.push(self.spec.train_args(false)),
         }
         out.extend(self.pending_evals.iter().map(|&k| self.spec.eval_args(k)));
+        out.extend(
+            self.pending_fresh_evals
+                .iter()
+                .filter_map(|&k| self.spec.fresh_eval_args(k)),
+        );
         out
     }
 
     /// True when nothing is left to do.
     pub fn is_done(&self) -> bool {
-        self.state == RunState::Complete && self.pending_evals.is_empty()
+        self.state == RunState::Complete
+            && self.pending_evals.is_empty()
+            && self.pending_fresh_evals.is_empty()
     }
 }
 
@@ -101,10 +111,20 @@ pub fn plan(runs: &[RunSpec]) -> Result<Vec<PlannedRun>, SweepError> {
                 .copied()
                 .filter(|&k| !rundir::has_eval(&spec.dir, k))
                 .collect();
+            let pending_fresh_evals = if spec.fresh_eval_episodes == 0 {
+                Vec::new()
+            } else {
+                spec.eval_checkpoints
+                    .iter()
+                    .copied()
+                    .filter(|&k| !rundir::has_fresh_eval(&spec.dir, k))
+                    .collect()
+            };
             Ok(PlannedRun {
                 spec: spec.clone(),
                 state,
                 pending_evals,
+                pending_fresh_evals,
             })
         })
         .collect()
@@ -288,10 +308,23 @@ pub fn describe(run: &PlannedRun) -> String {
         } => format!("resume from checkpoint at episode {checkpoint_episodes}"),
         RunState::Fresh => "new".to_owned(),
     };
-    match (run.is_done(), run.pending_evals.len()) {
-        (true, _) => "complete, skipped".to_owned(),
-        (false, 0) => train,
-        (false, n) => format!("{train}; {n} evaluation(s) to do"),
+    if run.is_done() {
+        return "complete, skipped".to_owned();
+    }
+    let mut todo = Vec::new();
+    if !run.pending_evals.is_empty() {
+        todo.push(format!("{} evaluation(s)", run.pending_evals.len()));
+    }
+    if !run.pending_fresh_evals.is_empty() {
+        todo.push(format!(
+            "{} on fresh episodes",
+            run.pending_fresh_evals.len()
+        ));
+    }
+    if todo.is_empty() {
+        train
+    } else {
+        format!("{train}; {} to do", todo.join(", "))
     }
 }
 

@@ -79,7 +79,7 @@ enum Command {
         #[arg(long, default_value_t = 250)]
         episodes: u64,
         /// Evaluation seed (episode e uses episode_rng(seed, e)).
-        #[arg(long, default_value_t = 1_000_000)]
+        #[arg(long, default_value_t = host_trainer::eval::PAPER_EVAL_SEED)]
         seed: u64,
         /// JSON output path.
         #[arg(long)]
@@ -100,7 +100,7 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         episodes: u64,
         /// Seed of those episodes.
-        #[arg(long, default_value_t = 1_000_000)]
+        #[arg(long, default_value_t = host_trainer::eval::PAPER_EVAL_SEED)]
         seed: u64,
     },
     /// A short end-to-end demo: train a few hundred episodes, evaluate, export blobs.
