@@ -89,10 +89,18 @@ fn sweep_then_report_on_real_runs() {
             .status()
             .unwrap();
         assert!(status.success());
-        assert_eq!(
-            std::fs::read(&written).unwrap(),
-            std::fs::read(&by_hand).unwrap()
-        );
+        let sweep_bytes = std::fs::read(&written).unwrap();
+        assert_eq!(sweep_bytes, std::fs::read(&by_hand).unwrap());
+        // `eval --fresh` finds that seed and that file itself.
+        std::fs::remove_file(&written).unwrap();
+        let status = Command::new(exe)
+            .arg("eval")
+            .arg(&d.dir)
+            .args(["--checkpoint", "2", "--episodes", "3", "--fresh"])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        assert_eq!(std::fs::read(&written).unwrap(), sweep_bytes);
     }
     let mambpo = data.iter().find(|d| d.algo == Algo::Mambpo).unwrap();
     assert!(

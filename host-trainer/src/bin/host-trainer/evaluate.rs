@@ -48,6 +48,34 @@ pub(crate) fn load_checkpoint(
     host_trainer::checkpoint::load_policy(&path).map_err(|e| input(e.into()))
 }
 
+/// `host-trainer eval`: the paper's fixed set unless `--seed` or `--fresh` says otherwise.
+pub(crate) fn eval_command(
+    run: &std::path::Path,
+    which: &str,
+    episodes: Option<u64>,
+    seed: Option<u64>,
+    fresh: bool,
+    out: Option<PathBuf>,
+) -> Result<(), Failure> {
+    use host_trainer::eval::{
+        fresh_eval_seed, FRESH_EVAL_EPISODES, PAPER_EVAL_EPISODES, PAPER_EVAL_SEED,
+    };
+    if !fresh {
+        let (episodes, seed) = (
+            episodes.unwrap_or(PAPER_EVAL_EPISODES),
+            seed.unwrap_or(PAPER_EVAL_SEED),
+        );
+        return eval(run, which, episodes, seed, out).map(|_| ());
+    }
+    let (episode, _) = find_checkpoint(run, which)?;
+    let ckpt = load_checkpoint(run, &episode.to_string())?;
+    let seed = fresh_eval_seed(ckpt.config.seed, episode);
+    let out = out
+        .unwrap_or_else(|| host_trainer::experiments::rundir::fresh_eval_path(run, episode, seed));
+    let episodes = episodes.unwrap_or(FRESH_EVAL_EPISODES);
+    eval(run, &episode.to_string(), episodes, seed, Some(out)).map(|_| ())
+}
+
 pub(crate) fn eval(
     run: &std::path::Path,
     which: &str,

@@ -23,7 +23,6 @@ mod train;
 
 use bench::{bench, peak};
 use conformance::conformance;
-use evaluate::eval;
 use export::export;
 use failure::{experiment_failure, input, Failure};
 use quickstart::quickstart;
@@ -75,12 +74,17 @@ enum Command {
         /// Checkpoint: episodes trained (e.g. 1250), or `last`.
         #[arg(long, default_value = "last")]
         checkpoint: String,
-        /// Evaluation episodes.
-        #[arg(long, default_value_t = 250)]
-        episodes: u64,
-        /// Evaluation seed (episode e uses episode_rng(seed, e)).
-        #[arg(long, default_value_t = host_trainer::eval::PAPER_EVAL_SEED)]
-        seed: u64,
+        /// Evaluation episodes [default: 250, the paper's; 1000 with --fresh].
+        #[arg(long)]
+        episodes: Option<u64>,
+        /// Evaluation seed (episode e uses episode_rng(seed, e)) [default: 1000000, the paper's
+        /// fixed set].
+        #[arg(long, conflicts_with = "fresh")]
+        seed: Option<u64>,
+        /// Fresh episodes: the seed of this run and checkpoint (SPEC §8), written by default to
+        /// RUN/eval/fresh/ep_K_seed_S.json, where `report` finds them.
+        #[arg(long)]
+        fresh: bool,
         /// JSON output path.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -305,8 +309,9 @@ fn main() -> ExitCode {
             checkpoint,
             episodes,
             seed,
+            fresh,
             out,
-        } => eval(&run, &checkpoint, episodes, seed, out).map(|_| ()),
+        } => evaluate::eval_command(&run, &checkpoint, episodes, seed, fresh, out),
         Command::Export {
             run,
             checkpoint,
