@@ -10,7 +10,10 @@
 //! - [`env`](mod@env): [`Env`], the one interface that the trainer, the firmware runner, replay and the
 //!   benchmark all drive;
 //! - [`episode`]: per-episode success bookkeeping ([`EpisodeTracker`]) and the shared evaluation RNG
-//!   ([`episode_rng`]).
+//!   ([`episode_rng`]);
+//! - [`swarm`]: the same physics for any number of robots, landmarks, obstacles and prey, described
+//!   by a [`swarm::ScenarioSpec`], with a [`swarm::Task`] trait for new tasks; the paper's two
+//!   scenarios are its presets and reproduce [`Env`] bit for bit.
 //!
 //! Every random draw comes from a generator the caller passes in; the world holds no RNG.
 
@@ -24,6 +27,7 @@ pub mod error;
 pub mod physics;
 pub mod prey;
 pub mod spread;
+pub mod swarm;
 pub mod tag;
 
 pub use env::{Env, EnvConfig, PreyPolicy, Scenario, StepInfo};
