@@ -2,7 +2,8 @@
 //! flags, observation extra and success worked out by hand on hand-placed states.
 
 use firmware_sim::world::swarm::{
-    CoverageParams, ObservationMode, ScenarioSpec, SwarmTracker, SwarmWorld, SweepCoverage, Task,
+    CoverageParams, ObservationMode, ScenarioSpec, SpecError, SwarmError, SwarmTracker, SwarmWorld,
+    SweepCoverage, Task,
 };
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -21,7 +22,7 @@ fn world() -> SwarmWorld {
         landmarks: 2,
         obstacles: 0,
     };
-    let task = SweepCoverage::new(&s, CoverageParams::default());
+    let task = SweepCoverage::new(&s, CoverageParams::default()).unwrap();
     SwarmWorld::with_task(s, Box::new(task)).unwrap()
 }
 
@@ -128,9 +129,42 @@ fn the_task_drives_the_reset_from_the_callers_rng() {
         .all(|p| p[0].abs() < 1.0 && p[1].abs() < 1.0));
     // The task can also be driven without a world (a user's own loop).
     let s = *a.spec();
-    let mut task = SweepCoverage::new(&s, CoverageParams::default());
+    let mut task = SweepCoverage::new(&s, CoverageParams::default()).unwrap();
     assert_eq!(task.visited(), &[false; 4]);
     let mut state = a.state().clone();
     task.reset(&mut state, &mut Xoshiro256PlusPlus::seed_from_u64(5));
     assert_eq!(&state, a.state());
+}
+
+#[test]
+fn a_task_built_for_another_spec_is_refused() {
+    let mut s = ScenarioSpec::simple_spread();
+    s.landmarks.count = 4;
+    let task = SweepCoverage::new(&s, CoverageParams::default()).unwrap();
+    s.landmarks.count = 5;
+    assert_eq!(
+        SwarmWorld::with_task(s, Box::new(task)).unwrap_err(),
+        SwarmError::Spec(SpecError::TaskMismatch {
+            task: "sweep_coverage".into(),
+            field: "landmarks.count",
+            expected: 4,
+            got: 5,
+        })
+    );
+    let bad = CoverageParams {
+        visit_dist: -1.0,
+        ..CoverageParams::default()
+    };
+    assert_eq!(
+        SweepCoverage::new(&s, bad).unwrap_err(),
+        SpecError::NotPositive {
+            field: "coverage.visit_dist",
+            value: -1.0
+        }
+    );
+    // The task's settings are configuration too.
+    let p: CoverageParams = toml::from_str("visit_reward = 5.0").unwrap();
+    assert_eq!(p.visit_reward, 5.0);
+    assert_eq!(p.visit_dist, CoverageParams::default().visit_dist);
+    assert!(toml::from_str::<CoverageParams>("visit_radius = 1.0").is_err());
 }

@@ -1,6 +1,6 @@
-//! The `k_nearest` observation against a brute-force computation written here: sort every other
-//! entity by centre distance (ties by index), keep k, pad with `[0, 0, 0]`. Random states, exact
-//! ties, fewer entities than k, k = 0, and the size's independence of N.
+//! Observation layouts against computations written here. `k_nearest`: sort every other
+//! entity by centre distance (ties by index), keep k, pad with `[0, 0, 0]` (random states, exact
+//! ties, fewer entities than k, k = 0, the size's independence of N); `full` at N = 6.
 
 use firmware_sim::world::swarm::{ObservationMode, ScenarioSpec, SwarmWorld, TaskFamily};
 use rand_core::{RngCore, SeedableRng};
@@ -191,5 +191,51 @@ fn size_does_not_depend_on_n() {
             dims.iter().all(|&d| d == 4 + 3 * 8 + 4 * prey),
             "{task:?}: {dims:?}"
         );
+    }
+}
+
+#[test]
+fn full_layout_grows_with_the_swarm_like_the_papers() {
+    // SPEC.md §2/§3's layout for any counts: [v_i, p_i, L − p_i…, O − p_i…, p_j − p_i for the
+    // other agents in world order (robots, then prey), v of every prey], then navigation's
+    // silent communication channels (2 zeros per other robot).
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+    for (family, n, l, o, prey) in [
+        (TaskFamily::Navigation, 6, 4, 2, 1),
+        (TaskFamily::Pursuit, 6, 0, 3, 2),
+        (TaskFamily::Navigation, 1, 1, 0, 0),
+    ] {
+        let mut s = ScenarioSpec::preset(family);
+        s.robots.count = n;
+        s.landmarks.count = l;
+        s.obstacles.count = o;
+        s.prey.count = prey;
+        let mut world = SwarmWorld::new(s).unwrap();
+        let (p, v) = (
+            points(&mut rng, n + prey, 1.0),
+            points(&mut rng, n + prey, 1.0),
+        );
+        let (lm, ob) = (points(&mut rng, l, 1.0), points(&mut rng, o, 1.0));
+        world.set_state(&p, &v, &lm, &ob).unwrap();
+        for i in 0..n {
+            let mut want = vec![v[i][0], v[i][1], p[i][0], p[i][1]];
+            for f in lm.iter().chain(&ob) {
+                want.extend([f[0] - p[i][0], f[1] - p[i][1]]);
+            }
+            for (j, q) in p.iter().enumerate() {
+                if j != i {
+                    want.extend([q[0] - p[i][0], q[1] - p[i][1]]);
+                }
+            }
+            for q in &v[n..] {
+                want.extend(q);
+            }
+            if family == TaskFamily::Navigation {
+                want.extend(vec![0.0; 2 * (n - 1)]);
+            }
+            let mut obs = vec![f64::NAN; world.obs_dim()];
+            world.observe(i, &mut obs).unwrap();
+            assert_eq!(obs, want, "{family:?} n {n} robot {i}");
+        }
     }
 }

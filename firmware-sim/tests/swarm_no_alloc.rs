@@ -39,7 +39,7 @@ fn worlds() -> Vec<SwarmWorld> {
                 out.push(SwarmWorld::new(tag).unwrap());
             }
             nav.landmarks.count = 2 * n;
-            let task = SweepCoverage::new(&nav, CoverageParams::default());
+            let task = SweepCoverage::new(&nav, CoverageParams::default()).unwrap();
             out.push(SwarmWorld::with_task(nav, Box::new(task)).unwrap());
         }
     }

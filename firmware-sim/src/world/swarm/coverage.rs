@@ -24,7 +24,8 @@ use rand_core::RngCore;
 use serde::{Deserialize, Serialize};
 
 use crate::world::swarm::{
-    reset_uniform, ObservationMode, ResetArena, ScenarioSpec, SwarmInfo, SwarmState, Task,
+    reset_uniform, ObservationMode, ResetArena, ScenarioSpec, SpecError, SwarmInfo, SwarmState,
+    Task,
 };
 
 /// The task's own settings (TOML-friendly; defaults in brackets).
@@ -40,6 +41,33 @@ pub struct CoverageParams {
     pub distance_weight: f64,
     /// Penalty per colliding robot pair (1.0).
     pub collision_penalty: f64,
+}
+
+impl CoverageParams {
+    /// Checks every field; the error names it (`coverage.visit_dist`, ...).
+    pub fn validate(&self) -> Result<(), SpecError> {
+        positive("coverage.visit_dist", self.visit_dist)?;
+        finite("coverage.visit_reward", self.visit_reward)?;
+        finite("coverage.distance_weight", self.distance_weight)?;
+        finite("coverage.collision_penalty", self.collision_penalty)
+    }
+}
+
+fn finite(field: &'static str, value: f64) -> Result<(), SpecError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(SpecError::NotFinite { field, value })
+    }
+}
+
+fn positive(field: &'static str, value: f64) -> Result<(), SpecError> {
+    finite(field, value)?;
+    if value > 0.0 {
+        Ok(())
+    } else {
+        Err(SpecError::NotPositive { field, value })
+    }
 }
 
 impl Default for CoverageParams {
@@ -64,15 +92,18 @@ pub struct SweepCoverage {
 }
 
 impl SweepCoverage {
-    /// The task on the spec's landmarks, arenas and collision distance.
-    pub fn new(spec: &ScenarioSpec, params: CoverageParams) -> Self {
-        SweepCoverage {
+    /// The task on the spec's landmarks, arenas and collision distance. Validates both, since
+    /// the visited flags are sized from the spec here.
+    pub fn new(spec: &ScenarioSpec, params: CoverageParams) -> Result<Self, SpecError> {
+        spec.validate()?;
+        params.validate()?;
+        Ok(SweepCoverage {
             params,
             arena: ResetArena::from_spec(spec),
             collision_dist: spec.collision_dist(),
             visited: vec![false; spec.landmarks.count],
             n_visited: 0,
-        }
+        })
     }
 
     /// Which landmarks have been visited this episode.
@@ -139,6 +170,19 @@ impl Task for SweepCoverage {
             touching_prey: 0,
             goal: self.n_visited == self.visited.len(),
             violation: pairs > 0,
+        }
+    }
+
+    fn check_spec(&self, spec: &ScenarioSpec) -> Result<(), SpecError> {
+        if spec.landmarks.count == self.visited.len() {
+            Ok(())
+        } else {
+            Err(SpecError::TaskMismatch {
+                task: self.name().to_owned(),
+                field: "landmarks.count",
+                expected: self.visited.len(),
+                got: spec.landmarks.count,
+            })
         }
     }
 

@@ -198,13 +198,17 @@ pub enum SpecError {
         /// What was given.
         value: f64,
     },
-    /// A number that must not be negative is.
-    #[error("{field} must not be negative, got {value}")]
-    Negative {
+    /// A task built for one spec is given a world of another: the counts disagree.
+    #[error("{field} is {got} in the spec, but the task {task} was built for {expected}")]
+    TaskMismatch {
+        /// The task's name.
+        task: String,
         /// The key.
         field: &'static str,
-        /// What was given.
-        value: f64,
+        /// What the task was built for.
+        expected: usize,
+        /// What the spec says.
+        got: usize,
     },
 }
 

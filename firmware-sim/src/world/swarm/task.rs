@@ -21,7 +21,7 @@
 
 use rand_core::RngCore;
 
-use super::spec::{ObservationMode, ScenarioSpec};
+use super::spec::{ObservationMode, ScenarioSpec, SpecError};
 use super::world::SwarmState;
 use crate::world::physics::{dist, uniform_point};
 
@@ -53,6 +53,14 @@ pub trait Task: Send {
     /// Reward and flags of the post-step `state`; `collisions` (one per robot, zeroed) may be
     /// filled with the task's per-robot collision counts.
     fn evaluate(&mut self, state: &SwarmState, collisions: &mut [u32]) -> SwarmInfo;
+
+    /// Refuses a spec the task cannot run on (say, another landmark count than the task sized its
+    /// buffers for). [`SwarmWorld::with_task`](super::SwarmWorld::with_task) calls it, so that a
+    /// mismatch is an error at construction and never an index panic mid-episode. Default: any.
+    fn check_spec(&self, spec: &ScenarioSpec) -> Result<(), SpecError> {
+        let _ = spec;
+        Ok(())
+    }
 
     /// How many numbers the task appends to each robot's observation in `mode` (default none).
     fn extra_obs_dim(&self, mode: ObservationMode) -> usize {

@@ -65,16 +65,18 @@ pub struct SwarmState {
 }
 
 impl SwarmState {
-    /// All-zero state for the spec's counts.
-    pub fn zeros(spec: &ScenarioSpec) -> Self {
+    /// All-zero state for the spec's counts (validated first, so that no count can exhaust
+    /// memory).
+    pub fn zeros(spec: &ScenarioSpec) -> Result<Self, SpecError> {
+        spec.validate()?;
         let agents = spec.robots.count + spec.prey.count;
-        SwarmState {
+        Ok(SwarmState {
             n_robots: spec.robots.count,
             p: vec![[0.0; 2]; agents],
             v: vec![[0.0; 2]; agents],
             landmarks: vec![[0.0; 2]; spec.landmarks.count],
             obstacles: vec![[0.0; 2]; spec.obstacles.count],
-        }
+        })
     }
 
     /// N, the learning robots.
@@ -182,7 +184,8 @@ impl SwarmWorld {
     /// physics, prey policy and observation layout (its `task` family only picked defaults and
     /// validation).
     pub fn with_task(spec: ScenarioSpec, task: Box<dyn Task>) -> Result<Self, SwarmError> {
-        spec.validate()?;
+        let state = SwarmState::zeros(&spec)?;
+        task.check_spec(&spec)?;
         let n = spec.robots.count;
         let agents = n + spec.prey.count;
         let mut agent_size = vec![spec.robots.size; n];
@@ -193,7 +196,7 @@ impl SwarmWorld {
         let obs_dim = observe::base_dim(&spec) + extra_dim;
         Ok(SwarmWorld {
             task,
-            state: SwarmState::zeros(&spec),
+            state,
             agent_size,
             agent_max_speed,
             force: vec![[0.0; 2]; agents],
