@@ -330,3 +330,71 @@ fn bad_calls_are_typed_errors() {
     );
     assert_eq!(w.state(), &before, "a refused call changes nothing");
 }
+
+/// A minimal user task with neither landmarks nor prey: rendezvous, reward `−Σ_i |p_i − c|`
+/// with `c` the robots' centroid, goal when every robot is within 0.2 of it.
+struct Rendezvous;
+
+impl firmware_sim::world::swarm::Task for Rendezvous {
+    fn name(&self) -> &str {
+        "rendezvous"
+    }
+    fn reset(
+        &mut self,
+        state: &mut firmware_sim::world::swarm::SwarmState,
+        rng: &mut dyn rand_core::RngCore,
+    ) {
+        for p in state.positions_mut() {
+            *p = [rng.next_u32() as f64 / 4e9, rng.next_u32() as f64 / 4e9];
+        }
+    }
+    fn evaluate(
+        &mut self,
+        state: &firmware_sim::world::swarm::SwarmState,
+        _: &mut [u32],
+    ) -> firmware_sim::world::swarm::SwarmInfo {
+        let r = state.robots();
+        let c = [
+            r.iter().map(|p| p[0]).sum::<f64>() / r.len() as f64,
+            r.iter().map(|p| p[1]).sum::<f64>() / r.len() as f64,
+        ];
+        let d: Vec<f64> = r.iter().map(|p| (p[0] - c[0]).hypot(p[1] - c[1])).collect();
+        firmware_sim::world::swarm::SwarmInfo {
+            team_reward: -d.iter().sum::<f64>(),
+            goal: d.iter().all(|&x| x < 0.2),
+            ..Default::default()
+        }
+    }
+}
+
+#[test]
+fn a_world_for_a_users_task_needs_no_landmark() {
+    let text = "task = \"navigation\"\n[robots]\ncount = 2\n[landmarks]\ncount = 0";
+    let spec: ScenarioSpec = toml::from_str(text).unwrap();
+    let missing = SpecError::Zero {
+        field: "landmarks.count",
+        why: "navigation needs a landmark to cover",
+    };
+    assert_eq!(spec.validate(), Err(missing.clone()));
+    assert_eq!(
+        SwarmWorld::new(spec).unwrap_err(),
+        SwarmError::Spec(missing)
+    );
+    let mut w = SwarmWorld::with_task(spec, Box::new(Rendezvous)).unwrap();
+    assert_eq!(w.task_name(), "rendezvous");
+    // Robots at (0, 0) and (2, 0), beyond any contact force, no action: the centroid is (1, 0)
+    // and each is 1 from it, so R = −2 and no goal.
+    w.set_state(&[[0.0, 0.0], [2.0, 0.0]], &[[0.0; 2]; 2], &[], &[])
+        .unwrap();
+    let info = w
+        .step(
+            &[[0.0; 2]; 2],
+            &mut rand_xoshiro::Xoshiro256PlusPlus::from_seed([2; 32]),
+        )
+        .unwrap();
+    assert_eq!(info.team_reward, -2.0);
+    assert!(!info.goal);
+    // Full layout without landmarks: [v, p, p_other − p]. The silent channels belong to the
+    // built-in navigation task; this task adds no extras.
+    assert_eq!(w.obs_dim(), 6);
+}

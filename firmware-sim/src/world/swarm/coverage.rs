@@ -95,7 +95,7 @@ impl SweepCoverage {
     /// The task on the spec's landmarks, arenas and collision distance. Validates both, since
     /// the visited flags are sized from the spec here.
     pub fn new(spec: &ScenarioSpec, params: CoverageParams) -> Result<Self, SpecError> {
-        spec.validate()?;
+        spec.validate_world()?;
         params.validate()?;
         Ok(SweepCoverage {
             params,

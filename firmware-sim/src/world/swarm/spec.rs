@@ -137,7 +137,8 @@ pub struct SuccessSpec {
     pub collision_dist: Option<f64>,
 }
 
-/// A swarm scenario: everything that selects a world. See the module docs for the TOML form.
+/// A swarm scenario: everything that selects a world. The TOML form is described in
+/// [the `swarm` module docs](super#describing-your-own-swarm-in-toml).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "SpecFile")]
 pub struct ScenarioSpec {
@@ -318,9 +319,32 @@ impl ScenarioSpec {
         }
     }
 
-    /// Checks every field; the first bad one is named in the error. A `k_nearest` count larger
-    /// than what exists is fine (the extra slots are padding).
+    /// Checks every field, and that the family's built-in task can run ([`Self::validate_world`]
+    /// then [`Self::validate_family`]); the first bad field is named in the error.
     pub fn validate(&self) -> Result<(), SpecError> {
+        self.validate_world()?;
+        self.validate_family()
+    }
+
+    /// What the family's built-in task needs beyond a valid world: navigation a landmark to
+    /// cover, pursuit a prey to catch. A user's [`Task`](super::Task) with other needs checks
+    /// them in [`Task::check_spec`](super::Task::check_spec) instead.
+    pub fn validate_family(&self) -> Result<(), SpecError> {
+        match self.task {
+            TaskFamily::Navigation => count(
+                "landmarks.count",
+                self.landmarks.count,
+                1,
+                "navigation needs a landmark to cover",
+            ),
+            TaskFamily::Pursuit => count("prey.count", self.prey.count, 1, "pursuit needs a prey"),
+        }
+    }
+
+    /// Every field a world needs, whatever task runs on it: counts within [`MAX_ENTITIES`],
+    /// sizes, arenas and thresholds positive and finite, speed limits positive (`inf`: none),
+    /// weights finite. A `k_nearest` count larger than what exists is fine (padding).
+    pub fn validate_world(&self) -> Result<(), SpecError> {
         count(
             "robots.count",
             self.robots.count,
@@ -330,15 +354,6 @@ impl ScenarioSpec {
         count("prey.count", self.prey.count, 0, "")?;
         count("landmarks.count", self.landmarks.count, 0, "")?;
         count("obstacles.count", self.obstacles.count, 0, "")?;
-        match self.task {
-            TaskFamily::Navigation => count(
-                "landmarks.count",
-                self.landmarks.count,
-                1,
-                "navigation needs a landmark to cover",
-            )?,
-            TaskFamily::Pursuit => count("prey.count", self.prey.count, 1, "pursuit needs a prey")?,
-        }
         if self.episode_len == 0 {
             return Err(SpecError::Zero {
                 field: "episode_len",
@@ -402,10 +417,12 @@ impl ScenarioSpec {
             .unwrap_or(self.robots.size + self.prey.size)
     }
 
-    /// `self` if it validates. Deserializing already validates (a file cannot produce an invalid
-    /// spec); this is for specs built or edited in code.
+    /// `self` if [`Self::validate_world`] passes. Deserializing calls it (a file cannot produce
+    /// an invalid world); the family's own needs are checked when a world runs the built-in task
+    /// ([`SwarmWorld::new`](super::SwarmWorld::new)), so a file may describe a world for a user's
+    /// task (say, no landmarks and no prey).
     pub fn checked(self) -> Result<Self, SpecError> {
-        self.validate().map(|()| self)
+        self.validate_world().map(|()| self)
     }
 }
 

@@ -21,7 +21,7 @@
 
 use rand_core::RngCore;
 
-use super::spec::{ObservationMode, ScenarioSpec, SpecError};
+use super::spec::{ObservationMode, ScenarioSpec, SpecError, TaskFamily};
 use super::world::SwarmState;
 use crate::world::physics::{dist, uniform_point};
 
@@ -153,6 +153,12 @@ impl Navigation {
 }
 
 impl Task for Navigation {
+    fn check_spec(&self, spec: &ScenarioSpec) -> Result<(), SpecError> {
+        let mut family = *spec;
+        family.task = TaskFamily::Navigation;
+        family.validate_family()
+    }
+
     fn name(&self) -> &str {
         "navigation"
     }
@@ -235,6 +241,12 @@ impl Pursuit {
 }
 
 impl Task for Pursuit {
+    fn check_spec(&self, spec: &ScenarioSpec) -> Result<(), SpecError> {
+        let mut family = *spec;
+        family.task = TaskFamily::Pursuit;
+        family.validate_family()
+    }
+
     fn name(&self) -> &str {
         "pursuit"
     }

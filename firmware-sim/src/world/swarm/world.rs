@@ -65,10 +65,10 @@ pub struct SwarmState {
 }
 
 impl SwarmState {
-    /// All-zero state for the spec's counts (validated first, so that no count can exhaust
-    /// memory).
+    /// All-zero state for the spec's counts (checked with [`ScenarioSpec::validate_world`]
+    /// first, so that no count can exhaust memory).
     pub fn zeros(spec: &ScenarioSpec) -> Result<Self, SpecError> {
-        spec.validate()?;
+        spec.validate_world()?;
         let agents = spec.robots.count + spec.prey.count;
         Ok(SwarmState {
             n_robots: spec.robots.count,
@@ -171,7 +171,7 @@ fn cap(max_speed: f64) -> Option<f64> {
 }
 
 impl SwarmWorld {
-    /// The world of `spec` running its family's built-in task.
+    /// The world of `spec` running its family's built-in task ([`ScenarioSpec::validate`]).
     pub fn new(spec: ScenarioSpec) -> Result<Self, SwarmError> {
         let task: Box<dyn Task> = match spec.task {
             TaskFamily::Navigation => Box::new(Navigation::from_spec(&spec)),
@@ -181,8 +181,8 @@ impl SwarmWorld {
     }
 
     /// The world of `spec` running the caller's `task`; the spec supplies the bodies, counts,
-    /// physics, prey policy and observation layout (its `task` family only picked defaults and
-    /// validation).
+    /// physics, prey policy and observation layout (its `task` family only picked the defaults).
+    /// Checks [`ScenarioSpec::validate_world`] and the task's [`Task::check_spec`].
     pub fn with_task(spec: ScenarioSpec, task: Box<dyn Task>) -> Result<Self, SwarmError> {
         let state = SwarmState::zeros(&spec)?;
         task.check_spec(&spec)?;
