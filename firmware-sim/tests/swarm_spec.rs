@@ -8,38 +8,40 @@ use firmware_sim::world::swarm::{
 use firmware_sim::world::PreyPolicy;
 use rand_core::SeedableRng;
 
-/// The example of `firmware_sim::world::swarm`'s module docs, verbatim.
-const DOC_EXAMPLE: &str = r#"
-task = "navigation"
-episode_len = 40
+/// The first TOML block of a file, with the given line prefix (`//! ` in Rust docs) removed: the
+/// examples the docs show are the ones tested.
+fn toml_block(path: &str, prefix: &str) -> String {
+    let text = std::fs::read_to_string(format!("{}/{path}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let fence = format!("{prefix}```");
+    let lines: Vec<&str> = text.lines().collect();
+    let start = lines
+        .iter()
+        .position(|l| l.trim_end() == format!("{fence}toml"))
+        .unwrap_or_else(|| panic!("{path}: no toml block"));
+    let end = start
+        + 1
+        + lines[start + 1..]
+            .iter()
+            .position(|l| l.trim_end() == fence)
+            .unwrap();
+    lines[start + 1..end]
+        .iter()
+        .map(|l| {
+            l.strip_prefix(prefix.trim_end())
+                .unwrap()
+                .trim_start_matches(' ')
+        })
+        .map(|l| format!("{l}\n"))
+        .collect()
+}
 
-[robots]
-count = 6        # N
-size = 0.1       # radius
-accel = 5.0      # force per unit action
-max_speed = 1.5  # `inf` for none (the preset)
-arena = 1.5      # reset positions in [-1.5, 1.5]²
-
-[landmarks]
-count = 6
-arena = 1.5
-
-[reward]
-distance_weight = 1.0
-collision_penalty = 2.0
-
-[success]
-occupied_dist = 0.1
-
-[observation]
-mode = "k_nearest"
-robots = 3       # nearest other robots, [dx, dy, valid] each
-landmarks = 3    # nearest landmarks, [dx, dy, valid] each
-"#;
+fn doc_example() -> String {
+    toml_block("src/world/swarm/mod.rs", "//! ")
+}
 
 #[test]
 fn the_documented_example_parses_and_builds_a_22_number_observation() {
-    let spec: ScenarioSpec = toml::from_str(DOC_EXAMPLE).unwrap();
+    let spec: ScenarioSpec = toml::from_str(&doc_example()).unwrap();
     assert_eq!(spec.task, TaskFamily::Navigation);
     assert_eq!(spec.robots.count, 6);
     assert_eq!(spec.robots.max_speed, 1.5);
@@ -63,10 +65,18 @@ fn the_documented_example_parses_and_builds_a_22_number_observation() {
     assert_eq!(world.joint_obs_dim(), 6 * 22);
     assert_eq!(world.episode_len(), 40);
     // The docs say: 22 numbers for any robots.count.
-    let twelve = DOC_EXAMPLE.replace("count = 6        # N", "count = 12");
+    let twelve = doc_example().replace("count = 6        # N", "count = 12");
     let spec12: ScenarioSpec = toml::from_str(&twelve).unwrap();
     assert_eq!(spec12.robots.count, 12);
     assert_eq!(SwarmWorld::new(spec12).unwrap().obs_dim(), 22);
+}
+
+#[test]
+fn the_world_md_example_is_six_robots_with_a_fixed_size_observation() {
+    let spec: ScenarioSpec = toml::from_str(&toml_block("WORLD.md", "")).unwrap();
+    assert_eq!((spec.robots.count, spec.landmarks.count), (6, 6));
+    // 4 + 3·3 + 3·3 numbers.
+    assert_eq!(SwarmWorld::new(spec).unwrap().obs_dim(), 22);
 }
 
 #[test]

@@ -28,8 +28,11 @@
 //!   obstacles, x before y; step — each prey's policy in prey order, before the physics.
 //! - The world never ends an episode; the caller truncates after
 //!   [`SwarmWorld::episode_len`] steps.
-//! - Bad input is a typed error ([`SwarmError`], [`SpecError`]), never a panic; a spec that
-//!   deserializes has been validated.
+//! - Bad input is a typed error ([`SwarmError`], [`SpecError`]), never a panic: a spec that
+//!   deserializes is a valid world ([`ScenarioSpec::validate_world`]); what a task needs beyond
+//!   that (navigation a landmark, pursuit a prey, a user's task its own counts) is checked when
+//!   the world is built ([`Task::check_spec`]). A robot index past N is an error, not a panic.
+//! - A task built for one spec is refused by a world of another ([`SpecError::TaskMismatch`]).
 //!
 //! # Describing your own swarm in TOML
 //! A description names its task family and then only what differs from that family's preset
