@@ -3,8 +3,10 @@
 //!
 //! # Writing a task
 //! A task is a value the world owns (`Box<dyn Task>`), built by the user from the spec before the
-//! world exists, so it can size whatever it needs once. The world calls it at three points:
+//! world exists, so it can size whatever it needs once. The world calls it at four points:
 //!
+//! 0. [`Task::check_spec`] once, when the world is built: refuse a spec the task was not sized
+//!    for (default: accept any), so that a mismatch is an error instead of an index panic later.
 //! 1. [`Task::reset`] after zeroing every velocity: place the entities. Draw only from the `rng`
 //!    passed in (the world has no generator of its own, so a seed reproduces an episode); the
 //!    order of the draws is part of the task's definition. [`reset_uniform`] is the paper's layout.
@@ -18,6 +20,10 @@
 //! An episode succeeds (see [`SwarmTracker`]) when some step reports [`SwarmInfo::goal`] and no
 //! step reports [`SwarmInfo::violation`]; tasks express their success in those two flags. None of
 //! these calls may allocate if the hot path is to stay allocation-free.
+//! [`SwarmWorld::set_state`](super::SwarmWorld::set_state) loads positions and velocities only:
+//! a task's own episode state carries on until the next reset.
+//!
+//! [`coverage`](super::coverage) is a complete example written only against this public API.
 
 use rand_core::RngCore;
 
