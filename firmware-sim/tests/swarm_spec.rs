@@ -147,6 +147,9 @@ obstacles = 2
     assert_eq!(spec.robots.accel, 3.0, "pursuit default kept");
     assert_eq!(spec.prey.policy, PreyPolicy::Flee);
     assert_eq!(spec.catch_dist(), 0.2);
+    // Integers are fine where a number is meant.
+    let wide: ScenarioSpec = toml::from_str("task = \"pursuit\"\n[robots]\narena = 2").unwrap();
+    assert_eq!(wide.robots.arena, 2.0);
     let back: ScenarioSpec = toml::from_str(&toml::to_string(&spec).unwrap()).unwrap();
     assert_eq!(back, spec);
     for preset in [
