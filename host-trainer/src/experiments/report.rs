@@ -717,7 +717,7 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     if report.efficiency.is_empty() {
         let _ = writeln!(
             s,
-            "| — | no scenario has both MAMBPO and MASAC (1 step) runs | | | | |"
+            "| — | no scenario has both MAMBPO and MASAC (1 step) runs | | | | | | |"
         );
     }
     // The paper's own measurement where MASAC (1 step) has its 5000 episodes and MAMBPO fewer.
