@@ -1,8 +1,8 @@
 //! Times the world model's phases (train step, forward on rollout-sized inputs) in isolation.
 //! `cargo run --release -p host-trainer --example model_timing` (set `GLIBC_HEAP_DEFAULTS=1` to
-//! time it with glibc's default heap policy instead of `host_trainer::heap`'s, and
-//! `MODEL_KERNELS=burn` to time burn's kernels instead of the fused ones).
-use burn::tensor::Device;
+//! time it with glibc's default heap policy instead of `host_trainer::heap`'s; built with
+//! `--features burn-oracle`, `MODEL_KERNELS=burn` times burn's kernels instead of the fused ones).
+#[cfg(feature = "burn-oracle")]
 use host_trainer::dense::Kernels;
 use host_trainer::model::{ModelConfig, WorldModel};
 use rand_core::SeedableRng;
@@ -14,8 +14,8 @@ fn main() {
         host_trainer::heap::keep_freed_memory();
     }
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
-    let mut model =
-        WorldModel::new(48, 6, ModelConfig::default(), &mut rng, &Device::flex()).unwrap();
+    let mut model = WorldModel::new(48, 6, ModelConfig::default(), &mut rng).unwrap();
+    #[cfg(feature = "burn-oracle")]
     if std::env::var("MODEL_KERNELS").as_deref() == Ok("burn") {
         model.set_kernels(Kernels::Burn);
     }

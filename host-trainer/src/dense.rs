@@ -19,8 +19,9 @@ pub enum Kernels {
     /// out by hand. CPU only.
     #[default]
     Fused,
-    /// burn's tensor operations and autodiff on the [`crate::nets::Compute`] device (the
-    /// reference, and the only path on CUDA).
+    /// burn's tensor operations and autodiff (`crate::oracle`): the reference the fused
+    /// kernels are tested against, built only with the `burn-oracle` feature.
+    #[cfg(feature = "burn-oracle")]
     Burn,
 }
 
@@ -29,7 +30,14 @@ impl Kernels {
     pub fn from_name(name: &str) -> Result<Self, String> {
         match name {
             "fused" => Ok(Self::Fused),
+            #[cfg(feature = "burn-oracle")]
             "burn" => Ok(Self::Burn),
+            #[cfg(not(feature = "burn-oracle"))]
+            "burn" => Err(
+                "kernels burn: this binary was built without the `burn-oracle` \
+                 feature (cargo build --release -p host-trainer --features burn-oracle)"
+                    .into(),
+            ),
             other => Err(format!("unknown kernels {other:?}: expected fused or burn")),
         }
     }
@@ -38,6 +46,7 @@ impl Kernels {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Fused => "fused",
+            #[cfg(feature = "burn-oracle")]
             Self::Burn => "burn",
         }
     }

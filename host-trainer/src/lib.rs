@@ -7,8 +7,9 @@
 //! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
 //! - [`optim`]: the one Adam (PyTorch's arithmetic, coupled L2, global-norm clipping, AMSGrad
 //!   for the world model); [`nets`]: flat parameters and
-//!   the kernel functions, computed by [`fused_nets`] (hand-fused host kernels on [`dense`]) or by
-//!   burn, their temporaries reused through [`scratch`]; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
+//!   the kernel functions, computed by [`fused_nets`] (hand-fused host kernels on [`dense`]),
+//!   their temporaries reused through [`scratch`]; `oracle` (feature `burn-oracle`, off by
+//!   default): burn's implementations that the kernels' tests compare against; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
 //!   tensor memory kept for reuse;
 //! - [`conformance`]: the learner against vectors recorded from the authors' own code;
 //! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
@@ -44,6 +45,8 @@ pub mod model;
 pub mod model_report;
 pub mod nets;
 pub mod optim;
+#[cfg(feature = "burn-oracle")]
+pub mod oracle;
 pub mod parallel;
 pub mod peak;
 pub mod plot;

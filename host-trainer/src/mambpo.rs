@@ -427,13 +427,7 @@ impl Mambpo {
             obs: obs_dim * N_AGENTS,
             act: ACT_DIM * N_AGENTS,
         };
-        let mut model = WorldModel::new(
-            dims.obs,
-            dims.act,
-            settings.model.clone(),
-            init_rng,
-            cx.plain_device(),
-        )?;
+        let mut model = WorldModel::new(dims.obs, dims.act, settings.model.clone(), init_rng)?;
         // One shard per core at most: shards beyond the cores would only share them unevenly.
         model.set_threads(settings.threads.min(crate::parallel::cores()))?;
         model.set_kernels(cx.kernels());
@@ -887,8 +881,7 @@ impl ModelHook for Mambpo {
                 "world-model state was saved with different dimensions or model settings".into(),
             );
         }
-        let mut model =
-            WorldModel::from_state(saved.model, &self.model_device()).map_err(|e| e.to_string())?;
+        let mut model = WorldModel::from_state(saved.model).map_err(|e| e.to_string())?;
         model
             .set_threads(self.settings.threads.min(crate::parallel::cores()))
             .map_err(|e| e.to_string())?;
@@ -943,10 +936,6 @@ impl ModelHook for Mambpo {
 }
 
 impl Mambpo {
-    fn model_device(&self) -> burn::tensor::Device {
-        self.model.device().clone()
-    }
-
     /// The R² measurement of the checkpoint after `episode` episodes, if that is a checkpoint
     /// and measurements are on (`r2_episodes > 0`).
     fn checkpoint_quality(

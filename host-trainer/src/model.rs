@@ -24,8 +24,6 @@
 use crate::dense::Kernels;
 use crate::ensemble_kernels::{self, Net, Workspace};
 use crate::optim::{AdamConfig, AdamTensors};
-use burn::tensor::activation::{relu, softplus};
-use burn::tensor::{Device, Tensor, TensorData};
 use rand_core::RngCore;
 use serde::{Deserialize, Serialize};
 
@@ -66,7 +64,8 @@ pub enum ModelError {
     /// A saved state does not fit this model (shapes or sizes differ) or is internally corrupt.
     #[error("world-model state does not fit: {0}")]
     State(String),
-    /// The tensor backend could not read a tensor back to the host.
+    /// The tensor backend could not read a tensor back to the host (burn oracle only).
+    #[cfg(feature = "burn-oracle")]
     #[error("reading a tensor back from the device failed: {0}")]
     Readback(String),
 }
@@ -145,17 +144,6 @@ impl ModelConfig {
     }
 }
 
-/// The fixed soft clamp of both log-variance heads:
-/// `lv ← MAX − softplus(MAX − raw)`, then `lv ← MIN + softplus(lv − MIN)`.
-///
-/// The lower clamp comes second, so the result can slightly exceed `MAX` (range (−5, −1.9514]).
-pub fn soft_clamp_log_var<const D: usize>(raw: Tensor<D>) -> Tensor<D> {
-    let upper = softplus(raw.neg().add_scalar(LOG_VAR_MAX), 1.0)
-        .neg()
-        .add_scalar(LOG_VAR_MAX);
-    softplus(upper.sub_scalar(LOG_VAR_MIN), 1.0).add_scalar(LOG_VAR_MIN)
-}
-
 /// SPEC T3: raw log-variances and their soft-clamped values (both implementations test it).
 #[cfg(test)]
 pub(crate) const T3_CLAMP: [(f32, f32); 6] = [
@@ -166,25 +154,6 @@ pub(crate) const T3_CLAMP: [(f32, f32); 6] = [
     (0.0, -2.071943),
     (5.0, -1.952281),
 ];
-
-/// LeakyReLU with slope [`LEAKY_SLOPE`].
-///
-/// Without autodiff (rollouts, predictions) this is burn-flex's own one-pass kernel. Under
-/// autodiff (training) burn's `leaky_relu` decomposes into a comparison and a `mask_where`,
-/// whose forward and backward run as scalar loops in burn-flex; they took a fifth of a MAMBPO env
-/// step. There it is written as `s·x + (1−s)·relu(x)`: `relu` has a dedicated vectorised forward
-/// and backward, so the graph runs on fast element-wise kernels only. For `x < 0` that value is
-/// exactly `s·x`; for `x ≥ 0` it is `x` to within one rounding. Both forms are tested against
-/// the definition.
-pub fn leaky_relu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if !x.is_autodiff() {
-        return burn::tensor::activation::leaky_relu(x, LEAKY_SLOPE);
-    }
-    let slope = LEAKY_SLOPE as f32;
-    relu(x.clone())
-        .mul_scalar(1.0 - slope)
-        .add(x.mul_scalar(slope))
-}
 
 /// Floating-point operations of one member's forward pass on one row: the matrix products,
 /// `2·in·out` per layer (a multiply-add counts 2). Bias additions, activations, the clamp and the
@@ -229,12 +198,8 @@ struct Shard {
 }
 
 impl Shard {
-    /// The parameters as burn tensors (`autodiff`: leaves that require grad), for the burn path.
-    fn tensors(&self, net: &Net, device: &Device, autodiff: bool) -> Vec<Tensor<3>> {
-        to_tensors(self.params.clone(), net, self.members, device, autodiff)
-    }
-
     /// Member `local`'s parameters alone, as a one-member parameter set.
+    #[cfg(feature = "burn-oracle")]
     fn member_params(&self, local: usize) -> Vec<Vec<f32>> {
         self.params
             .iter()
@@ -244,28 +209,6 @@ impl Shard {
             })
             .collect()
     }
-}
-
-/// Host parameters of `members` members as burn tensors (`autodiff`: leaves that require grad).
-fn to_tensors(
-    params: Vec<Vec<f32>>,
-    net: &Net,
-    members: usize,
-    device: &Device,
-    autodiff: bool,
-) -> Vec<Tensor<3>> {
-    params
-        .into_iter()
-        .zip(tensor_shapes(net, members))
-        .map(|(v, shape)| {
-            let t = Tensor::<3>::from_data(TensorData::new(v, shape), device);
-            if autodiff {
-                t.autodiff().require_grad()
-            } else {
-                t
-            }
-        })
-        .collect()
 }
 
 /// `[E_s, in, out]` and `[E_s, 1, out]` of every parameter tensor of a shard of `members`.
@@ -283,7 +226,6 @@ pub struct WorldModel {
     config: ModelConfig,
     net: Net,
     kernels: Kernels,
-    device: Device,
     shards: Vec<Shard>,
 }
 
@@ -305,15 +247,13 @@ impl WorldModel {
     /// dimensions. Every weight and bias is drawn like PyTorch's default `Linear` init,
     /// U(−1/√fan_in, 1/√fan_in), member after member, layer after layer, from `rng`.
     ///
-    /// `device` is the plain (non-autodiff) device of the burn path. The model runs on one
-    /// thread with the fused kernels; see [`WorldModel::set_threads`] and
-    /// [`WorldModel::set_kernels`].
+    /// The model runs on one thread with the fused kernels; see [`WorldModel::set_threads`]
+    /// and [`WorldModel::set_kernels`].
     pub fn new(
         obs_dim: usize,
         act_dim: usize,
         config: ModelConfig,
         rng: &mut impl RngCore,
-        device: &Device,
     ) -> Result<Self, ModelError> {
         config.validate()?;
         if obs_dim == 0 || act_dim == 0 {
@@ -337,19 +277,16 @@ impl WorldModel {
             }
         }
         let zeros: Vec<Vec<f32>> = host.iter().map(|v| vec![0.0; v.len()]).collect();
-        Self::from_state(
-            ModelState {
-                obs_dim,
-                act_dim,
-                config,
-                parameters: host,
-                optimizer_steps: 0,
-                first_moment: zeros.clone(),
-                second_moment: zeros.clone(),
-                max_second_moment: zeros,
-            },
-            device,
-        )
+        Self::from_state(ModelState {
+            obs_dim,
+            act_dim,
+            config,
+            parameters: host,
+            optimizer_steps: 0,
+            first_moment: zeros.clone(),
+            second_moment: zeros.clone(),
+            max_second_moment: zeros,
+        })
     }
 
     /// Splits the members over `threads` shards (at most one per member) that train and predict
@@ -359,7 +296,7 @@ impl WorldModel {
         if threads != self.shards.len() {
             let kernels = self.kernels;
             let state = self.state()?;
-            *self = Self::from_state_sharded(state, &self.device, threads)?;
+            *self = Self::from_state_sharded(state, threads)?;
             self.kernels = kernels;
         }
         Ok(())
@@ -379,11 +316,6 @@ impl WorldModel {
     /// The implementation in use.
     pub fn kernels(&self) -> Kernels {
         self.kernels
-    }
-
-    /// The plain device of the burn path.
-    pub fn device(&self) -> &Device {
-        &self.device
     }
 
     /// Joint-observation dimension D_o.
@@ -426,41 +358,6 @@ impl WorldModel {
         forward_flops_per_row(self.input_dim(), self.net.obs_dim, &self.config)
     }
 
-    /// Head outputs `(mean, log_var)` of every member of `params`, `[E_s, rows, D_o+1]` each, for
-    /// inputs that are either shared by all members (`[1, rows, in]`, broadcast) or per member
-    /// (`[E_s, rows, in]`). Works with and without autodiff, depending on `params`.
-    fn forward_heads(
-        params: &[Tensor<3>],
-        inputs: Tensor<3>,
-        obs: Tensor<3>,
-        obs_dim: usize,
-    ) -> (Tensor<3>, Tensor<3>) {
-        let layers = params.len() / 2;
-        let mut h = inputs;
-        for l in 0..layers {
-            h = h
-                .matmul(params[2 * l].clone())
-                .add(params[2 * l + 1].clone());
-            if l + 1 < layers {
-                h = leaky_relu(h);
-            }
-        }
-        let [e, rows, width] = h.dims();
-        let target = width / 2;
-        let mean = h.clone().slice([0..e, 0..rows, 0..target]);
-        let raw_log_var = h.slice([0..e, 0..rows, target..width]);
-        // Residual: the obs part of the mean is o + Δ; the reward part has no offset.
-        let [oe, _, _] = obs.dims();
-        let offset = Tensor::cat(
-            vec![
-                obs,
-                Tensor::zeros([oe, rows, target - obs_dim], &mean.device()),
-            ],
-            2,
-        );
-        (mean.add(offset), soft_clamp_log_var(raw_log_var))
-    }
-
     fn check_rows(
         &self,
         what: &'static str,
@@ -478,45 +375,27 @@ impl WorldModel {
         Ok(())
     }
 
-    /// One row-major `[1, rows, cols]` input tensor.
-    fn input(data: &[f32], rows: usize, cols: usize, device: &Device) -> Tensor<3> {
-        Tensor::<2>::from_data(TensorData::new(data.to_vec(), [rows, cols]), device)
-            .unsqueeze_dim::<3>(0)
-    }
-
-    /// The §6 loss of the members in `params`, summed over them, for one batch, as a scalar
-    /// tensor (autodiff when `params` are). `inputs` is `[rows, D_o+D_a]`, `targets`
-    /// `[rows, D_o+1]` = `[o' | r]`.
-    fn loss_tensor(
-        obs_dim: usize,
-        params: &[Tensor<3>],
-        inputs: &[f32],
-        targets: &[f32],
-        rows: usize,
-    ) -> Tensor<1> {
-        let device = params[0].device();
-        let input_dim = inputs.len() / rows;
-        let x = Self::input(inputs, rows, input_dim, &device);
-        let obs = x.clone().slice([0..1, 0..rows, 0..obs_dim]);
-        let y = Self::input(targets, rows, obs_dim + 1, &device);
-        let (mean, log_var) = Self::forward_heads(params, x, obs, obs_dim);
-        let per_member_count = (rows * (obs_dim + 1)) as f64;
-        let weighted = mean.sub(y).square().mul(log_var.clone().neg().exp());
-        weighted.add(log_var).sum().div_scalar(per_member_count)
-    }
-
-    /// The §6 loss of the current parameters on one batch (no gradient), for tests and logging;
-    /// computed with burn's operations whatever the kernels.
+    /// The §6 loss of the current parameters on one batch (no gradient), for tests and logging:
+    /// each member's prediction through the fused forward pass, its Gaussian NLL accumulated in
+    /// f64, summed over the members.
     pub fn loss(&self, inputs: &[f32], targets: &[f32], rows: usize) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let mut total = 0.0;
-        for shard in &self.shards {
-            let params = shard.tensors(&self.net, &self.device, false);
-            let loss = Self::loss_tensor(self.net.obs_dim, &params, inputs, targets, rows);
-            total += scalar(loss)?;
+        if rows == 0 {
+            return Ok(0.0);
         }
-        Ok(total)
+        let count = (rows * self.target_dim()) as f64;
+        let mut total = 0.0f64;
+        for member in 0..self.members() {
+            let p = self.predict_member(member, inputs, rows)?;
+            let mut sum = 0.0f64;
+            for ((&m, &lv), &y) in p.mean.iter().zip(&p.log_var).zip(targets) {
+                let (m, lv, y) = (f64::from(m), f64::from(lv), f64::from(y));
+                sum += (m - y).powi(2) * (-lv).exp() + lv;
+            }
+            total += sum / count;
+        }
+        Ok(total as f32)
     }
 
     /// The loss of one shard's members on one batch, summed over them, with the gradient left
@@ -524,7 +403,6 @@ impl WorldModel {
     fn shard_loss_and_gradients(
         net: &Net,
         kernels: Kernels,
-        device: &Device,
         shard: &mut Shard,
         inputs: &[f32],
         targets: &[f32],
@@ -547,18 +425,16 @@ impl WorldModel {
                 }
                 Ok(total as f32)
             }
-            Kernels::Burn => {
-                let params = shard.tensors(net, device, true);
-                let loss = Self::loss_tensor(net.obs_dim, &params, inputs, targets, rows);
-                let grads = loss.backward();
-                for (p, out) in params.iter().zip(shard.grads.iter_mut()) {
-                    *out = match p.grad(&grads) {
-                        Some(g) => host(g)?,
-                        None => vec![0.0; out.len()],
-                    };
-                }
-                scalar(loss)
-            }
+            #[cfg(feature = "burn-oracle")]
+            Kernels::Burn => crate::oracle::ensemble_loss_and_gradients(
+                net,
+                &shard.params,
+                shard.members,
+                inputs,
+                targets,
+                rows,
+                &mut shard.grads,
+            ),
         }
     }
 
@@ -573,10 +449,10 @@ impl WorldModel {
     ) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let (net, kernels, device) = (&self.net, self.kernels, &self.device);
+        let (net, kernels) = (&self.net, self.kernels);
         // Phase 1, per shard: loss and gradients.
         let losses = on_threads(&mut self.shards, |shard| {
-            Self::shard_loss_and_gradients(net, kernels, device, shard, inputs, targets, rows)
+            Self::shard_loss_and_gradients(net, kernels, shard, inputs, targets, rows)
         });
         let mut total = 0.0f32;
         for loss in losses {
@@ -608,7 +484,6 @@ impl WorldModel {
             Self::shard_loss_and_gradients(
                 &self.net,
                 self.kernels,
-                &self.device,
                 &mut scratch,
                 inputs,
                 targets,
@@ -684,19 +559,14 @@ impl WorldModel {
                 (out.mean, out.log_var) =
                     ensemble_kernels::predict(&self.net, &shard.params, local, inputs, rows);
             }
+            #[cfg(feature = "burn-oracle")]
             Kernels::Burn => {
-                let params = to_tensors(
-                    shard.member_params(local),
+                (out.mean, out.log_var) = crate::oracle::ensemble_predict(
                     &self.net,
-                    1,
-                    &self.device,
-                    false,
-                );
-                let x = Self::input(inputs, rows, self.input_dim(), &self.device);
-                let obs = x.clone().slice([0..1, 0..rows, 0..self.net.obs_dim]);
-                let (mean, log_var) = Self::forward_heads(&params, x, obs, self.net.obs_dim);
-                out.mean = host(mean)?;
-                out.log_var = host(log_var)?;
+                    &shard.member_params(local),
+                    inputs,
+                    rows,
+                )?;
             }
         }
         Ok(out)
@@ -747,7 +617,7 @@ impl WorldModel {
         let mut state = self.state()?;
         state.parameters = values;
         let kernels = self.kernels;
-        *self = Self::from_state_sharded(state, &self.device, self.shards.len())?;
+        *self = Self::from_state_sharded(state, self.shards.len())?;
         self.kernels = kernels;
         Ok(())
     }
@@ -776,15 +646,11 @@ impl WorldModel {
 
     /// Rebuilds a one-thread, fused-kernel model from [`WorldModel::state`], checking every
     /// shape.
-    pub fn from_state(state: ModelState, device: &Device) -> Result<Self, ModelError> {
-        Self::from_state_sharded(state, device, 1)
+    pub fn from_state(state: ModelState) -> Result<Self, ModelError> {
+        Self::from_state_sharded(state, 1)
     }
 
-    fn from_state_sharded(
-        state: ModelState,
-        device: &Device,
-        threads: usize,
-    ) -> Result<Self, ModelError> {
+    fn from_state_sharded(state: ModelState, threads: usize) -> Result<Self, ModelError> {
         state.config.validate()?;
         if state.obs_dim == 0 || state.act_dim == 0 {
             return Err(ModelError::State("zero obs_dim or act_dim".into()));
@@ -855,7 +721,6 @@ impl WorldModel {
             config: state.config,
             net,
             kernels: Kernels::default(),
-            device: device.clone(),
             shards,
         })
     }
@@ -912,15 +777,6 @@ fn uniform(rng: &mut impl RngCore, bound: f64) -> f32 {
     ((2.0 * unit - 1.0) * bound) as f32
 }
 
-fn host<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, ModelError> {
-    t.try_into_vec_as::<f32>()
-        .map_err(|e| ModelError::Readback(format!("{e:?}")))
-}
-
-fn scalar(t: Tensor<1>) -> Result<f32, ModelError> {
-    Ok(host(t.inner())?[0])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -942,54 +798,6 @@ mod tests {
 
     fn data(rng: &mut Xoshiro256PlusPlus, n: usize) -> Vec<f32> {
         (0..n).map(|_| uniform(rng, 1.5)).collect()
-    }
-
-    /// T3: the soft clamp at the spec's test points.
-    #[test]
-    fn clamp_matches_t3() {
-        let raw = T3_CLAMP.map(|(r, _)| r);
-        let expected = T3_CLAMP.map(|(_, c)| c);
-        let t = Tensor::<1>::from_floats(raw, &Device::flex());
-        let got = host(soft_clamp_log_var(t)).unwrap();
-        for (g, e) in got.iter().zip(expected) {
-            assert!((g - e).abs() < 2e-6, "clamp {g} vs {e}");
-        }
-    }
-
-    /// Both forms of LeakyReLU (autodiff and plain) against the definition `x ≥ 0 ? x : 0.01·x`,
-    /// with the gradient (1 for positive inputs, 0.01 for negative ones), over a spread of
-    /// magnitudes.
-    #[test]
-    fn leaky_relu_matches_definition() {
-        let xs: Vec<f32> = (-60..=60)
-            .map(|i| (i as f32 / 7.0).powi(3) * 1e-2f32.powi(i % 3))
-            .chain([0.0, -0.0, 1e-30, -1e-30, 3.0e7, -3.0e7])
-            .collect();
-        let n = xs.len();
-        let x = Tensor::<1>::from_floats(xs.as_slice(), &Device::flex())
-            .autodiff()
-            .require_grad();
-        let y = leaky_relu(x.clone());
-        let grads = y.clone().sum().backward();
-        let value = host(y.inner()).unwrap();
-        let slope = host(x.grad(&grads).unwrap()).unwrap();
-        let plain = host(leaky_relu(x.inner())).unwrap();
-        assert_eq!(value.len(), n);
-        for (((&x, v), g), p) in xs.iter().zip(value).zip(slope).zip(plain) {
-            let (want, want_slope) = if x >= 0.0 { (x, 1.0) } else { (0.01 * x, 0.01) };
-            let tol = want.abs() * 2.0 * f32::EPSILON;
-            assert!(
-                (p - want).abs() <= tol,
-                "plain leaky({x}) = {p}, want {want}"
-            );
-            assert!((v - want).abs() <= tol, "leaky({x}) = {v}, want {want}");
-            if x != 0.0 {
-                assert!(
-                    (g - want_slope).abs() < 1e-6,
-                    "leaky'({x}) = {g}, want {want_slope}"
-                );
-            }
-        }
     }
 
     /// Plain f64 forward pass of member `m` read from the host parameters; independent of the
@@ -1033,14 +841,7 @@ mod tests {
     fn loss_matches_independent_computation() {
         let (obs_dim, act_dim, rows) = (3, 2, 7);
         let config = tiny_config(3);
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            config.clone(),
-            &mut rng(1),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, config.clone(), &mut rng(1)).unwrap();
         let mut r = rng(2);
         let x = data(&mut r, rows * (obs_dim + act_dim));
         let y = data(&mut r, rows * (obs_dim + 1));
@@ -1071,14 +872,7 @@ mod tests {
     #[test]
     fn batched_forward_matches_separate_members() {
         let (obs_dim, act_dim, rows) = (48, 6, 9);
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            ModelConfig::default(),
-            &mut rng(3),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, ModelConfig::default(), &mut rng(3)).unwrap();
         let x = data(&mut rng(4), rows * 54);
         let all = model.predict_all(&x, rows).unwrap();
         let d = obs_dim + 1;
@@ -1113,27 +907,13 @@ mod tests {
     fn batched_gradients_match_separate_members() {
         let (obs_dim, act_dim, rows) = (3, 2, 6);
         let members = 3;
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(members),
-            &mut rng(5),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, tiny_config(members), &mut rng(5)).unwrap();
         let mut r = rng(6);
         let x = data(&mut r, rows * 5);
         let y = data(&mut r, rows * 4);
         let batched = model.loss_gradients(&x, &y, rows).unwrap();
         let params = model.parameters().unwrap();
-        let mut single = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(1),
-            &mut rng(7),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut single = WorldModel::new(obs_dim, act_dim, tiny_config(1), &mut rng(7)).unwrap();
         for m in 0..members {
             let slice = |v: &Vec<f32>| {
                 let per = v.len() / members;
@@ -1159,14 +939,7 @@ mod tests {
     fn gradients_match_finite_differences() {
         let (obs_dim, act_dim, rows) = (2, 1, 4);
         let config = tiny_config(2);
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            config.clone(),
-            &mut rng(8),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, config.clone(), &mut rng(8)).unwrap();
         let mut r = rng(9);
         let x = data(&mut r, rows * 3);
         let y = data(&mut r, rows * 3);
@@ -1263,14 +1036,7 @@ mod tests {
     #[test]
     fn training_lowers_the_loss_and_state_round_trips() {
         let (obs_dim, act_dim, rows) = (3, 2, 32);
-        let mut model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(2),
-            &mut rng(10),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut model = WorldModel::new(obs_dim, act_dim, tiny_config(2), &mut rng(10)).unwrap();
         let mut r = rng(11);
         let x = data(&mut r, rows * 5);
         // o' = o + 0.1·a₀, r = a₁: learnable.
@@ -1292,7 +1058,7 @@ mod tests {
         let trained = model.loss(&x, &y, rows).unwrap();
         assert!(trained < first - 1.0, "{first} -> {trained}");
         // Resume: a restored model takes the identical next step.
-        let mut restored = WorldModel::from_state(model.state().unwrap(), &Device::flex()).unwrap();
+        let mut restored = WorldModel::from_state(model.state().unwrap()).unwrap();
         assert_eq!(restored.optimizer_steps(), 50);
         model.train_step(&x, &y, rows).unwrap();
         restored.train_step(&x, &y, rows).unwrap();
@@ -1303,14 +1069,7 @@ mod tests {
     #[test]
     fn threads_do_not_change_results() {
         let (obs_dim, act_dim, rows) = (3, 2, 16);
-        let mut one = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(5),
-            &mut rng(20),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut one = WorldModel::new(obs_dim, act_dim, tiny_config(5), &mut rng(20)).unwrap();
         let mut three = one.clone();
         three.set_threads(3).unwrap();
         assert_eq!(three.threads(), 3);
@@ -1341,8 +1100,7 @@ mod tests {
 
     #[test]
     fn bad_input_is_a_typed_error() {
-        let mut model =
-            WorldModel::new(3, 2, tiny_config(2), &mut rng(12), &Device::flex()).unwrap();
+        let mut model = WorldModel::new(3, 2, tiny_config(2), &mut rng(12)).unwrap();
         assert!(matches!(
             model.train_step(&[0.0; 9], &[0.0; 8], 2),
             Err(ModelError::Dimension { .. })
@@ -1364,30 +1122,25 @@ mod tests {
             ..ModelConfig::default()
         };
         assert!(matches!(
-            WorldModel::new(3, 2, bad, &mut rng(0), &Device::flex()),
+            WorldModel::new(3, 2, bad, &mut rng(0)),
             Err(ModelError::Config(_))
         ));
         let mut state = model.state().unwrap();
         state.parameters[0].pop();
         assert!(matches!(
-            WorldModel::from_state(state, &Device::flex()),
+            WorldModel::from_state(state),
             Err(ModelError::State(_))
         ));
     }
 
     /// The fused kernels and burn's compute the same model: gradients, predictions and a few
     /// training steps agree to rounding, at full size (tag's joint dimensions).
+    #[cfg(feature = "burn-oracle")]
     #[test]
     fn fused_and_burn_kernels_agree() {
         let (obs_dim, act_dim, rows) = (48, 6, 64);
-        let mut fused = WorldModel::new(
-            obs_dim,
-            act_dim,
-            ModelConfig::default(),
-            &mut rng(30),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut fused =
+            WorldModel::new(obs_dim, act_dim, ModelConfig::default(), &mut rng(30)).unwrap();
         assert_eq!(fused.kernels(), Kernels::Fused);
         let mut burn = fused.clone();
         burn.set_kernels(Kernels::Burn);

@@ -1,4 +1,4 @@
-//! The networks: host-side flat parameters, and the burn kernels that run them.
+//! The networks: host-side flat parameters, and the kernel functions that run them.
 //!
 //! Two layers, so a kernel can be swapped without touching the algorithm:
 //! - [`Net`] owns a network's parameters as one flat `Vec<f32>` (per layer: weight `[in][out]`
@@ -6,11 +6,9 @@
 //!   checkpoints and export all work on this vector.
 //! - The kernel functions ([`actor_sample`], [`critic_value`], [`critic_loss_grad`],
 //!   [`actor_loss_grad`], ...) take host slices in and write host slices out. With
-//!   [`Kernels::Fused`] (the default on the CPU) they run the hand-fused host kernels of
-//!   [`crate::fused_nets`]; with [`Kernels::Burn`] they upload the parameters into burn tensors
-//!   on the [`Compute`] device (Flex CPU, or CUDA behind the `cuda` feature), run the forward
-//!   pass and, where a gradient is needed, burn's autodiff. Nothing else in the crate touches
-//!   burn (apart from the world model's own reference path).
+//!   [`Kernels::Fused`] (the default, and the only choice without the `burn-oracle` feature)
+//!   they run the hand-fused host kernels of [`crate::fused_nets`]; with the feature's
+//!   `Kernels::Burn` they run the burn implementations of `crate::oracle` (Flex CPU).
 //!
 //! Actor (SPEC §5): `obs → 128 → ReLU → 128 → ReLU`, heads μ and ρ (`128 → 2` each),
 //! `log σ = clamp(ρ, −20, 2)`, `u = μ + σ·ε`, `a = tanh u`,
@@ -20,9 +18,9 @@
 
 pub use crate::dense::Kernels;
 use crate::fused_nets;
+#[cfg(feature = "burn-oracle")]
+use crate::oracle;
 use crate::rng::unit_f64;
-use burn::tensor::activation::{relu, softplus};
-use burn::tensor::{Device, Tensor, TensorData};
 use rand_core::RngCore;
 use serde::{Deserialize, Serialize};
 
@@ -112,32 +110,23 @@ impl Net {
     }
 }
 
-/// Where and how the kernels run: the implementation ([`Kernels`]), and for the burn path the
-/// plain device (inference) and its autodiff twin (training).
+/// Which implementation the kernel functions use ([`Kernels`]).
 #[derive(Clone, Debug)]
 pub struct Compute {
-    plain: Device,
-    grad: Device,
     kernels: Kernels,
 }
 
 impl Compute {
-    /// The CPU: the fused host kernels, with burn's pure-Rust Flex backend for the burn path.
+    /// The CPU with the fused host kernels.
     pub fn flex() -> Self {
-        let plain = Device::flex();
         Self {
-            grad: plain.clone().autodiff(),
-            plain,
             kernels: Kernels::Fused,
         }
     }
 
-    /// The same device with `kernels` chosen. The fused kernels run on the host only, so on a
-    /// CUDA device the burn path is kept whatever is asked.
+    /// The same device with `kernels` chosen.
     pub fn with_kernels(mut self, kernels: Kernels) -> Self {
-        if self.is_host() {
-            self.kernels = kernels;
-        }
+        self.kernels = kernels;
         self
     }
 
@@ -146,103 +135,12 @@ impl Compute {
         self.kernels
     }
 
-    fn is_host(&self) -> bool {
-        self.plain == Device::flex()
-    }
-
-    /// The plain (non-autodiff) device, for modules that manage their own tensors (the world
-    /// model).
-    pub fn plain_device(&self) -> &Device {
-        &self.plain
-    }
-
-    /// The device named `flex` or `cuda` (the latter only when built with the `cuda` feature).
+    /// The device named `flex`, the only one: burn, whose CUDA backend the `cuda` device used,
+    /// is now only the kernels' test oracle (feature `burn-oracle`).
     pub fn from_name(name: &str) -> Result<Self, String> {
         match name {
             "flex" => Ok(Self::flex()),
-            #[cfg(feature = "cuda")]
-            "cuda" => Ok(Self::cuda()),
-            #[cfg(not(feature = "cuda"))]
-            "cuda" => Err(
-                "device cuda: this binary was built without the `cuda` feature \
-                 (cargo build --release -p host-trainer --features cuda)"
-                    .into(),
-            ),
-            other => Err(format!("unknown device {other:?}: expected flex or cuda")),
-        }
-    }
-
-    /// burn's CUDA backend, device 0 (needs the `cuda` feature and a CUDA runtime).
-    #[cfg(feature = "cuda")]
-    pub fn cuda() -> Self {
-        let plain = Device::cuda(0);
-        Self {
-            grad: plain.clone().autodiff(),
-            plain,
-            kernels: Kernels::Burn,
-        }
-    }
-}
-
-fn matrix(data: &[f32], rows: usize, cols: usize, device: &Device) -> Tensor<2> {
-    debug_assert_eq!(data.len(), rows * cols);
-    Tensor::from_data(TensorData::new(data.to_vec(), [rows, cols]), device)
-}
-
-fn to_host(t: Tensor<2>, out: &mut [f32]) {
-    let data = t.into_data();
-    let values = data
-        .as_slice::<f32>()
-        .expect("the kernels only produce f32 tensors");
-    out.copy_from_slice(values);
-}
-
-/// A network's parameters as burn tensors: weights `[in, out]`, biases `[1, out]`.
-struct Uploaded {
-    w: Vec<Tensor<2>>,
-    b: Vec<Tensor<2>>,
-}
-
-impl Uploaded {
-    fn new(net: &Net, device: &Device, track: bool) -> Self {
-        let mut w = Vec::with_capacity(net.shapes.len());
-        let mut b = Vec::with_capacity(net.shapes.len());
-        for (l, &(i, o)) in net.shapes.iter().enumerate() {
-            let (wl, bl) = net.layer(l);
-            let (mut wt, mut bt) = (matrix(wl, i, o, device), matrix(bl, 1, o, device));
-            if track {
-                wt = wt.require_grad();
-                bt = bt.require_grad();
-            }
-            w.push(wt);
-            b.push(bt);
-        }
-        Self { w, b }
-    }
-
-    fn linear(&self, l: usize, x: Tensor<2>) -> Tensor<2> {
-        x.matmul(self.w[l].clone()) + self.b[l].clone()
-    }
-
-    /// Two ReLU hidden layers (both nets start this way).
-    fn trunk(&self, x: Tensor<2>) -> Tensor<2> {
-        let h = relu(self.linear(0, x));
-        relu(self.linear(1, h))
-    }
-
-    /// Copies every parameter's gradient into `out` in [`Net`]'s flat order.
-    fn gradients_into(&self, grads: &burn::tensor::Gradients, out: &mut [f32]) {
-        let mut off = 0;
-        for (w, b) in self.w.iter().zip(&self.b) {
-            for t in [w, b] {
-                let n = t.shape().num_elements();
-                match t.grad(grads) {
-                    Some(g) => to_host(g, &mut out[off..off + n]),
-                    // A parameter the loss does not reach has gradient zero.
-                    None => out[off..off + n].fill(0.0),
-                }
-                off += n;
-            }
+            other => Err(format!("unknown device {other:?}: expected flex")),
         }
     }
 }
@@ -289,14 +187,11 @@ fn actor_heads(
     mu: &mut [f32],
     log_std: &mut [f32],
 ) {
-    if cx.kernels == Kernels::Fused {
-        return fused_nets::actor_heads(actor, clamp, obs, rows, mu, log_std);
+    match cx.kernels {
+        Kernels::Fused => fused_nets::actor_heads(actor, clamp, obs, rows, mu, log_std),
+        #[cfg(feature = "burn-oracle")]
+        Kernels::Burn => oracle::actor_heads(actor, clamp, obs, rows, mu, log_std),
     }
-    let p = Uploaded::new(actor, &cx.plain, false);
-    let x = matrix(obs, rows, actor.shapes[0].0, &cx.plain);
-    let h = p.trunk(x);
-    to_host(p.linear(2, h.clone()), mu);
-    to_host(p.linear(3, h).clamp(clamp.min, clamp.max), log_std);
 }
 
 /// Stochastic actions and their log-probabilities for `rows` observations (no gradient):
@@ -377,12 +272,11 @@ pub fn actor_deterministic(
 
 /// Q-values of a critic for `rows` inputs `x = [o_joint | a_joint]` (no gradient).
 pub fn critic_value(cx: &Compute, critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
-    if cx.kernels == Kernels::Fused {
-        return fused_nets::critic_value(critic, x, rows, out);
+    match cx.kernels {
+        Kernels::Fused => fused_nets::critic_value(critic, x, rows, out),
+        #[cfg(feature = "burn-oracle")]
+        Kernels::Burn => oracle::critic_value(critic, x, rows, out),
     }
-    let p = Uploaded::new(critic, &cx.plain, false);
-    let h = p.trunk(matrix(x, rows, critic.shapes[0].0, &cx.plain));
-    to_host(p.linear(2, h), out);
 }
 
 /// Critic regression loss `mean((Q(x) − y)²)` and its gradient w.r.t. the critic's parameters.
@@ -394,35 +288,11 @@ pub fn critic_loss_grad(
     rows: usize,
     grads: &mut [f32],
 ) -> f32 {
-    if cx.kernels == Kernels::Fused {
-        return fused_nets::critic_loss_grad(critic, x, y, rows, grads);
+    match cx.kernels {
+        Kernels::Fused => fused_nets::critic_loss_grad(critic, x, y, rows, grads),
+        #[cfg(feature = "burn-oracle")]
+        Kernels::Burn => oracle::critic_loss_grad(critic, x, y, rows, grads),
     }
-    let p = Uploaded::new(critic, &cx.grad, true);
-    let h = p.trunk(matrix(x, rows, critic.shapes[0].0, &cx.grad));
-    let q = p.linear(2, h);
-    let target = matrix(y, rows, 1, &cx.grad);
-    let loss = (q - target).square().mean();
-    let g = loss.backward();
-    p.gradients_into(&g, grads);
-    loss.into_scalar::<f32>()
-}
-
-/// Tensor form of the tanh-Gaussian sample and log-probability (rows × 2 → rows × 2, rows × 1).
-fn squash_tensors(
-    mu: Tensor<2>,
-    log_std: Tensor<2>,
-    eps: Tensor<2>,
-    device: &Device,
-) -> (Tensor<2>, Tensor<2>) {
-    let u = mu + log_std.clone().exp() * eps.clone();
-    let gauss = (eps.square().mul_scalar(-0.5) - log_std).add_scalar(-HALF_LN_2PI);
-    let sp = softplus(u.clone().mul_scalar(-2.0), 1.0);
-    let correction = (u.clone().neg() - sp)
-        .add_scalar(std::f32::consts::LN_2)
-        .mul_scalar(2.0);
-    let _ = device;
-    let logp = gauss.sum_dim(1) - correction.sum_dim(1);
-    (u.tanh(), logp)
 }
 
 /// Everything the actor loss of one agent needs besides the networks.
@@ -464,33 +334,10 @@ pub fn actor_loss_grad(
     inp: &ActorLossInputs<'_>,
     grads: &mut [f32],
 ) -> ActorLossOut {
-    if cx.kernels == Kernels::Fused {
-        return fused_nets::actor_loss_grad(actor, clamp, critics, inp, grads);
-    }
-    let dev = &cx.grad;
-    let pa = Uploaded::new(actor, dev, true);
-    let h = pa.trunk(matrix(inp.obs, inp.rows, actor.shapes[0].0, dev));
-    let mu = pa.linear(2, h.clone());
-    let log_std = pa.linear(3, h).clamp(clamp.min, clamp.max);
-    let eps = matrix(inp.eps, inp.rows, 2, dev);
-    let (act, logp) = squash_tensors(mu, log_std, eps, dev);
-    let mut parts = vec![matrix(inp.left, inp.rows, inp.left_cols, dev), act];
-    if inp.right_cols > 0 {
-        parts.push(matrix(inp.right, inp.rows, inp.right_cols, dev));
-    }
-    let x = Tensor::cat(parts, 1);
-    let q = critics.map(|c| {
-        let pc = Uploaded::new(c, dev, false);
-        pc.linear(2, pc.trunk(x.clone()))
-    });
-    let [q1, q2] = q;
-    let min_q = q1.min_pair(q2);
-    let loss = (logp.clone().mul_scalar(inp.alpha) - min_q).mean();
-    let g = loss.backward();
-    pa.gradients_into(&g, grads);
-    ActorLossOut {
-        loss: loss.into_scalar::<f32>(),
-        mean_logp: logp.mean().into_scalar::<f32>(),
+    match cx.kernels {
+        Kernels::Fused => fused_nets::actor_loss_grad(actor, clamp, critics, inp, grads),
+        #[cfg(feature = "burn-oracle")]
+        Kernels::Burn => oracle::actor_loss_grad(actor, clamp, critics, inp, grads),
     }
 }
 
@@ -562,29 +409,6 @@ mod tests {
                 "term {got_term} against {want_term}"
             );
         }
-    }
-
-    #[test]
-    fn tensor_log_prob_matches_t4() {
-        let cx = Compute::flex();
-        // eps = (u − μ)/σ = (0.5, (−0.5)·e).
-        let eps = [0.5f32, -0.5 * std::f32::consts::E];
-        let mu = matrix(&[0.0, 0.3], 1, 2, &cx.plain);
-        let ls = matrix(&[0.0, -1.0], 1, 2, &cx.plain);
-        let e = matrix(&eps, 1, 2, &cx.plain);
-        let (a, lp) = squash_tensors(mu, ls, e, &cx.plain);
-        let mut a_host = [0.0f32; 2];
-        to_host(a, &mut a_host);
-        let mut lp_host = [0.0f32; 1];
-        to_host(lp, &mut lp_host);
-        assert!(
-            (lp_host[0] as f64 - -1.606_543_921_2).abs() < 1e-5,
-            "{lp_host:?}"
-        );
-        assert!(
-            (a_host[1] as f64 - -0.197_375_320_2).abs() < 1e-6,
-            "{a_host:?}"
-        );
     }
 
     #[test]
@@ -708,6 +532,7 @@ mod tests {
         h[0]
     }
 
+    #[cfg(feature = "burn-oracle")]
     fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
         assert_eq!(a.len(), b.len(), "{what}: lengths");
         let scale = b.iter().fold(0.0f32, |m, x| m.max(x.abs())).max(1e-3);
@@ -722,6 +547,7 @@ mod tests {
     /// The fused host kernels and burn's kernels compute the same functions: values, losses
     /// and every parameter gradient, on full-size networks (tag: 3 agents, obs 16), with one
     /// log-σ output beyond its clamp so that both clamp branches are exercised.
+    #[cfg(feature = "burn-oracle")]
     #[test]
     fn fused_kernels_match_burn() {
         let fused = Compute::flex();

@@ -11,7 +11,6 @@
 //! the smallest; the test asks for the thresholds below after 600 steps, and checks that an
 //! untrained ensemble is far from them.
 
-use burn::tensor::Device;
 use host_trainer::model::{ModelConfig, WorldModel};
 use host_trainer::model_report::r_squared;
 use host_trainer::rng::{index, standard_normal, stream_rng, unit_f64, Stream};
@@ -81,7 +80,7 @@ fn short_fit_reaches_the_stated_r2() {
         ..ModelConfig::default()
     };
     let mut rng = stream_rng(42, Stream::Model);
-    let mut model = WorldModel::new(OBS, ACT, config, &mut rng, &Device::flex()).unwrap();
+    let mut model = WorldModel::new(OBS, ACT, config, &mut rng).unwrap();
     // Untrained, the ensemble explains none of the changes.
     for (k, (sampled, mean)) in r2_of_changes(&model, &mut rng).into_iter().enumerate() {
         eprintln!("untrained dim {k}: sampled {sampled:.3} mean {mean:.3}");

@@ -57,11 +57,12 @@ enum Command {
         /// Continue the run in --out from its last checkpoint (its config.toml is the base).
         #[arg(long)]
         resume: bool,
-        /// Compute device: flex (pure-Rust CPU) or cuda (needs the `cuda` build feature).
+        /// Compute device: flex (the CPU, the only one).
         #[arg(long, default_value = "flex")]
         device: String,
         /// Network kernels on the CPU: fused (hand-fused host kernels) or burn (burn's
-        /// operations and autodiff, the reference). Same functions, equal to rounding.
+        /// operations and autodiff, the reference; needs the `burn-oracle` build feature).
+        /// Same functions, equal to rounding.
         #[arg(long, default_value = "fused")]
         kernels: String,
         #[command(flatten)]
