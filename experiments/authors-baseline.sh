@@ -28,9 +28,5 @@ done
 for t in 1 2; do
   "$HT" bench --algo mambpo --scenario simple_tag_coop --grad-steps 10 --threads "$t" \
     --repeats 3 --json "$out/trainer_mambpo_tag_g10_t$t.json" > "$out/trainer_mambpo_tag_g10_t$t.txt"
-  # The same with burn's kernels instead of the fused ones (the A/B of the fused kernels).
-  "$HT" bench --algo mambpo --scenario simple_tag_coop --grad-steps 10 --threads "$t" \
-    --repeats 3 --kernels burn --json "$out/trainer_burn_mambpo_tag_g10_t$t.json" \
-    > "$out/trainer_burn_mambpo_tag_g10_t$t.txt"
 done
 cat /proc/loadavg > "$out/loadavg_end.txt"

@@ -7,49 +7,21 @@
 //! read back from the stored output and no pre-activation needs keeping.
 
 use gemm::{gemm, Parallelism};
-use serde::{Deserialize, Serialize};
 
 /// Which implementation runs the networks' forward and backward passes. Both compute the same
-/// definitions (SPEC §5, §6); they agree to rounding (tested), not bit for bit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+/// definitions (SPEC §5, §6); they agree to rounding (tested), not bit for bit. Without the
+/// `burn-oracle` feature the fused kernels are the only ones; the feature adds burn's, for the
+/// tests that compare the two.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Kernels {
-    /// Hand-fused host kernels: matrix products through `gemm` (the kernels burn-flex itself
-    /// calls), each layer's bias and activation in one pass over the product, gradients written
-    /// out by hand. CPU only.
+    /// Hand-fused host kernels: matrix products through `gemm`, each layer's bias and
+    /// activation in one pass over the product, gradients written out by hand.
     #[default]
     Fused,
     /// burn's tensor operations and autodiff (`crate::oracle`): the reference the fused
-    /// kernels are tested against, built only with the `burn-oracle` feature.
+    /// kernels are tested against.
     #[cfg(feature = "burn-oracle")]
     Burn,
-}
-
-impl Kernels {
-    /// Parses the command-line spelling, `fused` or `burn`.
-    pub fn from_name(name: &str) -> Result<Self, String> {
-        match name {
-            "fused" => Ok(Self::Fused),
-            #[cfg(feature = "burn-oracle")]
-            "burn" => Ok(Self::Burn),
-            #[cfg(not(feature = "burn-oracle"))]
-            "burn" => Err(
-                "kernels burn: this binary was built without the `burn-oracle` \
-                 feature (cargo build --release -p host-trainer --features burn-oracle)"
-                    .into(),
-            ),
-            other => Err(format!("unknown kernels {other:?}: expected fused or burn")),
-        }
-    }
-
-    /// The command-line spelling.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Fused => "fused",
-            #[cfg(feature = "burn-oracle")]
-            Self::Burn => "burn",
-        }
-    }
 }
 
 /// How a matrix operand is stored relative to the logical operand of the product.

@@ -116,14 +116,13 @@ pub fn bench_mambpo(
     repeats: usize,
     train_steps: u32,
     cores: usize,
-    kernels: crate::nets::Kernels,
 ) -> Result<Vec<MambpoBenchResult>, String> {
     let cfg = TrainConfig {
         warmup_calls: u64::MAX,
         ..base.clone()
     };
     // Fill B_env past one batch (and past the model's training threshold).
-    let mut t = Trainer::new(cfg.clone(), Compute::flex().with_kernels(kernels));
+    let mut t = Trainer::new(cfg.clone(), Compute::flex());
     while t.buffer.len() <= cfg.batch_size.max(cfg.model_batch_size) {
         t.run_episode().map_err(|e| e.to_string())?;
     }

@@ -110,7 +110,8 @@ impl Net {
     }
 }
 
-/// Which implementation the kernel functions use ([`Kernels`]).
+/// Which implementation the kernel functions use ([`Kernels`]): the fused host kernels, or with
+/// the `burn-oracle` feature burn's, for the tests that compare them.
 #[derive(Clone, Debug)]
 pub struct Compute {
     kernels: Kernels,
@@ -133,15 +134,6 @@ impl Compute {
     /// The implementation the kernels use.
     pub fn kernels(&self) -> Kernels {
         self.kernels
-    }
-
-    /// The device named `flex`, the only one: burn, whose CUDA backend the `cuda` device used,
-    /// is now only the kernels' test oracle (feature `burn-oracle`).
-    pub fn from_name(name: &str) -> Result<Self, String> {
-        match name {
-            "flex" => Ok(Self::flex()),
-            other => Err(format!("unknown device {other:?}: expected flex")),
-        }
     }
 }
 

@@ -94,19 +94,22 @@ fn bad_flags_and_configs_exit_2() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--threads"), "{}", stderr(&o));
-    // An unknown kernel implementation is named, on train and on bench.
-    let o = train(&dir.join("e"), &["--kernels", "fast", "--episodes", "1"]);
+    // The options that only chose burn's kernels or its CUDA device are gone (burn is the
+    // tests' oracle, feature burn-oracle): refused on train and on bench, nothing written.
+    for (sub, args) in [("e", ["--kernels", "burn"]), ("f", ["--device", "cuda"])] {
+        let o = train(&dir.join(sub), &[args[0], args[1], "--episodes", "1"]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(&format!("unexpected argument '{}'", args[0])),
+            "{}",
+            stderr(&o)
+        );
+        assert!(!dir.join(sub).join("metrics.jsonl").exists());
+    }
+    let o = bin().args(["bench", "--kernels", "burn"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("unknown kernels \"fast\""),
-        "{}",
-        stderr(&o)
-    );
-    assert!(!dir.join("e").join("metrics.jsonl").exists());
-    let o = bin().args(["bench", "--kernels", "gpu"]).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("expected fused or burn"),
+        stderr(&o).contains("unexpected argument '--kernels'"),
         "{}",
         stderr(&o)
     );

@@ -1,7 +1,7 @@
 //! What a manifest costs: per-run env steps × measured milliseconds per env step, from the JSON
 //! files `host-trainer bench --json` writes, divided over the parallel jobs. Files of
 //! `experiments/pytorch-reference/bench.py --json` are read too: that is how a GPU figure (its
-//! `--device cuda`) prices a manifest, since the trainer's own CUDA build cannot be made offline.
+//! `--device cuda`) prices a manifest, since the trainer itself has no GPU backend.
 //!
 //! A run of `E` episodes takes `25·E` env steps. The figure used for a run is the benchmark of
 //! the same algorithm, G and scenario; failing that, the same algorithm and G on the other

@@ -2,7 +2,6 @@
 
 use anyhow::{anyhow, Context, Result};
 use host_trainer::config::{Algo, TrainConfig};
-use host_trainer::nets::Kernels;
 use std::path::PathBuf;
 
 use crate::failure::{input, Failure};
@@ -14,7 +13,7 @@ pub(crate) fn bench_mambpo(
     cfg: &TrainConfig,
     (env_steps, train_steps, default_path_only): (usize, u32, bool),
     repeats: usize,
-    (kernels, json): (Kernels, Option<PathBuf>),
+    json: Option<PathBuf>,
 ) -> Result<(), Failure> {
     if env_steps == 0 || train_steps == 0 || repeats == 0 {
         return Err(input(anyhow!(
@@ -25,9 +24,9 @@ pub(crate) fn bench_mambpo(
         .map(|n| n.get())
         .unwrap_or(1);
     println!(
-        "bench mambpo: {} G={} M={} E={} threads={} kernels={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
+        "bench mambpo: {} G={} M={} E={} threads={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
         cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
-        cfg.model_ensemble, cfg.threads, kernels.as_str(), env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
+        cfg.model_ensemble, cfg.threads, env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
     );
     // (chosen member only, drawn rows only, critic rows only); the third needs the second.
     let all = [
@@ -45,7 +44,6 @@ pub(crate) fn bench_mambpo(
         repeats,
         train_steps,
         cores,
-        kernels,
     )
     .map_err(|e| Failure {
         status: 1,
@@ -81,7 +79,7 @@ pub(crate) fn bench_mambpo(
     if let Some(path) = json {
         write_bench_json(
             &path,
-            serde_json::json!({ "cores": cores, "kernels": kernels, "config": cfg, "results": results }),
+            serde_json::json!({ "cores": cores, "config": cfg, "results": results }),
         )?;
     }
     Ok(())
@@ -92,11 +90,10 @@ pub(crate) fn bench(
     mambpo: (usize, u32, bool),
     repeats: usize,
     threads_list: Option<&[usize]>,
-    (kernels, json): (&str, Option<PathBuf>),
+    json: Option<PathBuf>,
     config: Option<PathBuf>,
     o: &Overrides,
 ) -> Result<(), Failure> {
-    let kernels = Kernels::from_name(kernels).map_err(|e| input(anyhow!(e)))?;
     let base = new_run_base(config.as_deref(), o).map_err(input)?;
     let cfg = resolve(base, o).map_err(input)?;
     if cfg.algo == Algo::Mambpo {
@@ -106,7 +103,7 @@ pub(crate) fn bench(
                  count: pass --threads N (one run per thread count)"
             )));
         }
-        return bench_mambpo(&cfg, mambpo, repeats, (kernels, json));
+        return bench_mambpo(&cfg, mambpo, repeats, json);
     }
     let threads_list = threads_list.unwrap_or(&[1, 2]);
     if threads_list.is_empty() || threads_list.contains(&0) || repeats == 0 || episodes == 0 {
@@ -115,11 +112,10 @@ pub(crate) fn bench(
         )));
     }
     println!(
-        "bench: {} G={} batch={} kernels={} ({} episodes x {} repeats per thread count)",
+        "bench: {} G={} batch={} ({} episodes x {} repeats per thread count)",
         cfg.scenario.as_str(),
         cfg.grad_steps,
         cfg.batch_size,
-        kernels.as_str(),
         episodes,
         repeats
     );
@@ -132,11 +128,9 @@ pub(crate) fn bench(
     let mut results = Vec::new();
     for &threads in threads_list {
         let r =
-            host_trainer::bench::bench(&cfg, threads, episodes, repeats, kernels).map_err(|e| {
-                Failure {
-                    status: 1,
-                    error: anyhow!("bench: {e}"),
-                }
+            host_trainer::bench::bench(&cfg, threads, episodes, repeats).map_err(|e| Failure {
+                status: 1,
+                error: anyhow!("bench: {e}"),
             })?;
         println!(
             "threads {}: {:.2} ms/env step (repeats {:?}) = sampling {:.2} + critic {:.2} + actor {:.2} + alpha {:.2} + env/other {:.2}; {:.3} GFLOP/grad step, {:.1} GFLOP/s achieved; floor {:.2} ms ({:.2}x)",
@@ -163,7 +157,7 @@ pub(crate) fn bench(
     if let Some(path) = json {
         write_bench_json(
             &path,
-            serde_json::json!({ "kernels": kernels, "config": cfg, "results": results }),
+            serde_json::json!({ "config": cfg, "results": results }),
         )?;
     }
     Ok(())

@@ -57,14 +57,6 @@ enum Command {
         /// Continue the run in --out from its last checkpoint (its config.toml is the base).
         #[arg(long)]
         resume: bool,
-        /// Compute device: flex (the CPU, the only one).
-        #[arg(long, default_value = "flex")]
-        device: String,
-        /// Network kernels on the CPU: fused (hand-fused host kernels) or burn (burn's
-        /// operations and autodiff, the reference; needs the `burn-oracle` build feature).
-        /// Same functions, equal to rounding.
-        #[arg(long, default_value = "fused")]
-        kernels: String,
         #[command(flatten)]
         overrides: Overrides,
     },
@@ -143,12 +135,9 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         mambpo_train_steps: u32,
         /// MAMBPO only: measure the default path (both shortcuts on) alone, without the
-        /// reference and single-shortcut combinations (quick A/B of builds or kernels).
+        /// reference and single-shortcut combinations (quick A/B of builds).
         #[arg(long)]
         default_path_only: bool,
-        /// Network kernels: fused or burn (see `train --kernels`).
-        #[arg(long, default_value = "fused")]
-        kernels: String,
         /// JSON report path (written atomically).
         #[arg(long)]
         json: Option<PathBuf>,
@@ -256,10 +245,8 @@ fn main() -> ExitCode {
             out,
             config,
             resume,
-            device,
-            kernels,
             overrides,
-        } => train(out, config, resume, (&device, &kernels), &overrides),
+        } => train(out, config, resume, &overrides),
         Command::Plot { run } => run::write_plot(&run)
             .map(|p| println!("wrote {}", p.display()))
             .map_err(Failure::from),
@@ -275,7 +262,6 @@ fn main() -> ExitCode {
             mambpo_env_steps,
             mambpo_train_steps,
             default_path_only,
-            kernels,
             json,
             config,
             overrides,
@@ -284,7 +270,7 @@ fn main() -> ExitCode {
             (mambpo_env_steps, mambpo_train_steps, default_path_only),
             repeats,
             threads_list.as_deref(),
-            (&kernels, json),
+            json,
             config,
             &overrides,
         ),

@@ -19,13 +19,7 @@ pub(crate) fn quickstart(
         episodes: Some(episodes),
         ..Overrides::default()
     };
-    train(
-        out.to_path_buf(),
-        None,
-        false,
-        ("flex", "fused"),
-        &overrides,
-    )?;
+    train(out.to_path_buf(), None, false, &overrides)?;
     eval(out, "last", 50, 1_000_000, None)?;
     let export_dir = out.join("export");
     export(out, "last", &export_dir, 3, 1_000_000)?;

@@ -2,7 +2,6 @@
 
 use anyhow::{anyhow, Context, Result};
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
-use host_trainer::nets::Kernels;
 use host_trainer::run::{self, RunEnd, RunOptions};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -121,13 +120,9 @@ pub(crate) fn train(
     out: PathBuf,
     config: Option<PathBuf>,
     resume: bool,
-    (device, kernels): (&str, &str),
     o: &Overrides,
 ) -> Result<(), Failure> {
-    let kernels = Kernels::from_name(kernels).map_err(|e| input(anyhow!(e)))?;
-    let compute = host_trainer::nets::Compute::from_name(device)
-        .map_err(|e| input(anyhow!(e)))?
-        .with_kernels(kernels);
+    let compute = host_trainer::nets::Compute::flex();
     let base = if resume {
         run::load_run_config(&out)?
     } else {
