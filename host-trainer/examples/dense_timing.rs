@@ -1,7 +1,7 @@
 //! Times `dense::matmul` on the shapes of one MASAC critic regression and one world-model train
 //! step (GFLOP/s per shape), to see which products fall short of the kernels' peak.
 //! `cargo run --release -p host-trainer --example dense_timing`
-use host_trainer::dense::{linear_heads, matmul, Stored};
+use host_trainer::kernels::dense::{linear_heads, matmul, Stored};
 use std::time::Instant;
 
 fn main() {

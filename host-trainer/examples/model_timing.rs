@@ -1,17 +1,17 @@
 //! Times the world model's phases (train step, forward on rollout-sized inputs) in isolation.
 //! `cargo run --release -p host-trainer --example model_timing` (set `GLIBC_HEAP_DEFAULTS=1` to
-//! time it with glibc's default heap policy instead of `host_trainer::heap`'s; built with
+//! time it with glibc's default heap policy instead of `host_trainer::kernels::heap`'s; built with
 //! `--features burn-oracle`, `MODEL_KERNELS=burn` times burn's kernels instead of the fused ones).
+use host_trainer::mambpo::model::{ModelConfig, WorldModel};
 #[cfg(feature = "burn-oracle")]
-use host_trainer::dense::Kernels;
-use host_trainer::model::{ModelConfig, WorldModel};
+use host_trainer::nn::Kernels;
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::time::Instant;
 
 fn main() {
     if std::env::var_os("GLIBC_HEAP_DEFAULTS").is_none() {
-        host_trainer::heap::keep_freed_memory();
+        host_trainer::kernels::heap::keep_freed_memory();
     }
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
     let mut model = WorldModel::new(48, 6, ModelConfig::default(), &mut rng).unwrap();

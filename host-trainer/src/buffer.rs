@@ -46,23 +46,6 @@ pub trait TransitionSource: Sync {
 /// several MB, and each copy waited on its own cache misses (about 210 ns per row).
 const PREFETCH_AHEAD: usize = 8;
 
-/// Starts loading the cache lines of `values` (a hint; reads nothing).
-#[inline(always)]
-fn prefetch_slice(values: &[f32]) {
-    #[cfg(target_arch = "x86_64")]
-    for line in values.chunks(16) {
-        // SAFETY: SSE is part of the x86-64 baseline, and a prefetch neither reads nor writes
-        // memory (it cannot fault), whatever the address.
-        unsafe {
-            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                line.as_ptr().cast(),
-            )
-        };
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = values;
-}
-
 /// What the consumer of a batch reads: the critic regression needs whole transitions; the actor
 /// and α updates read only the observations and actions (SPEC §5 steps 2–3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -189,11 +172,11 @@ impl TransitionSource for ReplayBuffer {
 
     fn prefetch(&self, idx: usize) {
         let (o, a) = (self.dims.obs, self.dims.act);
-        prefetch_slice(&self.obs[idx * o..(idx + 1) * o]);
-        prefetch_slice(&self.next_obs[idx * o..(idx + 1) * o]);
-        prefetch_slice(&self.act[idx * a..(idx + 1) * a]);
-        prefetch_slice(&self.rew[idx..idx + 1]);
-        prefetch_slice(&self.done[idx..idx + 1]);
+        crate::kernels::simd::prefetch_slice(&self.obs[idx * o..(idx + 1) * o]);
+        crate::kernels::simd::prefetch_slice(&self.next_obs[idx * o..(idx + 1) * o]);
+        crate::kernels::simd::prefetch_slice(&self.act[idx * a..(idx + 1) * a]);
+        crate::kernels::simd::prefetch_slice(&self.rew[idx..idx + 1]);
+        crate::kernels::simd::prefetch_slice(&self.done[idx..idx + 1]);
     }
 
     fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {

@@ -47,7 +47,7 @@ impl ScenarioName {
 pub enum Algo {
     /// Model-free MASAC: the actor-critic batches come from the real buffer only.
     Masac,
-    /// MAMBPO: a learned world model fills the model buffer (SPEC §6); see `mambpo.rs`.
+    /// MAMBPO: a learned world model fills the model buffer (SPEC §6); see `crate::mambpo`.
     Mambpo,
 }
 

@@ -6,9 +6,9 @@
 //! navigation = covered ∧ ¬collision, predator–prey = caught. Navigation failures are broken down
 //! into collision-only, not-covered-only and both, as fractions of the failed episodes.
 
-use crate::checkpoint::PolicyCheckpoint;
 use crate::masac::{ACT_DIM, N_AGENTS};
-use crate::nets::{actor_deterministic, Compute, LogStdClamp, Net};
+use crate::nn::{actor_deterministic, Compute, LogStdClamp, Net};
+use crate::run::checkpoint::PolicyCheckpoint;
 use crate::trainer::env_config;
 use firmware_sim::world::{
     episode_rng, Env, EpisodeOutcome, EpisodeTracker, NavFailure, ObsBuf, EPISODE_LEN, MAX_OBS_DIM,

@@ -9,12 +9,12 @@
 //! episodes. Everything is computed in memory first; files are then written atomically, blobs
 //! last-to-first never partially.
 
-use crate::checkpoint::{write_atomic, PolicyCheckpoint};
 use crate::config::{Algo, ScenarioName};
 use crate::eval::deterministic_episode;
 use crate::masac::N_AGENTS;
-use crate::nets::{actor_deterministic, actor_sample, Compute, LogStdClamp, Net};
+use crate::nn::{actor_deterministic, actor_sample, Compute, LogStdClamp, Net};
 use crate::rng::{fill_normal, stream_rng, Stream};
+use crate::run::checkpoint::{write_atomic, PolicyCheckpoint};
 use crate::trainer::env_config;
 use firmware_sim::manifest::{SwarmManifest, MANIFEST_FILE};
 use firmware_sim::trajectory::{

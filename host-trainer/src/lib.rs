@@ -2,57 +2,52 @@
 //!
 //! “SPEC §n” in this crate refers to `docs/SPEC.md` in the repository.
 //!
-//! Layers, bottom to top:
-//! - [`rng`]: the seeded random streams; [`config`]: every hyperparameter;
-//! - [`buffer`]: the FIFO replay buffer and batch sampling (pluggable actor-critic source);
-//! - [`optim`]: the one Adam (PyTorch's arithmetic, coupled L2, global-norm clipping, AMSGrad
-//!   for the world model); [`nets`]: flat parameters and
-//!   the kernel functions, computed by [`fused_nets`] (hand-fused host kernels on [`dense`]),
-//!   their temporaries reused through [`scratch`]; `oracle` (feature `burn-oracle`, off by
-//!   default): burn's implementations that the kernels' tests compare against; [`parallel`]: agent-level threads; [`fpenv`]: subnormals flushed to zero; [`heap`]: freed
-//!   tensor memory kept for reuse;
-//! - [`conformance`]: the learner against vectors recorded from the authors' own code;
-//! - [`masac`]: the agents' networks and one gradient step (SPEC §5);
-//! - [`trainer`]: the episode loop and schedule of SPEC §4/§7, with the hook for MAMBPO's model;
-//! - [`run`]: a run directory (checkpoints, metrics, progress, Ctrl-C, resume); [`progress`]:
-//!   a bar with rate and ETA on a terminal, plain lines in logs;
-//! - [`checkpoint`], [`metrics`], [`plot`], [`eval`], [`export`], [`mod@bench`], [`peak`]: the
-//!   program's outputs; [`chart`]: the one SVG line-chart writer they and the reports use.
+//! # Layers
 //!
-//! The MAMBPO world model and its schedule (`model`, with its fused kernels in
-//! [`ensemble_kernels`]; `mambpo`) plug into [`trainer::ModelHook`].
+//! The crate is built in layers; a module uses the layers below it and never one above.
+//! Bottom to top:
+//!
+//! - [`kernels`]: the machine. Matrix products ([`kernels::dense`], on `gemm`), the run-time
+//!   choice of a wide SIMD build for element-wise loops ([`kernels::simd`], [`wide_fn!`]),
+//!   branch-free fast maths, per-thread scratch buffers, the floating-point environment, the
+//!   heap and signal policy, the helper threads of the parallel phases and the measured FMA
+//!   peak. All of the crate's `unsafe`, `target_feature` builds and intrinsics live here,
+//!   behind safe functions.
+//! - [`rng`] (the seeded random streams), [`config`] (every hyperparameter), [`chart`] (the one
+//!   SVG line-chart writer), [`buffer`] (the replay buffer and batch sampling) and [`optim`]
+//!   (the one Adam, with an AMSGrad flag): plain building blocks.
+//! - [`nn`]: the networks. The MLP's flat parameters and initialisation, the actor's
+//!   tanh-Gaussian policy, the critic, the world model's ensemble, each with its hand-written
+//!   forward and backward passes; with the `burn-oracle` feature also burn's implementations,
+//!   which the tests compare against.
+//! - [`masac`]: the agents and one gradient step (SPEC §5). [`trainer`]: the episode loop and
+//!   schedule of SPEC §4/§7, with the hook ([`trainer::ModelHook`]) that [`mambpo`] fills:
+//!   the world model ([`mambpo::model`]), its training and its rollouts (SPEC §6–§7).
+//! - [`run`]: a run on disk (run directory, checkpoints, metrics, progress, Ctrl-C, resume,
+//!   learning curve); [`eval`] (SPEC §8) and [`export`] (the firmware's policy blob) read its
+//!   checkpoints.
+//! - [`lab`]: measurement and experiments on top of everything else: throughput benches, the
+//!   FMA peak, the world model's report, conformance with the authors' code, sweeps, reports
+//!   and their cost.
+//!
+//! The command-line program (`src/bin/host-trainer/`) is a thin layer over [`run`], [`eval`],
+//! [`export`] and [`lab`].
 
-pub mod bench;
 pub mod buffer;
 pub mod chart;
-pub mod checkpoint;
 pub mod config;
-pub mod conformance;
-pub mod dense;
-pub mod ensemble_kernels;
 pub mod eval;
-pub mod experiments;
 pub mod export;
-pub mod fastmath;
-pub mod fpenv;
-pub mod fused_nets;
-pub mod heap;
+pub mod kernels;
+pub mod lab;
 pub mod mambpo;
-pub mod mambpo_bench;
 pub mod masac;
-pub mod metrics;
-pub mod model;
-pub mod model_report;
-pub mod nets;
+pub mod nn;
 pub mod optim;
-#[cfg(feature = "burn-oracle")]
-pub mod oracle;
-pub mod parallel;
-pub mod peak;
-pub mod plot;
-pub mod progress;
 pub mod rng;
 pub mod run;
-pub mod scratch;
-pub mod simd;
 pub mod trainer;
+
+/// The experiment tools at their former path (the sweep, report and cost code is also edited
+/// on other branches; `lab::experiments` is its home).
+pub use lab::experiments;

@@ -4,7 +4,7 @@
 //! updates, each agent drawing a fresh batch for its critic and another for its actor. Agent i's
 //! critic update reads only target networks and its own critics, and agent i's actor update reads
 //! only its own (already updated) critics, so the agents are independent within each phase. That
-//! lets the phases run on several threads ([`crate::parallel`]) with results identical to the
+//! lets the phases run on several threads ([`crate::kernels::parallel`]) with results identical to the
 //! sequential order: every random number is drawn up front on the calling thread, in agent order,
 //! and each task only writes its own agent's state.
 
@@ -12,12 +12,12 @@ use crate::buffer::{
     draw_batch_rows, fill_batch, Batch, Needs, ReplayBuffer, RowDims, TransitionSource,
 };
 use crate::config::TrainConfig;
-use crate::nets::{
+use crate::kernels::parallel::for_each_parallel;
+use crate::nn::{
     actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, Compute,
     LogStdClamp, Net,
 };
 use crate::optim::{AdamConfig, AdamState};
-use crate::parallel::for_each_parallel;
 use crate::rng::{Draws, Rng};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};

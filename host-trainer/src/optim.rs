@@ -183,7 +183,7 @@ crate::wide_fn! {
             .zip(m.iter_mut())
             .zip(v.iter_mut())
         {
-            bad |= crate::simd::non_finite_bit(*g);
+            bad |= crate::kernels::simd::non_finite_bit(*g);
             let g = if wd != 0.0 { *g + wd * *p } else { *g };
             *m += one_minus_b1 * (g - *m);
             *v = *v * b2 + one_minus_b2 * g * g;

@@ -42,7 +42,7 @@ pub fn stream_rng(seed: u64, stream: Stream) -> Rng {
 }
 
 /// Where a learner's random draws come from: a seeded stream ([`Rng`], what `train` uses), or
-/// values recorded from another implementation ([`crate::conformance::RecordedDraws`], which
+/// values recorded from another implementation ([`crate::lab::conformance::RecordedDraws`], which
 /// replays the authors' own draws through the same code).
 pub trait Draws {
     /// A uniform index in `0..n` (`n > 0`).

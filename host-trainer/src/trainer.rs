@@ -16,7 +16,7 @@
 use crate::buffer::{ReplayBuffer, TransitionSource};
 use crate::config::{PreyPolicyName, ScenarioName, TrainConfig};
 use crate::masac::{AgentState, AgentStats, Divergence, Masac, ACT_DIM, N_AGENTS};
-use crate::nets::{actor_sample, Compute};
+use crate::nn::{actor_sample, Compute};
 use crate::rng::{fill_normal, stream_rng, uniform_pm1, Draws, Rng, Stream};
 use firmware_sim::world::{
     episode_rng, Env, EnvConfig, EpisodeOutcome, EpisodeTracker, ObsBuf, PreyPolicy, Scenario,
@@ -369,7 +369,7 @@ impl Trainer {
 
     /// The learner call with `(o_t, prev_reward, a_t)` given from outside, and the gradient
     /// steps' draws from `replay` and `learner` instead of the run's streams: the conformance
-    /// check ([`crate::conformance`]) replays the authors' recorded calls through it. `obs` and
+    /// check ([`crate::lab::conformance`]) replays the authors' recorded calls through it. `obs` and
     /// `act` are joint rows; `have_old` is false at the first step of an episode.
     pub fn learner_call_recorded(
         &mut self,

@@ -62,7 +62,7 @@ fn learning_curve_of_a_short_run() {
     let returns: Vec<f64> = (0..200)
         .map(|i| -226.0 + 28.0 * i as f64 / 199.0 + 6.0 * ((i * 37 % 11) as f64 - 5.0))
         .collect();
-    let svg = host_trainer::plot::learning_curve_svg("quickstart", &returns);
+    let svg = host_trainer::run::plot::learning_curve_svg("quickstart", &returns);
     assert!(!svg.contains("NaN"));
     let n = pixels_of(&svg, &["#bbbbbb", "#1f5fbf"]);
     assert!(n[0] > 200 && n[1] > 200, "{n:?}");

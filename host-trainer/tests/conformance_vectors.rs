@@ -2,7 +2,7 @@
 //! PyTorch objects by `experiments/conformance/authors_vectors.py`, `docs/CONFORMANCE.md`)
 //! replayed through the production learner, and the check's own power to fail.
 
-use host_trainer::conformance::{check_file, ConformanceError};
+use host_trainer::lab::conformance::{check_file, ConformanceError};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -2,8 +2,8 @@
 //! (`experiments/authors-reference/authors_train.py`) becomes a run directory that `eval`
 //! reads, with every weight where PyTorch's layout puts it.
 
-use host_trainer::checkpoint::load_policy;
 use host_trainer::experiments::authors::import;
+use host_trainer::run::checkpoint::load_policy;
 use serde_json::json;
 use std::path::Path;
 

@@ -5,7 +5,7 @@
 
 use host_trainer::buffer::{Batch, TransitionSource};
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
-use host_trainer::nets::Compute;
+use host_trainer::nn::Compute;
 use host_trainer::trainer::Trainer;
 use serde::Deserialize;
 use std::path::Path;

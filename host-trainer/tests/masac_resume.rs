@@ -1,8 +1,8 @@
 //! Checkpoint–resume equality and thread-count independence on a short MASAC run.
 
-use host_trainer::checkpoint::{decode_state, encode_state};
 use host_trainer::config::{ScenarioName, TrainConfig};
-use host_trainer::nets::Compute;
+use host_trainer::nn::Compute;
+use host_trainer::run::checkpoint::{decode_state, encode_state};
 use host_trainer::trainer::{TrainState, Trainer};
 use std::path::Path;
 

@@ -11,8 +11,8 @@
 //! the smallest; the test asks for the thresholds below after 600 steps, and checks that an
 //! untrained ensemble is far from them.
 
-use host_trainer::model::{ModelConfig, WorldModel};
-use host_trainer::model_report::r_squared;
+use host_trainer::mambpo::model::{ModelConfig, WorldModel};
+use host_trainer::mambpo::quality::r_squared;
 use host_trainer::rng::{index, standard_normal, stream_rng, unit_f64, Stream};
 
 const OBS: usize = 4;

@@ -7,7 +7,7 @@ use common::assert_resume_equals_straight_run;
 
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
 use host_trainer::mambpo::make_hook;
-use host_trainer::nets::Compute;
+use host_trainer::nn::Compute;
 use host_trainer::trainer::Trainer;
 
 fn tiny() -> TrainConfig {

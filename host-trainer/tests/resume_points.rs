@@ -78,7 +78,7 @@ fn a_run_killed_at_a_random_moment_loses_little_and_resumes_to_the_same_bits() {
     child.wait().unwrap();
 
     let logged = lines(&run) as u64;
-    let state = host_trainer::checkpoint::load_state(&run.join("resume.state")).unwrap();
+    let state = host_trainer::run::checkpoint::load_state(&run.join("resume.state")).unwrap();
     // The only checkpoint is episode 0's, so everything past it came from the time-based
     // points: at most the episode being written and the one in progress are lost.
     assert!(

@@ -12,7 +12,7 @@ use firmware_sim::validate::{validate, TrajectoryFile};
 use firmware_sim::world::Scenario;
 use firmware_support::{export_to, firmware_sim_binary, scratch_dir, short_training};
 use host_trainer::config::ScenarioName;
-use host_trainer::nets::{Compute, Net};
+use host_trainer::nn::{Compute, Net};
 
 /// The trainer's `W[in][out]` layers rewritten in the blob's `W[out][in]` order, written here
 /// independently of the exporter.

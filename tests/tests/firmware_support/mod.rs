@@ -1,9 +1,9 @@
 //! Shared by the firmware integration tests: a short real training run and its export.
 
-use host_trainer::checkpoint::PolicyCheckpoint;
 use host_trainer::config::{ScenarioName, TrainConfig};
 use host_trainer::export::{export, ExportSummary};
-use host_trainer::nets::Compute;
+use host_trainer::nn::Compute;
+use host_trainer::run::checkpoint::PolicyCheckpoint;
 use host_trainer::trainer::Trainer;
 use std::path::{Path, PathBuf};
 

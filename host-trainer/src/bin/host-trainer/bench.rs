@@ -26,7 +26,7 @@ pub(crate) fn bench_mambpo(
     println!(
         "bench mambpo: {} G={} M={} E={} threads={} ({} env steps x {} repeats per combination, {} model steps; floor at {} cores x {} GFLOP/s)",
         cfg.scenario.as_str(), cfg.grad_steps, cfg.model_rollouts_per_grad_step * cfg.grad_steps as usize,
-        cfg.model_ensemble, cfg.threads, env_steps, repeats, train_steps, cores, host_trainer::bench::CORE_PEAK_GFLOPS
+        cfg.model_ensemble, cfg.threads, env_steps, repeats, train_steps, cores, host_trainer::lab::bench::CORE_PEAK_GFLOPS
     );
     // (chosen member only, drawn rows only, critic rows only); the third needs the second.
     let all = [
@@ -37,7 +37,7 @@ pub(crate) fn bench_mambpo(
         (true, true, true),
     ];
     let combos: &[(bool, bool, bool)] = if default_path_only { &all[4..] } else { &all };
-    let results = host_trainer::mambpo_bench::bench_mambpo(
+    let results = host_trainer::lab::mambpo_bench::bench_mambpo(
         cfg,
         combos,
         env_steps,
@@ -127,11 +127,12 @@ pub(crate) fn bench(
     );
     let mut results = Vec::new();
     for &threads in threads_list {
-        let r =
-            host_trainer::bench::bench(&cfg, threads, episodes, repeats).map_err(|e| Failure {
+        let r = host_trainer::lab::bench::bench(&cfg, threads, episodes, repeats).map_err(|e| {
+            Failure {
                 status: 1,
                 error: anyhow!("bench: {e}"),
-            })?;
+            }
+        })?;
         println!(
             "threads {}: {:.2} ms/env step (repeats {:?}) = sampling {:.2} + critic {:.2} + actor {:.2} + alpha {:.2} + env/other {:.2}; {:.3} GFLOP/grad step, {:.1} GFLOP/s achieved; floor {:.2} ms ({:.2}x)",
             r.threads, r.ms_per_env_step, r.repeats_ms, r.ms_sampling, r.ms_critic, r.ms_actor, r.ms_alpha,
@@ -173,7 +174,7 @@ pub(crate) fn peak(
             "--iters and --threads-list must be positive"
         )));
     }
-    let widths = host_trainer::peak::available_widths();
+    let widths = host_trainer::kernels::peak::available_widths();
     if widths.is_empty() {
         return Err(input(anyhow!(
             "this CPU has neither AVX2+FMA nor AVX-512F; no FMA loop to measure"
@@ -182,7 +183,7 @@ pub(crate) fn peak(
     let mut rates = Vec::new();
     for &bits in &widths {
         for &threads in threads_list {
-            let r = host_trainer::peak::measure(bits, threads, iters)
+            let r = host_trainer::kernels::peak::measure(bits, threads, iters)
                 .expect("width was detected and threads > 0");
             println!(
                 "{bits}-bit FMA, {threads} thread(s): {:.1} GFLOP/s ({:.1} per thread)",
@@ -212,9 +213,9 @@ pub(crate) fn write_bench_json(
         "machine": provenance.machine,
         "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
         "note": "other processes share this machine; compare thread counts only within this file",
-        "core_peak_gflops": host_trainer::bench::CORE_PEAK_GFLOPS,
-        "flush_subnormals": host_trainer::fpenv::flushes_subnormals(),
-        "heap_keeps_freed_memory": host_trainer::heap::keeps_freed_memory(),
+        "core_peak_gflops": host_trainer::lab::bench::CORE_PEAK_GFLOPS,
+        "flush_subnormals": host_trainer::kernels::fpenv::flushes_subnormals(),
+        "heap_keeps_freed_memory": host_trainer::kernels::heap::keeps_freed_memory(),
         "rayon_threads": rayon::current_num_threads(),
     });
     if let (Some(doc), serde_json::Value::Object(fields)) = (doc.as_object_mut(), fields) {
@@ -226,7 +227,7 @@ pub(crate) fn write_bench_json(
             .map_err(input)?;
     }
     let text = serde_json::to_string_pretty(&doc).map_err(|e| input(e.into()))?;
-    host_trainer::checkpoint::write_atomic(path, text.as_bytes())
+    host_trainer::run::checkpoint::write_atomic(path, text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))
         .map_err(input)?;
     println!("wrote {}", path.display());

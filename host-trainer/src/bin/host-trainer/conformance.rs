@@ -8,7 +8,7 @@ use crate::failure::{input, Failure};
 /// `host-trainer conformance`: every file checked; status 1 if any tensor is off, 2 if a file
 /// cannot be read or does not fit the trainer.
 pub(crate) fn conformance(files: &[PathBuf], summary: bool) -> Result<(), Failure> {
-    use host_trainer::conformance::{check_file, ATOL, RTOL};
+    use host_trainer::lab::conformance::{check_file, ATOL, RTOL};
     let mut failed = Vec::new();
     for f in files {
         let report = check_file(f)

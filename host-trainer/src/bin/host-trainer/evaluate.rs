@@ -11,7 +11,7 @@ pub(crate) fn find_checkpoint(
     which: &str,
 ) -> Result<(u64, PathBuf), Failure> {
     let dir = run::checkpoint_dir(run);
-    let available = host_trainer::checkpoint::list_policy_checkpoints(&dir);
+    let available = host_trainer::run::checkpoint::list_policy_checkpoints(&dir);
     let episode = if which == "last" {
         *available.last().ok_or_else(|| {
             input(anyhow!(
@@ -36,16 +36,16 @@ pub(crate) fn find_checkpoint(
     }
     Ok((
         episode,
-        dir.join(host_trainer::checkpoint::policy_file_name(episode)),
+        dir.join(host_trainer::run::checkpoint::policy_file_name(episode)),
     ))
 }
 
 pub(crate) fn load_checkpoint(
     run: &std::path::Path,
     which: &str,
-) -> Result<host_trainer::checkpoint::PolicyCheckpoint, Failure> {
+) -> Result<host_trainer::run::checkpoint::PolicyCheckpoint, Failure> {
     let (_, path) = find_checkpoint(run, which)?;
-    host_trainer::checkpoint::load_policy(&path).map_err(|e| input(e.into()))
+    host_trainer::run::checkpoint::load_policy(&path).map_err(|e| input(e.into()))
 }
 
 pub(crate) fn eval(
@@ -59,9 +59,9 @@ pub(crate) fn eval(
         return Err(input(anyhow!("--episodes must be at least 1")));
     }
     let ckpt = load_checkpoint(run, which)?;
-    let progress = host_trainer::progress::Progress::new(episodes, 0, "ep");
+    let progress = host_trainer::run::progress::Progress::new(episodes, 0, "ep");
     let report = host_trainer::eval::evaluate_with_progress(
-        &host_trainer::nets::Compute::flex(),
+        &host_trainer::nn::Compute::flex(),
         &ckpt,
         episodes,
         seed,
@@ -99,7 +99,7 @@ pub(crate) fn eval(
             .with_context(|| format!("creating {}", dir.display()))
             .map_err(input)?;
     }
-    host_trainer::checkpoint::write_atomic(
+    host_trainer::run::checkpoint::write_atomic(
         &out,
         serde_json::to_string_pretty(&report).unwrap().as_bytes(),
     )

@@ -21,7 +21,7 @@ pub(crate) fn export(
         firmware_sim::provenance::git_commit()
     );
     let summary = host_trainer::export::export(
-        &host_trainer::nets::Compute::flex(),
+        &host_trainer::nn::Compute::flex(),
         &ckpt,
         out,
         episodes,

@@ -208,9 +208,9 @@ enum Command {
 /// one worker per core; with `threads = 2` the default pool is faster. Results are identical
 /// either way (the kernels split work by output tiles). `RAYON_NUM_THREADS`, if set, wins.
 fn init_pool(single: bool) {
-    let fp = host_trainer::fpenv::current();
-    let mut builder =
-        rayon::ThreadPoolBuilder::new().start_handler(move |_| host_trainer::fpenv::apply(fp));
+    let fp = host_trainer::kernels::fpenv::current();
+    let mut builder = rayon::ThreadPoolBuilder::new()
+        .start_handler(move |_| host_trainer::kernels::fpenv::apply(fp));
     if single && std::env::var_os("RAYON_NUM_THREADS").is_none() {
         builder = builder.num_threads(1);
     }
@@ -219,23 +219,16 @@ fn init_pool(single: bool) {
 }
 
 fn main() -> ExitCode {
-    // A closed stdout (`host-trainer eval RUN | head -1`) ends the process quietly, as it does
-    // other Unix tools, instead of a panic at the next print. Results are files written
-    // atomically, so each is either complete or absent.
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: restores the default disposition of one signal, before any other thread exists.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
+    host_trainer::kernels::signals::restore_default_sigpipe();
     let cli = Cli::parse();
     // Before any computation: subnormals flushed to zero on this thread, and from it on every
-    // thread the trainer starts (see `host_trainer::fpenv` for why).
+    // thread the trainer starts (see `host_trainer::kernels::fpenv` for why).
     if !cli.keep_subnormals {
-        host_trainer::fpenv::flush_subnormals();
+        host_trainer::kernels::fpenv::flush_subnormals();
     }
     // Freed tensor buffers stay in the heap instead of going back to the kernel
-    // (`host_trainer::heap`); a refusal only costs speed.
-    host_trainer::heap::keep_freed_memory();
+    // (`host_trainer::kernels::heap`); a refusal only costs speed.
+    host_trainer::kernels::heap::keep_freed_memory();
     // `train` builds the pool once its configuration (and so its thread count) is known.
     if !matches!(cli.command, Command::Train { .. }) {
         init_pool(false);
@@ -307,7 +300,7 @@ fn main() -> ExitCode {
             episodes,
             seed,
         } => quickstart(&scenario, &out, episodes, seed),
-        Command::ModelReport { run } => host_trainer::model_report::write_model_report(&run)
+        Command::ModelReport { run } => host_trainer::lab::model_report::write_model_report(&run)
             .map(|paths| paths.iter().for_each(|p| println!("wrote {}", p.display())))
             .map_err(|e| input(anyhow!(e))),
         Command::Conformance { files, summary } => conformance(&files, summary),

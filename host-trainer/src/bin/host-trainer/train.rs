@@ -122,7 +122,7 @@ pub(crate) fn train(
     resume: bool,
     o: &Overrides,
 ) -> Result<(), Failure> {
-    let compute = host_trainer::nets::Compute::flex();
+    let compute = host_trainer::nn::Compute::flex();
     let base = if resume {
         run::load_run_config(&out)?
     } else {

@@ -37,7 +37,7 @@ use crate::buffer::{ReplayBuffer, RowDims, TransitionSource};
 use crate::config::{ScenarioName, TrainConfig};
 use crate::mambpo::{Mambpo, MambpoSettings, RolloutDraws};
 use crate::masac::{AgentState, ACT_DIM, N_AGENTS};
-use crate::nets::{Compute, Net};
+use crate::nn::{Compute, Net};
 use crate::optim::AdamState;
 use crate::rng::{stream_rng, Draws, Stream};
 use crate::trainer::{TrainState, Trainer};
@@ -1069,7 +1069,7 @@ fn check_calls(
 /// The world model's tensors in the trainer's layout, from one PyTorch state dict per member
 /// (or from the per-parameter Adam state in `parameters()` order, `per_param`): every hidden
 /// layer `[E, in, out]` and `[E, 1, out]`, then the four heads as one layer whose columns are
-/// `[Δ-mean | reward mean | obs log-var | reward log-var]` (see `crate::model`).
+/// `[Δ-mean | reward mean | obs log-var | reward log-var]` (see `crate::mambpo::model`).
 fn model_tensors(
     members: &[Vec<&Enc>],
     input: usize,

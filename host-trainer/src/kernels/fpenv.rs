@@ -10,7 +10,7 @@
 //! PyTorch offers the same switch (`torch.set_flush_denormal`). Magnitudes below 1.2e-38 carry
 //! no information for f32 networks.
 //!
-//! The setting is per thread (it lives in the MXCSR register), so [`crate::parallel`] and the
+//! The setting is per thread (it lives in the MXCSR register), so [`crate::kernels::parallel`] and the
 //! world model's threads copy the caller's setting into every thread they start: a result never
 //! depends on which thread computed it. The `host-trainer` binary turns flushing on at start-up
 //! ([`flush_subnormals`]); library users (and the tests) keep the IEEE default unless they call
@@ -75,7 +75,7 @@ pub fn flushes_subnormals() -> bool {
 }
 
 /// Turns on flush-to-zero and denormals-are-zero for the calling thread (and, through
-/// [`crate::parallel`], for the threads it starts from now on).
+/// [`crate::kernels::parallel`], for the threads it starts from now on).
 pub fn flush_subnormals() {
     #[cfg(target_arch = "x86_64")]
     apply(FpState(current().0 | FTZ | DAZ));
@@ -104,7 +104,7 @@ mod tests {
             let here = black_box(tiny) * black_box(0.5);
             // Workers started by for_each_parallel get the caller's setting.
             let mut items = [0.0f32; 4];
-            crate::parallel::for_each_parallel(&mut items, 4, |x| {
+            crate::kernels::parallel::for_each_parallel(&mut items, 4, |x| {
                 *x = black_box(tiny) * black_box(0.5)
             });
             (here, items)

@@ -4,7 +4,7 @@
 //! chunk itself and hands each other chunk to a helper thread of a small persistent set. Each
 //! task owns disjoint state and draws no random numbers, so the result does not depend on thread
 //! timing, on the thread count, or on which thread ran a chunk. Every chunk runs under the
-//! caller's floating-point environment ([`crate::fpenv`]) for the same reason, and the helper
+//! caller's floating-point environment ([`crate::kernels::fpenv`]) for the same reason, and the helper
 //! gets its own back afterwards.
 //!
 //! # Why helpers that spin, and not rayon's pool
@@ -50,15 +50,15 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
         }
     };
     let chunk = items.len().div_ceil(threads);
-    let fp = crate::fpenv::current();
+    let fp = crate::kernels::fpenv::current();
     // Each chunk behind its own lock: a helper takes its chunk through a shared `Fn`.
     let chunks: Vec<Mutex<&mut [T]>> = items.chunks_mut(chunk).map(Mutex::new).collect();
     let run = |i: usize| {
         let mut c = chunks[i].lock().unwrap_or_else(|p| p.into_inner());
-        let own = crate::fpenv::current();
-        crate::fpenv::apply(fp);
+        let own = crate::kernels::fpenv::current();
+        crate::kernels::fpenv::apply(fp);
         c.iter_mut().for_each(&f);
-        crate::fpenv::apply(own);
+        crate::kernels::fpenv::apply(own);
     };
     while helpers.len() < chunks.len() - 1 {
         let n = helpers.len();
@@ -299,18 +299,18 @@ mod tests {
                 for _ in 0..100_000 {
                     x = std::hint::black_box(x * 1.000_001);
                 }
-                *f = crate::fpenv::flushes_subnormals() && x > 0.0;
+                *f = crate::kernels::fpenv::flushes_subnormals() && x > 0.0;
             });
             items
         };
         std::thread::spawn(move || {
-            crate::fpenv::flush_subnormals();
+            crate::kernels::fpenv::flush_subnormals();
             assert_eq!(seen(2), vec![true; 8]);
         })
         .join()
         .unwrap();
         std::thread::spawn(move || {
-            assert!(!crate::fpenv::flushes_subnormals());
+            assert!(!crate::kernels::fpenv::flushes_subnormals());
             assert_eq!(seen(2), vec![false; 8]);
         })
         .join()

@@ -3,7 +3,8 @@
 //! Every member maps `x = [o_joint | a_joint]` (raw, no normalisation) through four
 //! `Linear(200) + LeakyReLU(0.01)` layers to four linear heads: the observation delta mean, the
 //! observation log-variance, the reward mean and the reward log-variance. Both log-variance heads
-//! pass through the fixed soft clamp of [`soft_clamp_log_var`]. The predicted next-observation
+//! pass through the fixed soft clamp of SPEC §6, `lv ← MAX − softplus(MAX − raw)`, then
+//! `lv ← MIN + softplus(lv − MIN)`. The predicted next-observation
 //! mean is residual, `o + Δ`.
 //!
 //! # Layout
@@ -21,18 +22,12 @@
 //! `D_o+1` dims jointly, summed over members) with one Adam (amsgrad, coupled L2) over every
 //! parameter; [`crate::optim::AdamTensors`] is that optimiser (the trainer's one Adam, with AMSGrad).
 
-use crate::dense::Kernels;
-use crate::ensemble_kernels::{self, Net, Workspace};
+use crate::nn::ensemble::{self, Net, Workspace};
+use crate::nn::Kernels;
+
 use crate::optim::{AdamConfig, AdamTensors};
 use rand_core::RngCore;
 use serde::{Deserialize, Serialize};
-
-/// Upper bound of the soft log-variance clamp (SPEC §6, `max_logvar`).
-pub const LOG_VAR_MAX: f32 = -2.0;
-/// Lower bound of the soft log-variance clamp (SPEC §6, `min_logvar`).
-pub const LOG_VAR_MIN: f32 = -5.0;
-/// Negative slope of the hidden activations (LeakyReLU, not swish: SPEC §6).
-pub const LEAKY_SLOPE: f64 = 0.01;
 
 /// Errors of the world model.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -144,17 +139,6 @@ impl ModelConfig {
     }
 }
 
-/// SPEC T3: raw log-variances and their soft-clamped values (both implementations test it).
-#[cfg(test)]
-pub(crate) const T3_CLAMP: [(f32, f32); 6] = [
-    (-10.0, -4.993287),
-    (-5.0, -4.330851),
-    (-3.5, -3.460102),
-    (-2.0, -2.598224),
-    (0.0, -2.071943),
-    (5.0, -1.952281),
-];
-
 /// Floating-point operations of one member's forward pass on one row: the matrix products,
 /// `2·in·out` per layer (a multiply-add counts 2). Bias additions, activations, the clamp and the
 /// residual add about 0.5 % and are left out, as in `nets::forward_flops_per_row`.
@@ -230,12 +214,14 @@ pub struct WorldModel {
 }
 
 /// Runs `f` on every item, one thread per item (the first on the caller, through
-/// [`crate::parallel::for_each_parallel`], which also passes on the floating-point
+/// [`crate::kernels::parallel::for_each_parallel`], which also passes on the floating-point
 /// environment), and returns the results in item order.
 fn on_threads<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
     let mut slots: Vec<(&mut T, Option<R>)> = items.iter_mut().map(|item| (item, None)).collect();
     let threads = slots.len();
-    crate::parallel::for_each_parallel(&mut slots, threads, |(item, out)| *out = Some(f(item)));
+    crate::kernels::parallel::for_each_parallel(&mut slots, threads, |(item, out)| {
+        *out = Some(f(item))
+    });
     slots
         .into_iter()
         .map(|(_, out)| out.expect("for_each_parallel visits every item"))
@@ -412,7 +398,7 @@ impl WorldModel {
             Kernels::Fused => {
                 let mut total = 0.0f64;
                 for m in 0..shard.members {
-                    total += ensemble_kernels::loss_and_gradient(
+                    total += ensemble::loss_and_gradient(
                         net,
                         &shard.params,
                         m,
@@ -426,7 +412,7 @@ impl WorldModel {
                 Ok(total as f32)
             }
             #[cfg(feature = "burn-oracle")]
-            Kernels::Burn => crate::oracle::ensemble_loss_and_gradients(
+            Kernels::Burn => crate::nn::oracle::ensemble_loss_and_gradients(
                 net,
                 &shard.params,
                 shard.members,
@@ -434,7 +420,8 @@ impl WorldModel {
                 targets,
                 rows,
                 &mut shard.grads,
-            ),
+            )
+            .map_err(ModelError::Readback),
         }
     }
 
@@ -557,16 +544,17 @@ impl WorldModel {
         match self.kernels {
             Kernels::Fused => {
                 (out.mean, out.log_var) =
-                    ensemble_kernels::predict(&self.net, &shard.params, local, inputs, rows);
+                    ensemble::predict(&self.net, &shard.params, local, inputs, rows);
             }
             #[cfg(feature = "burn-oracle")]
             Kernels::Burn => {
-                (out.mean, out.log_var) = crate::oracle::ensemble_predict(
+                (out.mean, out.log_var) = crate::nn::oracle::ensemble_predict(
                     &self.net,
                     &shard.member_params(local),
                     inputs,
                     rows,
-                )?;
+                )
+                .map_err(ModelError::Readback)?;
             }
         }
         Ok(out)
@@ -676,7 +664,7 @@ impl WorldModel {
                         v.len()
                     )));
                 }
-                if !crate::simd::all_finite(v) {
+                if !crate::kernels::simd::all_finite(v) {
                     return Err(ModelError::State(format!("{what}: non-finite value")));
                 }
             }

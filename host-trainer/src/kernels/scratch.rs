@@ -1,6 +1,6 @@
 //! Reused `f32` buffers for the temporaries of the fused network kernels.
 //!
-//! One gradient step calls the kernels of [`crate::fused_nets`] a few dozen times, and each call
+//! One gradient step calls the kernels of [`crate::nn::fused`] a few dozen times, and each call
 //! needs temporaries of up to `rows × 256` values (hidden activations and their gradients).
 //! Allocated fresh, every one of them costs a `malloc`, a zero fill and cache lines that nobody
 //! has touched yet. Instead each thread keeps the buffers its kernels have released in a small

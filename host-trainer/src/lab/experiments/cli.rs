@@ -11,7 +11,7 @@ use super::manifest::{command_line, Manifest, ManifestError};
 use super::report::{self, Provenance, ReportError};
 use super::rundir::{self, RunDirError};
 use super::sweep::{self, describe, PlannedRun, SweepError, SweepReport};
-use crate::progress::Progress;
+use crate::run::progress::Progress;
 
 /// Arguments of `host-trainer sweep`.
 #[derive(clap::Args, Debug)]

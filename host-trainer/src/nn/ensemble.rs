@@ -17,18 +17,35 @@
 //!
 //! Members run one after the other on preallocated buffers ([`Workspace`]), so a training step
 //! allocates nothing. The arithmetic is the §6 definition, not burn's: results agree with the
-//! burn path to rounding (tested in `model.rs` against it and against an f64 reference), not
+//! burn path to rounding (tested in `mambpo::model` against it and against an f64 reference), not
 //! bit for bit.
 //!
 //! # Layout
-//! Parameters are the host vectors of [`crate::model::WorldModel::parameters`] for one shard:
+//! Parameters are the host vectors of [`crate::mambpo::model::WorldModel::parameters`] for one shard:
 //! `[w_0, b_0, …, w_head, b_head]`, weights `[members, in, out]` row-major, biases
 //! `[members, out]`. The head's `2·T` output columns are `[mean of o' − o | r (T) | raw log-var
 //! (T)]` with `T = D_o + 1`.
 
-use crate::dense::{linear, matmul, scale_by_activation_slope, sum_rows, Stored};
-use crate::fastmath;
-use crate::model::{LEAKY_SLOPE, LOG_VAR_MAX, LOG_VAR_MIN};
+use crate::kernels::dense::{linear, matmul, scale_by_activation_slope, sum_rows, Stored};
+use crate::kernels::fastmath;
+
+/// Upper bound of the soft log-variance clamp (SPEC §6, `max_logvar`).
+pub const LOG_VAR_MAX: f32 = -2.0;
+/// Lower bound of the soft log-variance clamp (SPEC §6, `min_logvar`).
+pub const LOG_VAR_MIN: f32 = -5.0;
+/// Negative slope of the hidden activations (LeakyReLU, not swish: SPEC §6).
+pub const LEAKY_SLOPE: f64 = 0.01;
+
+/// SPEC T3: raw log-variances and their soft-clamped values (both implementations test it).
+#[cfg(test)]
+pub(crate) const T3_CLAMP: [(f32, f32); 6] = [
+    (-10.0, -4.993287),
+    (-5.0, -4.330851),
+    (-3.5, -3.460102),
+    (-2.0, -2.598224),
+    (0.0, -2.071943),
+    (5.0, -1.952281),
+];
 
 /// The dimensions of one member's network.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -135,7 +152,7 @@ fn forward(net: &Net, params: &[Vec<f32>], m: usize, x: &[f32], rows: usize, ws:
 /// `d lv / d raw = σ(c)·σ(a)`, where `σ(a) = e^a / (1 + e^a)` and `σ(c) = e^c / (1 + e^c)`.
 /// `e^a` is formed from `e^{−|a|} ≤ 1` so that nothing overflows; `e^c` always lies in
 /// `(0, K)`.
-/// The exponential and the logarithm are [`crate::fastmath`]'s, so the loops over the head
+/// The exponential and the logarithm are [`crate::kernels::fastmath`]'s, so the loops over the head
 /// output vectorise.
 #[inline(always)]
 fn clamp(raw: f32) -> (f32, f32, f32) {
@@ -234,7 +251,7 @@ pub fn loss_and_gradient(
 
     // The loss and its gradient with respect to the head output, over the output in place; the
     // loss terms go to a temporary and are summed in f64 after the (vectorised) pass.
-    let mut terms = crate::scratch::Buf::uninit(rows * t);
+    let mut terms = crate::kernels::scratch::Buf::uninit(rows * t);
     let head = &mut ws.head[..rows * 2 * t];
     loss_rows(head, x, y, &mut terms, net.obs_dim, d_in, scale);
     let loss = terms.iter().map(|&v| f64::from(v)).sum::<f64>() / (rows * t) as f64;
@@ -344,7 +361,7 @@ mod tests {
             let (max, min) = (f64::from(LOG_VAR_MAX), f64::from(LOG_VAR_MIN));
             min + softplus(max - softplus(max - r) - min)
         };
-        for (r, want) in crate::model::T3_CLAMP {
+        for (r, want) in T3_CLAMP {
             let (lv, precision, slope) = clamp(r);
             assert!((lv - want).abs() < 2e-6, "clamp({r}) = {lv}, T3 {want}");
             let exp = (-f64::from(lv)).exp();

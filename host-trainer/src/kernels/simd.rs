@@ -52,7 +52,7 @@ macro_rules! wide_fn {
                 unsafe fn wide_body($($arg: $ty),*) $(-> $ret)? {
                     body($($arg),*)
                 }
-                if $crate::simd::wide() {
+                if $crate::kernels::simd::wide() {
                     // SAFETY: `wide()` checked at run time that this CPU has every feature
                     // `wide_body` is compiled for.
                     return unsafe { wide_body($($arg),*) };
@@ -91,6 +91,23 @@ crate::wide_fn! {
         }
         lanes.iter().all(|&l| l == 0)
     }
+}
+
+/// Starts loading the cache lines of `values` (a hint; reads nothing).
+#[inline(always)]
+pub fn prefetch_slice(values: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in values.chunks(16) {
+        // SAFETY: SSE is part of the x86-64 baseline, and a prefetch neither reads nor writes
+        // memory (it cannot fault), whatever the address.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                line.as_ptr().cast(),
+            )
+        };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = values;
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
-//! Hand-fused host versions of the actor and critic kernels of [`crate::nets`]: the same
-//! functions of the same host slices, computed with [`crate::dense`] instead of burn.
+//! Hand-fused host versions of the actor and critic kernels of [`crate::nn`]: the same
+//! functions of the same host slices, computed with [`crate::kernels::dense`] instead of burn.
 //!
 //! The networks are small (256 rows × 256 units), so in burn each bias add, ReLU, clamp, the
 //! tanh-Gaussian terms and every backward pass of them is its own pass with a fresh
@@ -16,14 +16,15 @@
 //!   which only the agent's two action columns are computed, and each critic's only on the rows
 //!   where it is the minimum.
 //!
-//! `nets.rs` tests these against the burn path and against plain f64 computations.
+//! `nn`'s tests check these against the burn oracle and against plain f64 computations.
 
-use crate::dense::{
+use crate::kernels::dense::{
     linear, linear_heads, linear_input_grad, linear_param_grads, matmul, scale_by_activation_slope,
     Stored,
 };
-use crate::nets::{ActorLossInputs, ActorLossOut, LogStdClamp, Net};
-use crate::scratch::Buf;
+use crate::kernels::scratch::Buf;
+use crate::nn::actor::{squash_terms, ActorLossInputs, ActorLossOut, LogStdClamp};
+use crate::nn::mlp::Net;
 
 /// ReLU as an activation of slope 0.
 const RELU: Option<f32> = Some(0.0);
@@ -143,7 +144,7 @@ pub fn critic_loss_grad(critic: &Net, x: &[f32], y: &[f32], rows: usize, grads: 
 /// `σ(z)` without overflow.
 #[inline(always)]
 fn sigmoid(z: f32) -> f32 {
-    let e = crate::fastmath::exp(-z.abs());
+    let e = crate::kernels::fastmath::exp(-z.abs());
     if z >= 0.0 {
         1.0 / (1.0 + e)
     } else {
@@ -182,7 +183,7 @@ crate::wide_fn! {
                 + d_logp * (2.0 - 4.0 * sigmoid(-2.0 * u[k]));
             d_mu[k] = d_u;
             let inside = raw_ls[k] >= lo && raw_ls[k] <= hi;
-            let through = d_u * crate::fastmath::exp(ls[k]) * eps[k] - d_logp;
+            let through = d_u * crate::kernels::fastmath::exp(ls[k]) * eps[k] - d_logp;
             d_ls[k] = if inside { through } else { 0.0 };
         }
     }
@@ -218,7 +219,7 @@ pub fn actor_loss_grad(
         *l = raw.clamp(clamp.min, clamp.max);
     }
     let mut terms = Buf::uninit(rows * 2);
-    crate::nets::squash_terms(&mu, &ls, &inp.eps[..rows * 2], &mut u, &mut act, &mut terms);
+    squash_terms(&mu, &ls, &inp.eps[..rows * 2], &mut u, &mut act, &mut terms);
     let mut logp = Buf::uninit(rows);
     for r in 0..rows {
         let row = &mut x[r * width..][..width];

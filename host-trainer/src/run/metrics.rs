@@ -68,7 +68,7 @@ impl MetricsWriter {
             if !text.is_empty() {
                 text.push('\n');
             }
-            crate::checkpoint::write_atomic(path, text.as_bytes())?;
+            crate::run::checkpoint::write_atomic(path, text.as_bytes())?;
         }
         let file = std::fs::OpenOptions::new()
             .create(true)

@@ -36,7 +36,7 @@ pub const RESUME_STATE: &str = "resume.state";
 
 /// Tag of the training-episode return.
 pub const TAG_RETURN: &str = "charts/episodic_return";
-pub use crate::model_report::{TAG_R2_OBS_MEAN, TAG_R2_REWARD};
+pub use crate::mambpo::quality::{TAG_R2_OBS_MEAN, TAG_R2_REWARD};
 /// Table 3 inputs logged with the R² (see `model_report`): pairs, and mean and sample std of
 /// the true and the sampled per-step rewards.
 pub const TAG_BIAS_SAMPLES: &str = "model/r2_samples";
@@ -226,7 +226,7 @@ fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
             let r2_reward = number(TAG_R2_REWARD)?.unwrap_or(f64::NAN);
             let r2_obs_mean = number(TAG_R2_OBS_MEAN)?.unwrap_or(f64::NAN);
             per_dim.retain(|(e, _)| *e != episode);
-            per_dim.push((episode, crate::model_report::per_dim_obs_r2(&v)));
+            per_dim.push((episode, crate::mambpo::quality::per_dim_obs_r2(&v)));
             let bias = match (
                 number(TAG_BIAS_SAMPLES)?,
                 number(TAG_REWARD_TRUE_MEAN)?,
@@ -258,7 +258,7 @@ fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
             );
         }
     }
-    for (episode, mean) in crate::model_report::run_wide_obs_means(&per_dim) {
+    for (episode, mean) in crate::mambpo::quality::run_wide_obs_means(&per_dim) {
         if let Some(q) = model_quality.get_mut(&episode) {
             q.r2_obs_mean = mean;
         }
@@ -283,7 +283,7 @@ fn read_metrics(path: &Path) -> Result<Metrics, RunDirError> {
 
 /// Training episodes of every policy checkpoint present, ascending.
 pub fn checkpoints(dir: &Path) -> Result<Vec<u64>, RunDirError> {
-    Ok(crate::checkpoint::list_policy_checkpoints(
+    Ok(crate::run::checkpoint::list_policy_checkpoints(
         &dir.join(CHECKPOINT_DIR),
     ))
 }

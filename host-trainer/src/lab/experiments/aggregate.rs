@@ -54,7 +54,7 @@ pub fn trailing_moving_average(values: &[f64], window: usize) -> Result<Vec<f64>
         return Err(AggregateError::ZeroWindow);
     }
     check_finite(0, values)?;
-    Ok(crate::plot::trailing_mean(values, window))
+    Ok(crate::run::plot::trailing_mean(values, window))
 }
 
 /// Arithmetic mean; `None` for an empty slice.

@@ -12,7 +12,7 @@
 //! naming the file and the problem.
 
 use crate::config::TrainConfig;
-use crate::nets::Net;
+use crate::nn::Net;
 use crate::trainer::TrainState;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use std::path::{Path, PathBuf};

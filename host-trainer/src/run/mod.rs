@@ -15,13 +15,18 @@
 //! RUN/curve.svg              learning curve, written at the end (or by `host-trainer plot`)
 //! ```
 
-use crate::checkpoint::{self, policy_file_name, PolicyCheckpoint};
+pub mod checkpoint;
+pub mod metrics;
+pub mod plot;
+pub mod progress;
+
 use crate::config::TrainConfig;
-use crate::metrics::{episode_line, read_returns, MetricsWriter};
-use crate::nets::Compute;
-use crate::plot::learning_curve_svg;
-use crate::progress::Progress;
+use crate::nn::Compute;
 use crate::trainer::{ModelHook, TrainError, Trainer};
+use checkpoint::{policy_file_name, PolicyCheckpoint};
+use metrics::{episode_line, read_returns, MetricsWriter};
+use plot::learning_curve_svg;
+use progress::Progress;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -73,7 +78,7 @@ pub struct RunOptions<'a> {
 /// Builds a model hook from the configuration, the per-agent observation dimension and the
 /// trainer's compute (whose kernels the model uses too).
 pub type ModelHookFactory =
-    dyn Fn(&TrainConfig, usize, &crate::nets::Compute) -> Result<Box<dyn ModelHook>, String>;
+    dyn Fn(&TrainConfig, usize, &crate::nn::Compute) -> Result<Box<dyn ModelHook>, String>;
 
 /// Path of the resume state in a run directory.
 pub fn resume_path(run: &Path) -> PathBuf {

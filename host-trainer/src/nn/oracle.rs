@@ -1,7 +1,7 @@
 //! burn's implementations of the networks, kept as the oracle of the hand-written kernels.
 //!
-//! The trainer computes with the kernels of [`crate::fused_nets`] and
-//! [`crate::ensemble_kernels`]: forward passes and gradients written out by hand. Their tests
+//! The trainer computes with the kernels of [`crate::nn::fused`] and
+//! [`crate::nn::ensemble`]: forward passes and gradients written out by hand. Their tests
 //! check them against this module, the same functions written with burn's tensor operations and
 //! computed by burn's autodiff, so that a hand-derived gradient is checked against one that was
 //! not derived by hand. The module exists only with the `burn-oracle` feature, which is off by
@@ -9,9 +9,9 @@
 //!
 //! Everything runs on burn's pure-Rust Flex CPU backend.
 
-use crate::ensemble_kernels::Net as EnsembleNet;
-use crate::model::{ModelError, LEAKY_SLOPE, LOG_VAR_MAX, LOG_VAR_MIN};
-use crate::nets::{ActorLossInputs, ActorLossOut, LogStdClamp, Net, HALF_LN_2PI};
+use crate::nn::actor::{ActorLossInputs, ActorLossOut, LogStdClamp, HALF_LN_2PI};
+use crate::nn::ensemble::{Net as EnsembleNet, LEAKY_SLOPE, LOG_VAR_MAX, LOG_VAR_MIN};
+use crate::nn::mlp::Net;
 use burn::tensor::activation::{relu, softplus};
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -286,13 +286,13 @@ fn loss_tensor(
     weighted.add(log_var).sum().div_scalar(per_member_count)
 }
 
-fn host<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, ModelError> {
-    t.try_into_vec_as::<f32>()
-        .map_err(|e| ModelError::Readback(format!("{e:?}")))
+/// A tensor's values on the host; the error names what the backend reported.
+fn host<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, String> {
+    t.try_into_vec_as::<f32>().map_err(|e| format!("{e:?}"))
 }
 
 /// The §6 loss of `members` members (parameters in the layout of
-/// [`crate::model::WorldModel::parameters`] for those members), summed over them, with its
+/// [`crate::mambpo::model::WorldModel::parameters`] for those members), summed over them, with its
 /// gradient written to `grads` in the same layout.
 pub fn ensemble_loss_and_gradients(
     net: &EnsembleNet,
@@ -302,7 +302,7 @@ pub fn ensemble_loss_and_gradients(
     targets: &[f32],
     rows: usize,
     grads: &mut [Vec<f32>],
-) -> Result<f32, ModelError> {
+) -> Result<f32, String> {
     let params = to_tensors(params, net, members, true);
     let loss = loss_tensor(net.obs_dim, &params, inputs, targets, rows);
     let g = loss.backward();
@@ -322,7 +322,7 @@ pub fn ensemble_predict(
     params: &[Vec<f32>],
     inputs: &[f32],
     rows: usize,
-) -> Result<(Vec<f32>, Vec<f32>), ModelError> {
+) -> Result<(Vec<f32>, Vec<f32>), String> {
     let params = to_tensors(params, net, 1, false);
     let x = input(inputs, rows, inputs.len() / rows, &plain());
     let obs = x.clone().slice([0..1, 0..rows, 0..net.obs_dim]);
@@ -360,8 +360,8 @@ mod tests {
     /// T3: the soft clamp at the spec's test points.
     #[test]
     fn clamp_matches_t3() {
-        let raw = crate::model::T3_CLAMP.map(|(r, _)| r);
-        let expected = crate::model::T3_CLAMP.map(|(_, c)| c);
+        let raw = crate::nn::ensemble::T3_CLAMP.map(|(r, _)| r);
+        let expected = crate::nn::ensemble::T3_CLAMP.map(|(_, c)| c);
         let t = Tensor::<1>::from_floats(raw, &plain());
         let got = host(soft_clamp_log_var(t)).unwrap();
         for (g, e) in got.iter().zip(expected) {

@@ -8,24 +8,24 @@
 //! `model_train_steps_measured` steps and amortised as `ms/step × 500 / 250`.
 //!
 //! FLOPs (matrix products only, `2·in·out` per row and layer; backward ≈ 2 × forward):
-//! - gradient steps: [`crate::bench::flops_per_grad_step`] × G;
+//! - gradient steps: [`crate::lab::bench::flops_per_grad_step`] × G;
 //! - rollouts: the model forwards actually evaluated (E per row without shortcut 1, 1 with it;
 //!   none for the rows shortcut 3 leaves without the model) plus the 3 actor forwards per
 //!   generated row;
 //! - model training: `3 · 512 · E · F_model` per Adam step, × 500 / 250 per env step.
 //!
-//! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::bench::CORE_PEAK_GFLOPS`]), the
+//! The floor is total FLOPs at `cores × 44.6` GFLOP/s ([`crate::lab::bench::CORE_PEAK_GFLOPS`]), the
 //! figure the issues give. Stricter floors divide by the FMA peak of each vector width this CPU
-//! has (256-bit AVX2, 512-bit AVX-512) on the bench's thread count, measured ([`crate::peak`])
+//! has (256-bit AVX2, 512-bit AVX-512) on the bench's thread count, measured ([`crate::kernels::peak`])
 //! right after every repeat: this machine's speed drifts from minute to minute, so each repeat is
 //! compared with peaks taken under the same conditions.
 //! B_env content does not change the cost, so the trainer is filled by warm-up episodes only.
 
-use crate::bench::{flops_per_grad_step, process_cpu_seconds, CORE_PEAK_GFLOPS};
 use crate::buffer::TransitionSource;
 use crate::config::TrainConfig;
+use crate::lab::bench::{flops_per_grad_step, process_cpu_seconds, CORE_PEAK_GFLOPS};
 use crate::mambpo::{KeyedRollout, Mambpo, MambpoSettings};
-use crate::nets::Compute;
+use crate::nn::Compute;
 use crate::rng::{stream_rng, Stream};
 use crate::trainer::Trainer;
 use rand_core::RngCore;
@@ -72,7 +72,7 @@ pub struct MambpoBenchResult {
     /// time; on a shared machine `cpu / cores` bounds what an unloaded run would take.
     pub cpu_ms_per_env_step: f64,
     /// Cores actually obtained: CPU time / wall time (median). The helper threads of
-    /// [`crate::parallel`] spin for up to 200 µs between phases, and that counts as CPU time.
+    /// [`crate::kernels::parallel`] spin for up to 200 µs between phases, and that counts as CPU time.
     pub cores_used: f64,
 }
 
@@ -130,11 +130,11 @@ pub fn bench_mambpo(
     let grad_flops = flops_per_grad_step(&t) * g as f64;
     // 0.1–0.2 s of FMAs per width and measurement at this machine's rates, on the threads the
     // trainer really uses.
-    let peak_threads = cfg.threads.clamp(1, crate::parallel::cores());
+    let peak_threads = cfg.threads.clamp(1, crate::kernels::parallel::cores());
     let peaks_after_repeat = || -> Vec<(u32, f64)> {
-        crate::peak::available_widths()
+        crate::kernels::peak::available_widths()
             .into_iter()
-            .filter_map(|bits| crate::peak::measure(bits, peak_threads, 40_000_000))
+            .filter_map(|bits| crate::kernels::peak::measure(bits, peak_threads, 40_000_000))
             .map(|r| (r.bits, r.gflops))
             .collect()
     };
@@ -213,7 +213,7 @@ pub fn bench_mambpo(
         let (roll_flops, train_flops) = (col(|r| r.rollout_flops), col(|r| r.train_flops));
         let total_flops = grad_flops + roll_flops + train_flops;
         let floor_ms = total_flops / (cores as f64 * CORE_PEAK_GFLOPS * 1e9) * 1e3;
-        let measured_floors = crate::peak::available_widths()
+        let measured_floors = crate::kernels::peak::available_widths()
             .into_iter()
             .filter_map(|bits| {
                 // (peak, ratio of the repeat to its floor at that peak) per repeat.

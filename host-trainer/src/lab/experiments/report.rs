@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 use serde_json::json;
 use thiserror::Error;
 
-use crate::checkpoint::write_atomic;
 use crate::config::{Algo, ScenarioName};
+use crate::run::checkpoint::write_atomic;
 
 use super::aggregate::{
     self, mean, mean_with_sem, pool_samples, sample_efficiency, standard_error, success_cell,

@@ -1,5 +1,5 @@
 //! Dense-layer arithmetic on host buffers: the matrix product and the element-wise passes that
-//! the hand-fused kernels ([`crate::fused_nets`], [`crate::ensemble_kernels`]) are built from.
+//! the hand-fused kernels ([`crate::nn::fused`], [`crate::nn::ensemble`]) are built from.
 //!
 //! Every matrix is a row-major `&[f32]`; a layer's weight is `[in][out]` (burn's `x·W` layout)
 //! and its bias `[out]`. A hidden activation is `max(z, s·z)` with slope `s` (0 for ReLU, 0.01
@@ -7,22 +7,6 @@
 //! read back from the stored output and no pre-activation needs keeping.
 
 use gemm::{gemm, Parallelism};
-
-/// Which implementation runs the networks' forward and backward passes. Both compute the same
-/// definitions (SPEC §5, §6); they agree to rounding (tested), not bit for bit. Without the
-/// `burn-oracle` feature the fused kernels are the only ones; the feature adds burn's, for the
-/// tests that compare the two.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Kernels {
-    /// Hand-fused host kernels: matrix products through `gemm`, each layer's bias and
-    /// activation in one pass over the product, gradients written out by hand.
-    #[default]
-    Fused,
-    /// burn's tensor operations and autodiff (`crate::oracle`): the reference the fused
-    /// kernels are tested against.
-    #[cfg(feature = "burn-oracle")]
-    Burn,
-}
 
 /// How a matrix operand is stored relative to the logical operand of the product.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -101,7 +85,7 @@ fn tiny_inner_product(
     let b_rows = match b_stored {
         Stored::AsIs => None,
         Stored::Transposed => {
-            let mut t = crate::scratch::Buf::uninit(k * n);
+            let mut t = crate::kernels::scratch::Buf::uninit(k * n);
             for p in 0..k {
                 for j in 0..n {
                     t[p * n + j] = b[j * k + p];
@@ -164,7 +148,7 @@ fn narrow_product(
         gemm_product(c, a, a_stored, b, b_stored, (m, k, n), accumulate, true);
         return;
     }
-    let mut t = crate::scratch::Buf::uninit(m * n);
+    let mut t = crate::kernels::scratch::Buf::uninit(m * n);
     gemm_product(&mut t, a, a_stored, b, b_stored, (m, k, n), false, true);
     for (i, row) in c[..m * n].chunks_exact_mut(n).enumerate() {
         for (j, v) in row.iter_mut().enumerate() {
@@ -324,7 +308,7 @@ pub fn linear_heads(
     assert!(w_a.len() >= fan_in * na && w_b.len() >= fan_in * nb);
     assert!(input.len() >= rows * fan_in && out_a.len() >= rows * na && out_b.len() >= rows * nb);
     // The weight columns as rows of `wt`, `[n][fan_in]`.
-    let mut wt = crate::scratch::Buf::uninit(n * fan_in);
+    let mut wt = crate::kernels::scratch::Buf::uninit(n * fan_in);
     for p in 0..fan_in {
         for j in 0..na {
             wt[j * fan_in + p] = w_a[p * na + j];
@@ -333,7 +317,7 @@ pub fn linear_heads(
             wt[(na + j) * fan_in + p] = w_b[p * nb + j];
         }
     }
-    let mut both = crate::scratch::Buf::uninit(rows * n);
+    let mut both = crate::kernels::scratch::Buf::uninit(rows * n);
     dot_rows(&mut both, &input[..rows * fan_in], &wt, fan_in);
     for (r, o) in both.chunks_exact(n).enumerate() {
         for j in 0..na {
@@ -355,7 +339,7 @@ fn dot_rows(out: &mut [f32], x: &[f32], wt: &[f32], k: usize) {
     let n = wt.len() / k;
     assert!(n <= NARROW_OUTPUT && out.len() * k == x.len() * n);
     #[cfg(target_arch = "x86_64")]
-    if crate::simd::wide() {
+    if crate::kernels::simd::wide() {
         // SAFETY: `wide()` checked at run time that this CPU has AVX-512F.
         unsafe { dot_rows_avx512(out, x, wt, k) };
         return;
@@ -537,7 +521,7 @@ mod tests {
     /// without a tail past the 16-lane chunks.
     #[test]
     fn dot_rows_builds_agree_bit_for_bit() {
-        if !crate::simd::tests::cpu_has_wide_build("dot_rows_builds_agree_bit_for_bit") {
+        if !crate::kernels::simd::tests::cpu_has_wide_build("dot_rows_builds_agree_bit_for_bit") {
             return;
         }
         for (rows, k, n) in [(9, 128, 4), (5, 37, 3), (3, 16, 1), (4, 7, 2)] {

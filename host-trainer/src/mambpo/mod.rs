@@ -33,13 +33,16 @@
 //! rows are grouped, so the shortcut and reference paths produce identical rows (the tests check
 //! this), and either switch can be turned off for comparison.
 
+pub mod model;
+pub mod quality;
+
 use crate::buffer::{Batch, ReplayBuffer, RowDims, TransitionSource};
 use crate::config::TrainConfig;
+use crate::kernels::parallel::for_each_parallel;
+use crate::mambpo::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
+use crate::mambpo::quality::{one_step_samples, ModelQualityReport};
 use crate::masac::{Masac, ACT_DIM, N_AGENTS};
-use crate::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
-use crate::model_report::{one_step_samples, ModelQualityReport};
-use crate::nets::{actor_sample, Compute};
-use crate::parallel::for_each_parallel;
+use crate::nn::{actor_sample, Compute};
 use crate::rng::{fill_normal_pairs, index, Draws, Rng};
 use crate::trainer::{HookContext, ModelHook};
 use firmware_sim::world::{EnvConfig, EPISODE_LEN};
@@ -383,8 +386,8 @@ fn rollout_actions(
         .collect();
     for_each_parallel(&mut tasks, threads, |(j, rows, agent_act)| {
         let k = rows.len();
-        let mut agent_obs = crate::scratch::Buf::uninit(k * obs_dim);
-        let mut eps = crate::scratch::Buf::uninit(k * ACT_DIM);
+        let mut agent_obs = crate::kernels::scratch::Buf::uninit(k * obs_dim);
+        let mut eps = crate::kernels::scratch::Buf::uninit(k * ACT_DIM);
         for (t, r) in rows.clone().enumerate() {
             agent_obs[t * obs_dim..(t + 1) * obs_dim]
                 .copy_from_slice(&obs[r * o_dim + *j * obs_dim..][..obs_dim]);
@@ -392,7 +395,7 @@ fn rollout_actions(
                 .copy_from_slice(&draws.noise(r)[*j * ACT_DIM..][..ACT_DIM]);
         }
         *agent_act = vec![0.0f32; k * ACT_DIM];
-        let mut logp = crate::scratch::Buf::uninit(k);
+        let mut logp = crate::kernels::scratch::Buf::uninit(k);
         actor_sample(
             cx,
             &masac.agents[*j].actor,
@@ -429,7 +432,7 @@ impl Mambpo {
         };
         let mut model = WorldModel::new(dims.obs, dims.act, settings.model.clone(), init_rng)?;
         // One shard per core at most: shards beyond the cores would only share them unevenly.
-        model.set_threads(settings.threads.min(crate::parallel::cores()))?;
+        model.set_threads(settings.threads.min(crate::kernels::parallel::cores()))?;
         model.set_kernels(cx.kernels());
         let train_batch = Batch::new(dims, settings.train_batch);
         let capacity = settings.rollouts_per_grad_step.max(1);
@@ -795,7 +798,7 @@ crate::wide_fn! {
     /// `out = mean + e^{log_var/2}·noise`, element by element.
     fn gaussian_sample(out: &mut [f32], mean: &[f32], log_var: &[f32], noise: &[f32]) {
         for (((v, &mu), &lv), &z) in out.iter_mut().zip(mean).zip(log_var).zip(noise) {
-            *v = mu + crate::fastmath::exp(0.5 * lv) * z;
+            *v = mu + crate::kernels::fastmath::exp(0.5 * lv) * z;
         }
     }
 }
@@ -817,7 +820,7 @@ pub fn make_hook(
 
 /// FLOPs of one actor forward on one row (for the rollout FLOP count).
 fn actor_flops_per_row(masac: &Masac) -> f64 {
-    crate::nets::forward_flops_per_row(&masac.agents[0].actor)
+    crate::nn::forward_flops_per_row(&masac.agents[0].actor)
 }
 
 impl ModelHook for Mambpo {
@@ -883,7 +886,7 @@ impl ModelHook for Mambpo {
         }
         let mut model = WorldModel::from_state(saved.model).map_err(|e| e.to_string())?;
         model
-            .set_threads(self.settings.threads.min(crate::parallel::cores()))
+            .set_threads(self.settings.threads.min(crate::kernels::parallel::cores()))
             .map_err(|e| e.to_string())?;
         model.set_kernels(self.model.kernels());
         self.model = model;

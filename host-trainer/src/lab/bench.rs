@@ -16,7 +16,7 @@
 
 use crate::config::TrainConfig;
 use crate::masac::{PhaseTimes, N_AGENTS};
-use crate::nets::{forward_flops_per_row, Compute};
+use crate::nn::{forward_flops_per_row, Compute};
 use crate::trainer::{TrainError, Trainer};
 use serde::Serialize;
 use std::time::Instant;

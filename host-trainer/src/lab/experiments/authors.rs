@@ -11,11 +11,11 @@
 //!   critics, so the checkpoints carry empty critic networks (nothing that reads a policy
 //!   checkpoint uses them).
 
-use crate::checkpoint::{policy_file_name, save_policy, PolicyCheckpoint};
 use crate::config::{Algo, ScenarioName, TrainConfig};
-use crate::conformance::push_torch_linear;
+use crate::lab::conformance::push_torch_linear;
 use crate::masac::N_AGENTS;
-use crate::nets::Net;
+use crate::nn::Net;
+use crate::run::checkpoint::{policy_file_name, save_policy, PolicyCheckpoint};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -1,113 +1,53 @@
-//! The networks: host-side flat parameters, and the kernel functions that run them.
+//! The networks of MASAC (SPEC §5): the actor and the critics, their parameters and the kernel
+//! functions that run them; the world model's ensemble in [`ensemble`].
 //!
 //! Two layers, so a kernel can be swapped without touching the algorithm:
-//! - [`Net`] owns a network's parameters as one flat `Vec<f32>` (per layer: weight `[in][out]`
-//!   row-major — burn's `x·W` layout — then bias). Initialisation, soft updates, optimiser steps,
+//! - [`Net`] ([`mlp`]) owns a network's parameters as one flat `Vec<f32>` (per layer: weight
+//!   `[in][out]` row-major, then bias). Initialisation, soft updates, optimiser steps,
 //!   checkpoints and export all work on this vector.
 //! - The kernel functions ([`actor_sample`], [`critic_value`], [`critic_loss_grad`],
 //!   [`actor_loss_grad`], ...) take host slices in and write host slices out. With
 //!   [`Kernels::Fused`] (the default, and the only choice without the `burn-oracle` feature)
-//!   they run the hand-fused host kernels of [`crate::fused_nets`]; with the feature's
-//!   `Kernels::Burn` they run the burn implementations of `crate::oracle` (Flex CPU).
+//!   they run the hand-written forward and backward passes of [`fused`]; with the feature's
+//!   `Kernels::Burn` they run the burn implementations of `oracle`, which the tests compare
+//!   against.
 //!
 //! Actor (SPEC §5): `obs → 128 → ReLU → 128 → ReLU`, heads μ and ρ (`128 → 2` each),
 //! `log σ = clamp(ρ, −20, 2)`, `u = μ + σ·ε`, `a = tanh u`,
-//! `log π = Σ[−ε²/2 − log σ − ½ log 2π] − Σ 2(log 2 − u − softplus(−2u))`.
+//! `log π = Σ[−ε²/2 − log σ − ½ log 2π] − Σ 2(log 2 − u − softplus(−2u))` ([`actor`]).
 //! (`(u−μ)²/2σ² = ε²/2` exactly, and its gradient through μ and σ is zero either way.)
 //! Critic: `[o_joint | a_joint] → 256 → ReLU → 256 → ReLU → 1`.
+//!
+//! Within the folder the imports run one way: [`mlp`] and [`actor`] (types and element-wise
+//! maths) below [`fused`], [`ensemble`] and `oracle` (implementations), below this file (the
+//! choice between them).
 
-pub use crate::dense::Kernels;
-use crate::fused_nets;
+pub mod actor;
+pub mod ensemble;
+pub mod fused;
+pub mod mlp;
 #[cfg(feature = "burn-oracle")]
-use crate::oracle;
-use crate::rng::unit_f64;
-use rand_core::RngCore;
-use serde::{Deserialize, Serialize};
+pub mod oracle;
 
-/// ½·ln(2π).
-pub(crate) const HALF_LN_2PI: f32 = 0.918_938_5;
+pub use actor::{tanh_gaussian_log_prob, ActorLossInputs, ActorLossOut, LogStdClamp};
+pub use mlp::{forward_flops_per_row, Net};
 
-/// A fully connected network's parameters, flat.
-#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
-pub struct Net {
-    /// `(in, out)` of each linear layer, in order.
-    pub shapes: Vec<(usize, usize)>,
-    /// All weights and biases, layer by layer: `W[in][out]` row-major, then `b[out]`.
-    pub params: Vec<f32>,
-}
+use actor::squash_terms;
 
-impl Net {
-    /// PyTorch's default `nn.Linear` initialisation: `W, b ~ U(−1/√fan_in, 1/√fan_in)`, drawn
-    /// layer by layer, weight before bias.
-    pub fn pytorch_init<R: RngCore + ?Sized>(shapes: &[(usize, usize)], rng: &mut R) -> Self {
-        let total = shapes.iter().map(|&(i, o)| i * o + o).sum();
-        let mut params = Vec::with_capacity(total);
-        for &(fan_in, out) in shapes {
-            let bound = 1.0 / (fan_in as f64).sqrt();
-            for _ in 0..fan_in * out + out {
-                params.push(((2.0 * unit_f64(rng) - 1.0) * bound) as f32);
-            }
-        }
-        Self {
-            shapes: shapes.to_vec(),
-            params,
-        }
-    }
-
-    /// Actor layer shapes for an observation of `obs_dim` and hidden width `hidden`.
-    pub fn actor_shapes(obs_dim: usize, hidden: usize) -> Vec<(usize, usize)> {
-        vec![
-            (obs_dim, hidden),
-            (hidden, hidden),
-            (hidden, 2),
-            (hidden, 2),
-        ]
-    }
-
-    /// Critic layer shapes for an input of `in_dim` and hidden width `hidden`.
-    pub fn critic_shapes(in_dim: usize, hidden: usize) -> Vec<(usize, usize)> {
-        vec![(in_dim, hidden), (hidden, hidden), (hidden, 1)]
-    }
-
-    /// Number of parameters.
-    pub fn len(&self) -> usize {
-        self.params.len()
-    }
-
-    /// Whether the network has no parameters.
-    pub fn is_empty(&self) -> bool {
-        self.params.is_empty()
-    }
-
-    /// `(weight, bias)` of layer `l`; the weight is `[in][out]` row-major.
-    pub fn layer(&self, l: usize) -> (&[f32], &[f32]) {
-        let off = self.layer_offset(l);
-        let (i, o) = self.shapes[l];
-        (
-            &self.params[off..off + i * o],
-            &self.params[off + i * o..off + i * o + o],
-        )
-    }
-
-    /// Where layer `l`'s weight starts in [`Net::params`] (its bias follows the weight).
-    pub fn layer_offset(&self, l: usize) -> usize {
-        self.shapes[..l].iter().map(|&(i, o)| i * o + o).sum()
-    }
-
-    /// Polyak averaging `θ' ← (1−τ)θ' + τθ` towards `online`.
-    pub fn soft_update_from(&mut self, online: &Net, tau: f32) {
-        polyak(&mut self.params, &online.params, tau);
-    }
-
-    /// Whether every parameter is finite.
-    pub fn is_finite(&self) -> bool {
-        crate::simd::all_finite(&self.params)
-    }
-
-    /// Whether `other` has the same layer shapes.
-    pub fn same_shape(&self, other: &Net) -> bool {
-        self.shapes == other.shapes && self.params.len() == other.params.len()
-    }
+/// Which implementation runs the networks' forward and backward passes. Both compute the same
+/// definitions (SPEC §5, §6); they agree to rounding (tested), not bit for bit. Without the
+/// `burn-oracle` feature the fused kernels are the only ones; the feature adds burn's, for the
+/// tests that compare the two.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kernels {
+    /// Hand-fused host kernels: matrix products through `gemm`, each layer's bias and
+    /// activation in one pass over the product, gradients written out by hand.
+    #[default]
+    Fused,
+    /// burn's tensor operations and autodiff (`oracle`): the reference the fused
+    /// kernels are tested against.
+    #[cfg(feature = "burn-oracle")]
+    Burn,
 }
 
 /// Which implementation the kernel functions use ([`Kernels`]): the fused host kernels, or with
@@ -137,38 +77,6 @@ impl Compute {
     }
 }
 
-/// Tanh-Gaussian quantities of one sample, on the host (inference paths).
-#[inline]
-fn squash_log_prob(mu: f32, log_std: f32, eps: f32) -> (f32, f32) {
-    let u = mu + log_std.exp() * eps;
-    let a = u.tanh();
-    let gauss = -0.5 * eps * eps - log_std - HALF_LN_2PI;
-    let x = -2.0 * u;
-    let softplus = if x > 20.0 { x } else { x.exp().ln_1p() };
-    let correction = 2.0 * (std::f32::consts::LN_2 - u - softplus);
-    (a, gauss - correction)
-}
-
-/// `log π(a|o)` of SPEC §5 for one action dimension pair, given the head outputs and the noise.
-/// Host reference of the tensor formula in [`actor_loss_grad`].
-pub fn tanh_gaussian_log_prob(mu: [f32; 2], log_std: [f32; 2], u: [f32; 2]) -> f32 {
-    (0..2)
-        .map(|d| {
-            let eps = (u[d] - mu[d]) / log_std[d].exp();
-            squash_log_prob(mu[d], log_std[d], eps).1
-        })
-        .sum()
-}
-
-/// Clamp bounds of the actor's log-std head.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LogStdClamp {
-    /// Lower bound (−20).
-    pub min: f32,
-    /// Upper bound (2).
-    pub max: f32,
-}
-
 /// Runs the actor on `rows` observations and returns `(μ, log σ)` rows of 2, on the host.
 fn actor_heads(
     cx: &Compute,
@@ -180,7 +88,7 @@ fn actor_heads(
     log_std: &mut [f32],
 ) {
     match cx.kernels {
-        Kernels::Fused => fused_nets::actor_heads(actor, clamp, obs, rows, mu, log_std),
+        Kernels::Fused => fused::actor_heads(actor, clamp, obs, rows, mu, log_std),
         #[cfg(feature = "burn-oracle")]
         Kernels::Burn => oracle::actor_heads(actor, clamp, obs, rows, mu, log_std),
     }
@@ -199,11 +107,11 @@ pub fn actor_sample(
     act: &mut [f32],
     logp: &mut [f32],
 ) {
-    let mut mu = crate::scratch::Buf::uninit(rows * 2);
-    let mut ls = crate::scratch::Buf::uninit(rows * 2);
+    let mut mu = crate::kernels::scratch::Buf::uninit(rows * 2);
+    let mut ls = crate::kernels::scratch::Buf::uninit(rows * 2);
     actor_heads(cx, actor, clamp, obs, rows, &mut mu, &mut ls);
-    let mut u = crate::scratch::Buf::uninit(rows * 2);
-    let mut terms = crate::scratch::Buf::uninit(rows * 2);
+    let mut u = crate::kernels::scratch::Buf::uninit(rows * 2);
+    let mut terms = crate::kernels::scratch::Buf::uninit(rows * 2);
     squash_terms(
         &mu,
         &ls,
@@ -214,35 +122,6 @@ pub fn actor_sample(
     );
     for (lp, t) in logp[..rows].iter_mut().zip(terms.chunks_exact(2)) {
         *lp = t[0] + t[1];
-    }
-}
-
-crate::wide_fn! {
-    /// The tanh-Gaussian sample of each action value and its log-probability term, over
-    /// equal-length slices: `u = μ + e^{log σ}·ε`, `act = tanh u` and
-    /// `term = −ε²/2 − log σ − ½ ln 2π − 2(ln 2 − u − softplus(−2u))` (a row's log π is the sum
-    /// of its two terms). [`crate::fastmath`]'s functions let the loop vectorise; it agrees with
-    /// the scalar [`tanh_gaussian_log_prob`] to rounding (`squash_terms_match_the_scalar_form`).
-    pub(crate) fn squash_terms(
-        mu: &[f32],
-        log_std: &[f32],
-        eps: &[f32],
-        u: &mut [f32],
-        act: &mut [f32],
-        terms: &mut [f32],
-    ) {
-        let n = act.len();
-        let (mu, log_std, eps) = (&mu[..n], &log_std[..n], &eps[..n]);
-        let (u, terms) = (&mut u[..n], &mut terms[..n]);
-        for k in 0..n {
-            let uk = mu[k] + crate::fastmath::exp(log_std[k]) * eps[k];
-            u[k] = uk;
-            act[k] = crate::fastmath::tanh(uk);
-            let gauss = -0.5 * eps[k] * eps[k] - log_std[k] - HALF_LN_2PI;
-            let correction =
-                2.0 * (std::f32::consts::LN_2 - uk - crate::fastmath::softplus(-2.0 * uk));
-            terms[k] = gauss - correction;
-        }
     }
 }
 
@@ -265,7 +144,7 @@ pub fn actor_deterministic(
 /// Q-values of a critic for `rows` inputs `x = [o_joint | a_joint]` (no gradient).
 pub fn critic_value(cx: &Compute, critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
     match cx.kernels {
-        Kernels::Fused => fused_nets::critic_value(critic, x, rows, out),
+        Kernels::Fused => fused::critic_value(critic, x, rows, out),
         #[cfg(feature = "burn-oracle")]
         Kernels::Burn => oracle::critic_value(critic, x, rows, out),
     }
@@ -281,39 +160,10 @@ pub fn critic_loss_grad(
     grads: &mut [f32],
 ) -> f32 {
     match cx.kernels {
-        Kernels::Fused => fused_nets::critic_loss_grad(critic, x, y, rows, grads),
+        Kernels::Fused => fused::critic_loss_grad(critic, x, y, rows, grads),
         #[cfg(feature = "burn-oracle")]
         Kernels::Burn => oracle::critic_loss_grad(critic, x, y, rows, grads),
     }
-}
-
-/// Everything the actor loss of one agent needs besides the networks.
-pub struct ActorLossInputs<'a> {
-    /// The agent's observations, `rows × obs_dim`.
-    pub obs: &'a [f32],
-    /// Reparameterisation noise, `rows × 2`.
-    pub eps: &'a [f32],
-    /// Critic input columns before the agent's action: `[o_joint | a_0..a_{i-1}]`.
-    pub left: &'a [f32],
-    /// Width of `left`.
-    pub left_cols: usize,
-    /// Critic input columns after the agent's action: `[a_{i+1}..]` (may be empty).
-    pub right: &'a [f32],
-    /// Width of `right`.
-    pub right_cols: usize,
-    /// Batch rows.
-    pub rows: usize,
-    /// The agent's current temperature α.
-    pub alpha: f32,
-}
-
-/// Outputs of [`actor_loss_grad`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ActorLossOut {
-    /// `mean(α·log π − min(Q1, Q2))`.
-    pub loss: f32,
-    /// `mean(log π)` of the resampled actions (−entropy estimate).
-    pub mean_logp: f32,
 }
 
 /// The actor loss of SPEC §5 step 2 and its gradient w.r.t. the actor's parameters. The critics
@@ -327,23 +177,9 @@ pub fn actor_loss_grad(
     grads: &mut [f32],
 ) -> ActorLossOut {
     match cx.kernels {
-        Kernels::Fused => fused_nets::actor_loss_grad(actor, clamp, critics, inp, grads),
+        Kernels::Fused => fused::actor_loss_grad(actor, clamp, critics, inp, grads),
         #[cfg(feature = "burn-oracle")]
         Kernels::Burn => oracle::actor_loss_grad(actor, clamp, critics, inp, grads),
-    }
-}
-
-/// FLOPs of one forward pass of `net` on one row (2·in·out per layer).
-pub fn forward_flops_per_row(net: &Net) -> f64 {
-    net.shapes.iter().map(|&(i, o)| 2.0 * (i * o) as f64).sum()
-}
-
-crate::wide_fn! {
-    /// `target ← (1 − τ)·target + τ·online`, element by element.
-    fn polyak(target: &mut [f32], online: &[f32], tau: f32) {
-        for (t, &s) in target.iter_mut().zip(online) {
-            *t = (1.0 - tau) * *t + tau * s;
-        }
     }
 }
 
@@ -351,88 +187,6 @@ crate::wide_fn! {
 mod tests {
     use super::*;
     use crate::rng::{stream_rng, Stream};
-
-    #[test]
-    fn log_prob_matches_t4() {
-        // SPEC §12 T4: μ = (0, 0.3), log σ = (0, −1), u = (0.5, −0.2).
-        let lp = tanh_gaussian_log_prob([0.0, 0.3], [0.0, -1.0], [0.5, -0.2]);
-        assert!((lp as f64 - -1.606_543_921_2).abs() < 1e-5, "{lp}");
-        let (a0, _) = squash_log_prob(0.0, 0.0, 0.5);
-        assert!((a0 as f64 - 0.462_117_157_3).abs() < 1e-6);
-    }
-
-    /// The vectorised sample and log-probability against the same formulas in f64, over means,
-    /// log-σ and noise that cover both branches of every fast function. The bound grows with
-    /// `|σ·ε|` because `fastmath::exp`'s relative error (below 3e-7) moves `u` by that much
-    /// times it; libm's `expf` (the scalar form before) moved it by about a fifth of that.
-    #[test]
-    fn squash_terms_match_f64() {
-        let mut rng = stream_rng(4, Stream::Learner);
-        let n = 20_000;
-        let mu: Vec<f32> = (0..n)
-            .map(|_| 4.0 * crate::rng::uniform_pm1(&mut rng))
-            .collect();
-        let ls: Vec<f32> = (0..n)
-            .map(|_| -10.0 + 12.0 * crate::rng::unit_f64(&mut rng) as f32)
-            .collect();
-        let mut eps = vec![0.0f32; n];
-        crate::rng::fill_normal(&mut rng, &mut eps);
-        let (mut u, mut act, mut terms) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        squash_terms(&mu, &ls, &eps, &mut u, &mut act, &mut terms);
-        for k in 0..n {
-            let (m, l, e) = (f64::from(mu[k]), f64::from(ls[k]), f64::from(eps[k]));
-            let su = l.exp() * e;
-            let uk = m + su;
-            let want_act = uk.tanh();
-            let softplus = (-2.0 * uk).max(0.0) + (-(2.0 * uk).abs()).exp().ln_1p();
-            let want_term = -0.5 * e * e
-                - l
-                - 0.5 * (2.0 * std::f64::consts::PI).ln()
-                - 2.0 * (std::f64::consts::LN_2 - uk - softplus);
-            let du = 4e-7 * su.abs() + 1e-7 * uk.abs();
-            let got_act = f64::from(act[k]);
-            assert!(
-                (got_act - want_act).abs() <= 2e-7 + du,
-                "act {got_act} against {want_act}"
-            );
-            let got_term = f64::from(terms[k]);
-            assert!(
-                (got_term - want_term).abs() <= 2e-6 * want_term.abs().max(1.0) + 2.0 * du,
-                "term {got_term} against {want_term}"
-            );
-        }
-    }
-
-    #[test]
-    fn pytorch_init_bounds_and_layout() {
-        let mut rng = stream_rng(0, Stream::Exploration);
-        let net = Net::pytorch_init(&Net::critic_shapes(60, 256), &mut rng);
-        assert_eq!(net.len(), 60 * 256 + 256 + 256 * 256 + 256 + 256 + 1);
-        let (w0, b0) = net.layer(0);
-        let bound0 = 1.0 / 60f32.sqrt();
-        assert!(w0.iter().chain(b0).all(|x| x.abs() <= bound0));
-        let (w1, _) = net.layer(1);
-        let bound1 = 1.0 / 256f32.sqrt();
-        assert!(w1.iter().all(|x| x.abs() <= bound1));
-        // Uniform on [−b, b]: the max magnitude over 65k draws is within 0.1% of b.
-        let max1 = w1.iter().fold(0.0f32, |m, x| m.max(x.abs()));
-        assert!(max1 > 0.999 * bound1);
-    }
-
-    #[test]
-    fn soft_update_is_polyak() {
-        let mut target = Net {
-            shapes: vec![(1, 1)],
-            params: vec![1.0, 2.0],
-        };
-        let online = Net {
-            shapes: vec![(1, 1)],
-            params: vec![3.0, -2.0],
-        };
-        target.soft_update_from(&online, 0.01);
-        assert!((target.params[0] - (0.99 * 1.0 + 0.01 * 3.0)).abs() < 1e-7);
-        assert!((target.params[1] - (0.99 * 2.0 - 0.01 * 2.0)).abs() < 1e-7);
-    }
 
     /// Plain-Rust forward of a ReLU MLP, written independently of the kernels.
     fn plain_forward(net: &Net, x: &[f32], relu_layers: usize, last: usize) -> Vec<f32> {
@@ -563,7 +317,7 @@ mod tests {
         ];
         let draw = |n: usize, rng: &mut crate::rng::Rng| -> Vec<f32> {
             (0..n)
-                .map(|_| (2.0 * unit_f64(rng) - 1.0) as f32 * 1.5)
+                .map(|_| (2.0 * crate::rng::unit_f64(rng) - 1.0) as f32 * 1.5)
                 .collect()
         };
         let obs = draw(rows * obs_dim, &mut rng);
