@@ -20,10 +20,6 @@ echo "== 1. MASAC G=1 simple_spread, 1 vs 2 threads (issue #4 target: <= 25 ms o
 "$ht" bench --scenario simple_spread --grad-steps 1 --threads-list 1,2 --repeats 7 \
   --json "$out/masac_spread_g1.json" | tee "$out/masac_spread_g1.txt"
 
-echo "== 1b. The same with burn's matrix kernels kept on the calling thread (RAYON_NUM_THREADS=1)"
-RAYON_NUM_THREADS=1 "$ht" bench --scenario simple_spread --grad-steps 1 --threads-list 1,2 --repeats 7 \
-  --json "$out/masac_spread_g1_rayon1.json" | tee "$out/masac_spread_g1_rayon1.txt"
-
 echo "== 2. Do two single-thread jobs scale on this machine's two logical cores?"
 "$ht" bench --scenario simple_spread --grad-steps 1 --threads-list 1 --repeats 5 \
   --json "$out/scaling_alone.json" > "$out/scaling_alone.txt"

@@ -1,11 +1,27 @@
-//! Agent-level parallelism: run independent tasks on a few threads.
+//! The trainer's one threading layer: run independent tasks on a few threads.
 //!
+//! Every parallel phase of the trainer (the agents' updates of a MASAC gradient step, the world
+//! model's shards, the rollouts' groups) goes through [`for_each_parallel`] or
+//! [`map_parallel`]; nothing else in the crate starts threads for computation.
+//!
+//! # Contract
+//! - **Same results whatever the threads.** Each task owns disjoint state and draws no random
+//!   numbers (callers draw them first, on their own thread), so the result does not depend on
+//!   thread timing, on the thread count, or on which thread ran a task.
+//! - **Same floating-point environment.** Every task runs under the caller's environment
+//!   ([`crate::kernels::fpenv`]: subnormals flushed or kept), and a helper gets its own back
+//!   afterwards.
+//! - **At most one thread per core.** Threads beyond [`cores`] are not used: the split does not
+//!   change the results, and oversubscribed cores would take turns with the spinning hand-over.
+//! - **Nesting is serial.** A call made while another is running (from inside a task, or from a
+//!   second thread such as a parallel test) runs its tasks serially on its own thread: the same
+//!   results, no deadlock.
+//! - **Panics reach the caller.** A panicking task is re-raised on the calling thread after
+//!   every helper has finished; the helpers stay usable.
+//!
+//! # How
 //! Tasks are split into contiguous chunks, one per thread. The calling thread runs the first
-//! chunk itself and hands each other chunk to a helper thread of a small persistent set. Each
-//! task owns disjoint state and draws no random numbers, so the result does not depend on thread
-//! timing, on the thread count, or on which thread ran a chunk. Every chunk runs under the
-//! caller's floating-point environment ([`crate::kernels::fpenv`]) for the same reason, and the helper
-//! gets its own back afterwards.
+//! chunk itself and hands each other chunk to a helper thread of a small persistent set.
 //!
 //! # Why helpers that spin, and not rayon's pool
 //! A gradient step has six parallel phases of 0.2–3 ms each, some 65 per env step. Through
@@ -15,10 +31,8 @@
 //! two-thread MAMBPO env step. Here the caller works on its own chunk instead of sleeping, and a
 //! helper that has just finished a chunk spins for `SPIN` (200 µs) before it parks, so that the
 //! next phase finds it awake. A helper only spins between phases that follow each other
-//! closely; once parked it costs nothing.
-//!
-//! A call made while another is running (from inside a task, or from a second thread such as a
-//! parallel test) runs its tasks serially on its own thread: the same results, no deadlock.
+//! closely; once parked it costs nothing. `HOST_TRAINER_NO_SPIN=1` parks helpers at once and
+//! waits without spinning, to measure what the spinning buys (same results).
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU8, Ordering};
@@ -28,6 +42,15 @@ use std::time::{Duration, Instant};
 
 /// How long a helper waits for its next chunk awake before it parks.
 const SPIN: Duration = Duration::from_micros(200);
+
+/// [`SPIN`], or zero under `HOST_TRAINER_NO_SPIN=1` (read once per process).
+fn spin() -> Duration {
+    static SPIN_NOW: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
+    *SPIN_NOW.get_or_init(|| match std::env::var_os("HOST_TRAINER_NO_SPIN") {
+        Some(v) if v == "1" => Duration::ZERO,
+        _ => SPIN,
+    })
+}
 
 /// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller), and never
 /// more threads than the machine has cores: the split does not change the results, and with
@@ -87,6 +110,18 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
     );
 }
 
+/// Runs `f` on every item, one thread per item (as many as [`for_each_parallel`] allows), and
+/// returns the results in item order.
+pub fn map_parallel<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
+    let mut slots: Vec<(&mut T, Option<R>)> = items.iter_mut().map(|item| (item, None)).collect();
+    let threads = slots.len();
+    for_each_parallel(&mut slots, threads, |(item, out)| *out = Some(f(item)));
+    slots
+        .into_iter()
+        .map(|(_, out)| out.expect("for_each_parallel visits every item"))
+        .collect()
+}
+
 /// The cores this process may use (`std::thread::available_parallelism`), read once.
 pub fn cores() -> usize {
     static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
@@ -140,12 +175,13 @@ impl Slot {
 
     /// The helper's loop: wait for a job (awake for [`SPIN`], then parked), run it, report.
     fn serve(&self) {
+        let spin = spin();
         loop {
             let mut since = Instant::now();
             loop {
                 match self.state.load(Ordering::Acquire) {
                     WORK => break,
-                    IDLE if since.elapsed() > SPIN => {
+                    IDLE if since.elapsed() > spin => {
                         if self
                             .state
                             .compare_exchange(IDLE, ASLEEP, Ordering::AcqRel, Ordering::Acquire)
@@ -182,11 +218,11 @@ impl Slot {
 
     /// Waits for the published job to finish (DONE → IDLE); true if it panicked.
     fn wait(&self) -> bool {
-        let since = Instant::now();
+        let (since, spin) = (Instant::now(), spin());
         while self.state.load(Ordering::Acquire) != DONE {
             // Spin while the helper is likely running; after `SPIN`, give the core to whoever
             // else needs it (the helper itself, if the machine is busy and it was descheduled).
-            if since.elapsed() < SPIN {
+            if since.elapsed() < spin {
                 std::hint::spin_loop();
             } else {
                 std::thread::yield_now();

@@ -22,6 +22,7 @@
 //! `D_o+1` dims jointly, summed over members) with one Adam (amsgrad, coupled L2) over every
 //! parameter; [`crate::optim::AdamTensors`] is that optimiser (the trainer's one Adam, with AMSGrad).
 
+use crate::kernels::parallel::map_parallel;
 use crate::nn::ensemble::{self, Net, Workspace};
 use crate::nn::Kernels;
 
@@ -211,21 +212,6 @@ pub struct WorldModel {
     net: Net,
     kernels: Kernels,
     shards: Vec<Shard>,
-}
-
-/// Runs `f` on every item, one thread per item (the first on the caller, through
-/// [`crate::kernels::parallel::for_each_parallel`], which also passes on the floating-point
-/// environment), and returns the results in item order.
-fn on_threads<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
-    let mut slots: Vec<(&mut T, Option<R>)> = items.iter_mut().map(|item| (item, None)).collect();
-    let threads = slots.len();
-    crate::kernels::parallel::for_each_parallel(&mut slots, threads, |(item, out)| {
-        *out = Some(f(item))
-    });
-    slots
-        .into_iter()
-        .map(|(_, out)| out.expect("for_each_parallel visits every item"))
-        .collect()
 }
 
 impl WorldModel {
@@ -438,7 +424,7 @@ impl WorldModel {
         self.check_rows("targets", targets, rows, self.target_dim())?;
         let (net, kernels) = (&self.net, self.kernels);
         // Phase 1, per shard: loss and gradients.
-        let losses = on_threads(&mut self.shards, |shard| {
+        let losses = map_parallel(&mut self.shards, |shard| {
             Self::shard_loss_and_gradients(net, kernels, shard, inputs, targets, rows)
         });
         let mut total = 0.0f32;
@@ -449,7 +435,7 @@ impl WorldModel {
             return Err(ModelError::NonFinite(total));
         }
         // Phase 2, per shard: the Adam update.
-        on_threads(&mut self.shards, |shard| {
+        map_parallel(&mut self.shards, |shard| {
             shard.optimizer.update(&mut shard.params, &shard.grads);
         });
         Ok(total)
@@ -485,7 +471,7 @@ impl WorldModel {
     pub fn predict_all(&self, inputs: &[f32], rows: usize) -> Result<Prediction, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         let mut shards: Vec<&Shard> = self.shards.iter().collect();
-        let parts = on_threads(&mut shards, |shard| {
+        let parts = map_parallel(&mut shards, |shard| {
             (0..shard.members)
                 .map(|local| self.predict_in_shard(shard, local, inputs, rows))
                 .collect::<Result<Vec<_>, _>>()
@@ -579,7 +565,7 @@ impl WorldModel {
             self.check_rows("inputs", x, r, self.input_dim())?;
         }
         let mut shards: Vec<&Shard> = self.shards.iter().collect();
-        let parts = on_threads(&mut shards, |shard| {
+        let parts = map_parallel(&mut shards, |shard| {
             (shard.first..shard.first + shard.members)
                 .map(|m| self.predict_in_shard(shard, m - shard.first, &inputs[m], rows[m]))
                 .collect::<Result<Vec<_>, _>>()

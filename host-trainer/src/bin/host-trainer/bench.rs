@@ -216,7 +216,6 @@ pub(crate) fn write_bench_json(
         "core_peak_gflops": host_trainer::lab::bench::CORE_PEAK_GFLOPS,
         "flush_subnormals": host_trainer::kernels::fpenv::flushes_subnormals(),
         "heap_keeps_freed_memory": host_trainer::kernels::heap::keeps_freed_memory(),
-        "rayon_threads": rayon::current_num_threads(),
     });
     if let (Some(doc), serde_json::Value::Object(fields)) = (doc.as_object_mut(), fields) {
         doc.extend(fields);

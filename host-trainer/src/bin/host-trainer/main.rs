@@ -201,23 +201,6 @@ enum Command {
     },
 }
 
-/// Builds the thread pool that burn's matrix kernels use, with this thread's floating-point
-/// setting on every worker. `single` keeps the kernels on the calling thread: a trainer with
-/// `threads = 1` then uses exactly one core. Measured (results/bench/README.md): one-thread
-/// MASAC 23.3 ms per env step with a one-thread pool against 26.7 ms with the default pool of
-/// one worker per core; with `threads = 2` the default pool is faster. Results are identical
-/// either way (the kernels split work by output tiles). `RAYON_NUM_THREADS`, if set, wins.
-fn init_pool(single: bool) {
-    let fp = host_trainer::kernels::fpenv::current();
-    let mut builder = rayon::ThreadPoolBuilder::new()
-        .start_handler(move |_| host_trainer::kernels::fpenv::apply(fp));
-    if single && std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        builder = builder.num_threads(1);
-    }
-    // Fails only if the pool already exists; it is built once, before any computation.
-    let _ = builder.build_global();
-}
-
 fn main() -> ExitCode {
     host_trainer::kernels::signals::restore_default_sigpipe();
     let cli = Cli::parse();
@@ -229,10 +212,6 @@ fn main() -> ExitCode {
     // Freed tensor buffers stay in the heap instead of going back to the kernel
     // (`host_trainer::kernels::heap`); a refusal only costs speed.
     host_trainer::kernels::heap::keep_freed_memory();
-    // `train` builds the pool once its configuration (and so its thread count) is known.
-    if !matches!(cli.command, Command::Train { .. }) {
-        init_pool(false);
-    }
     let result = match cli.command {
         Command::Train {
             out,

@@ -8,7 +8,6 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::failure::{input, Failure};
-use crate::init_pool;
 
 #[derive(clap::Args, Default)]
 pub(crate) struct Overrides {
@@ -129,7 +128,6 @@ pub(crate) fn train(
         new_run_base(config.as_deref(), o).map_err(input)?
     };
     let cfg = resolve(base, o).map_err(input)?;
-    init_pool(cfg.threads == 1);
     let mambpo_hook = &host_trainer::mambpo::make_hook;
     let model_hook: Option<&run::ModelHookFactory> = match cfg.algo {
         Algo::Mambpo => Some(mambpo_hook),
