@@ -346,9 +346,14 @@ impl Masac {
         std::mem::take(&mut self.stats)
     }
 
-    /// One gradient step of SPEC §5. Batches: `batch − real_rows` rows from `ac`, then
-    /// `real_rows` from `real` (for MASAC `ac` is `real`). Batch rows come from `replay_rng`,
-    /// every reparameterisation noise from `learner_rng` (the run's streams, or recorded draws).
+    /// One gradient step of SPEC §5, in the paper's order: sample the batches, the critics'
+    /// loss and step, the actors' loss and step, the temperatures α, the soft target updates.
+    /// Batches: `batch − real_rows` rows from `ac`, then `real_rows` from `real` (for MASAC `ac`
+    /// is `real`). Batch rows come from `replay_rng`, every reparameterisation noise from
+    /// `learner_rng` (the run's streams, or recorded draws).
+    ///
+    /// Each phase runs its independent per-agent (or per-network, or per-row-half) tasks through
+    /// [`for_each_parallel`] on `threads` threads; the phases follow each other on this thread.
     pub fn gradient_step(
         &mut self,
         cx: &Compute,
@@ -357,13 +362,39 @@ impl Masac {
         replay_rng: &mut dyn Draws,
         learner_rng: &mut dyn Draws,
     ) -> Result<(), Divergence> {
+        let t0 = Instant::now();
+        self.sample_batches(ac, real, replay_rng, learner_rng);
+        let t1 = Instant::now();
+        self.update_critics(cx)?;
+        let t2 = Instant::now();
+        self.update_actors(cx)?;
+        let t3 = Instant::now();
+        self.update_alphas(cx)?;
+        let t4 = Instant::now();
+        // 4. Soft target updates: each target network moves right after its online network's
+        // Adam step (in `update_critics` and `update_actors`). The targets are read only by the
+        // critic targets of step 1, so the values are those of updating them here, bit for bit.
+        self.record_step();
+        self.times.sampling += t1 - t0;
+        self.times.critic += t2 - t1;
+        self.times.actor += t3 - t2;
+        self.times.alpha += t4 - t3;
+        self.grad_steps += 1;
+        Ok(())
+    }
+
+    /// Step 0: every random number of the step first, on this thread, in the spec's order (critic
+    /// batches in agent order with their target-actor noise, then the actor batches with their
+    /// noise, then the α noise); then the batches' rows are copied, in parallel.
+    fn sample_batches(
+        &mut self,
+        ac: &dyn TransitionSource,
+        real: &ReplayBuffer,
+        replay_rng: &mut dyn Draws,
+        learner_rng: &mut dyn Draws,
+    ) {
         let h = self.hyper;
         let rows = h.batch;
-        let step = self.grad_steps;
-        let t0 = Instant::now();
-        // All randomness first, on this thread, in the spec's order: critic batches (agent
-        // order) with their target-actor noise, then actor batches with their noise, then the
-        // α noise. The batches' rows are copied afterwards, in parallel.
         let (n_ac, n_real) = (ac.len(), real.len());
         for s in self.scratch.iter_mut() {
             draw_batch_rows(
@@ -408,8 +439,15 @@ impl Masac {
                 fill_batch(ac, real, h.real_rows, idx, batch, *needs);
             });
         }
-        let t1 = Instant::now();
+    }
 
+    /// Step 1, the critics: the targets `y` from the target actors and critics, then the six
+    /// regressions on `mean((Q − y)²)`, each followed by its Adam step and its target's soft
+    /// update.
+    fn update_critics(&mut self, cx: &Compute) -> Result<(), Divergence> {
+        let h = self.hyper;
+        let rows = h.batch;
+        let step = self.grad_steps;
         // 1a. Critic targets y_i (target actors and target critics only), two row halves per
         // agent.
         {
@@ -504,8 +542,16 @@ impl Masac {
                 }
             }
         }
-        let t2 = Instant::now();
+        Ok(())
+    }
 
+    /// Step 2, the actors, each on its own batch through its own updated critics: the loss
+    /// `mean(α log π − min(Q₁, Q₂))` and its gradient on two row halves, then the Adam step and
+    /// the target actor's soft update.
+    fn update_actors(&mut self, cx: &Compute) -> Result<(), Divergence> {
+        let h = self.hyper;
+        let rows = h.batch;
+        let step = self.grad_steps;
         // 2. Actors, each on its own batch through its own updated critics: the two halves'
         // gradients in parallel, then the combination and the Adam step per agent.
         {
@@ -549,8 +595,15 @@ impl Masac {
                 return Err(diverged(step, format!("actor of agent {i}"), what));
             }
         }
-        let t3 = Instant::now();
+        Ok(())
+    }
 
+    /// Step 3, the temperatures: one Adam step per agent on `−log α·(mean log π + H̄)`, with log π of
+    /// fresh actions of its updated actor.
+    fn update_alphas(&mut self, cx: &Compute) -> Result<(), Divergence> {
+        let h = self.hyper;
+        let rows = h.batch;
+        let step = self.grad_steps;
         // 3. α: every agent uses the batch of the last agent's actor update, with its own obs.
         self.alpha_obs
             .copy_from_slice(&self.scratch[N_AGENTS - 1].actor_batch.obs);
@@ -583,11 +636,11 @@ impl Masac {
                 return Err(diverged(step, format!("log alpha of agent {i}"), "weights"));
             }
         }
-        let t4 = Instant::now();
+        Ok(())
+    }
 
-        // 4. The soft target updates ran with the critic regressions (1b) and the actor steps
-        // (2); the target networks are read in 1a only.
-
+    /// The step's losses and estimates, added to the statistics of [`Masac::take_stats`].
+    fn record_step(&mut self) {
         for (st, s) in self.stats.iter_mut().zip(&self.scratch) {
             st.qf1_loss += s.critic_loss[0] as f64;
             st.qf2_loss += s.critic_loss[1] as f64;
@@ -596,12 +649,6 @@ impl Masac {
             st.q1_mean += s.q1_mean as f64;
             st.count += 1;
         }
-        self.times.sampling += t1 - t0;
-        self.times.critic += t2 - t1;
-        self.times.actor += t3 - t2;
-        self.times.alpha += t4 - t3;
-        self.grad_steps += 1;
-        Ok(())
     }
 }
 
