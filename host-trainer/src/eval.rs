@@ -11,9 +11,9 @@
 //! [`FRESH_EVAL_EPISODES`] episodes whose seed [`fresh_eval_seed`] differs per run and
 //! checkpoint, so that the luck of the one fixed set does not repeat through a whole table.
 
-use crate::checkpoint::PolicyCheckpoint;
 use crate::masac::{ACT_DIM, N_AGENTS};
-use crate::nets::{actor_deterministic, Compute, LogStdClamp, Net};
+use crate::nn::{actor_deterministic, Compute, LogStdClamp, Net};
+use crate::run::checkpoint::PolicyCheckpoint;
 use crate::trainer::env_config;
 use firmware_sim::world::{
     episode_rng, Env, EpisodeOutcome, EpisodeTracker, NavFailure, ObsBuf, EPISODE_LEN, MAX_OBS_DIM,

@@ -56,13 +56,6 @@ enum Command {
         /// Continue the run in --out from its last checkpoint (its config.toml is the base).
         #[arg(long)]
         resume: bool,
-        /// Compute device: flex (pure-Rust CPU) or cuda (needs the `cuda` build feature).
-        #[arg(long, default_value = "flex")]
-        device: String,
-        /// Network kernels on the CPU: fused (hand-fused host kernels) or burn (burn's
-        /// operations and autodiff, the reference). Same functions, equal to rounding.
-        #[arg(long, default_value = "fused")]
-        kernels: String,
         #[command(flatten)]
         overrides: Overrides,
     },
@@ -146,12 +139,9 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         mambpo_train_steps: u32,
         /// MAMBPO only: measure the default path (both shortcuts on) alone, without the
-        /// reference and single-shortcut combinations (quick A/B of builds or kernels).
+        /// reference and single-shortcut combinations (quick A/B of builds).
         #[arg(long)]
         default_path_only: bool,
-        /// Network kernels: fused or burn (see `train --kernels`).
-        #[arg(long, default_value = "fused")]
-        kernels: String,
         /// JSON report path (written atomically).
         #[arg(long)]
         json: Option<PathBuf>,
@@ -215,54 +205,24 @@ enum Command {
     },
 }
 
-/// Builds the thread pool that burn's matrix kernels use, with this thread's floating-point
-/// setting on every worker. `single` keeps the kernels on the calling thread: a trainer with
-/// `threads = 1` then uses exactly one core. Measured (results/bench/README.md): one-thread
-/// MASAC 23.3 ms per env step with a one-thread pool against 26.7 ms with the default pool of
-/// one worker per core; with `threads = 2` the default pool is faster. Results are identical
-/// either way (the kernels split work by output tiles). `RAYON_NUM_THREADS`, if set, wins.
-fn init_pool(single: bool) {
-    let fp = host_trainer::fpenv::current();
-    let mut builder =
-        rayon::ThreadPoolBuilder::new().start_handler(move |_| host_trainer::fpenv::apply(fp));
-    if single && std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        builder = builder.num_threads(1);
-    }
-    // Fails only if the pool already exists; it is built once, before any computation.
-    let _ = builder.build_global();
-}
-
 fn main() -> ExitCode {
-    // A closed stdout (`host-trainer eval RUN | head -1`) ends the process quietly, as it does
-    // other Unix tools, instead of a panic at the next print. Results are files written
-    // atomically, so each is either complete or absent.
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: restores the default disposition of one signal, before any other thread exists.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
+    host_trainer::kernels::signals::restore_default_sigpipe();
     let cli = Cli::parse();
     // Before any computation: subnormals flushed to zero on this thread, and from it on every
-    // thread the trainer starts (see `host_trainer::fpenv` for why).
+    // thread the trainer starts (see `host_trainer::kernels::fpenv` for why).
     if !cli.keep_subnormals {
-        host_trainer::fpenv::flush_subnormals();
+        host_trainer::kernels::fpenv::flush_subnormals();
     }
     // Freed tensor buffers stay in the heap instead of going back to the kernel
-    // (`host_trainer::heap`); a refusal only costs speed.
-    host_trainer::heap::keep_freed_memory();
-    // `train` builds the pool once its configuration (and so its thread count) is known.
-    if !matches!(cli.command, Command::Train { .. }) {
-        init_pool(false);
-    }
+    // (`host_trainer::kernels::heap`); a refusal only costs speed.
+    host_trainer::kernels::heap::keep_freed_memory();
     let result = match cli.command {
         Command::Train {
             out,
             config,
             resume,
-            device,
-            kernels,
             overrides,
-        } => train(out, config, resume, (&device, &kernels), &overrides),
+        } => train(out, config, resume, &overrides),
         Command::Plot { run } => run::write_plot(&run)
             .map(|p| println!("wrote {}", p.display()))
             .map_err(Failure::from),
@@ -278,7 +238,6 @@ fn main() -> ExitCode {
             mambpo_env_steps,
             mambpo_train_steps,
             default_path_only,
-            kernels,
             json,
             config,
             overrides,
@@ -287,7 +246,7 @@ fn main() -> ExitCode {
             (mambpo_env_steps, mambpo_train_steps, default_path_only),
             repeats,
             threads_list.as_deref(),
-            (&kernels, json),
+            json,
             config,
             &overrides,
         ),
@@ -325,7 +284,7 @@ fn main() -> ExitCode {
             episodes,
             seed,
         } => quickstart(&scenario, &out, episodes, seed),
-        Command::ModelReport { run } => host_trainer::model_report::write_model_report(&run)
+        Command::ModelReport { run } => host_trainer::lab::model_report::write_model_report(&run)
             .map(|paths| paths.iter().for_each(|p| println!("wrote {}", p.display())))
             .map_err(|e| input(anyhow!(e))),
         Command::Conformance { files, summary } => conformance(&files, summary),

@@ -2,14 +2,12 @@
 
 use anyhow::{anyhow, Context, Result};
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
-use host_trainer::nets::Kernels;
 use host_trainer::run::{self, RunEnd, RunOptions};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::failure::{input, Failure};
-use crate::init_pool;
 
 #[derive(clap::Args, Default)]
 pub(crate) struct Overrides {
@@ -121,20 +119,15 @@ pub(crate) fn train(
     out: PathBuf,
     config: Option<PathBuf>,
     resume: bool,
-    (device, kernels): (&str, &str),
     o: &Overrides,
 ) -> Result<(), Failure> {
-    let kernels = Kernels::from_name(kernels).map_err(|e| input(anyhow!(e)))?;
-    let compute = host_trainer::nets::Compute::from_name(device)
-        .map_err(|e| input(anyhow!(e)))?
-        .with_kernels(kernels);
+    let compute = host_trainer::nn::Compute::flex();
     let base = if resume {
         run::load_run_config(&out)?
     } else {
         new_run_base(config.as_deref(), o).map_err(input)?
     };
     let cfg = resolve(base, o).map_err(input)?;
-    init_pool(cfg.threads == 1);
     let mambpo_hook = &host_trainer::mambpo::make_hook;
     let model_hook: Option<&run::ModelHookFactory> = match cfg.algo {
         Algo::Mambpo => Some(mambpo_hook),

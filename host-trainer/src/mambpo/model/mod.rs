@@ -3,7 +3,8 @@
 //! Every member maps `x = [o_joint | a_joint]` (raw, no normalisation) through four
 //! `Linear(200) + LeakyReLU(0.01)` layers to four linear heads: the observation delta mean, the
 //! observation log-variance, the reward mean and the reward log-variance. Both log-variance heads
-//! pass through the fixed soft clamp of [`soft_clamp_log_var`]. The predicted next-observation
+//! pass through the fixed soft clamp of SPEC §6, `lv ← MAX − softplus(MAX − raw)`, then
+//! `lv ← MIN + softplus(lv − MIN)`. The predicted next-observation
 //! mean is residual, `o + Δ`.
 //!
 //! # Layout
@@ -21,170 +22,17 @@
 //! `D_o+1` dims jointly, summed over members) with one Adam (amsgrad, coupled L2) over every
 //! parameter; [`crate::optim::AdamTensors`] is that optimiser (the trainer's one Adam, with AMSGrad).
 
-use crate::dense::Kernels;
-use crate::ensemble_kernels::{self, Net, Workspace};
-use crate::optim::{AdamConfig, AdamTensors};
-use burn::tensor::activation::{relu, softplus};
-use burn::tensor::{Device, Tensor, TensorData};
+mod config;
+mod state;
+
+pub use config::{ModelConfig, ModelError};
+pub use state::ModelState;
+
+use crate::kernels::parallel::map_parallel;
+use crate::nn::ensemble::{self, Net, Workspace};
+use crate::nn::Kernels;
+use crate::optim::AdamTensors;
 use rand_core::RngCore;
-use serde::{Deserialize, Serialize};
-
-/// Upper bound of the soft log-variance clamp (SPEC §6, `max_logvar`).
-pub const LOG_VAR_MAX: f32 = -2.0;
-/// Lower bound of the soft log-variance clamp (SPEC §6, `min_logvar`).
-pub const LOG_VAR_MIN: f32 = -5.0;
-/// Negative slope of the hidden activations (LeakyReLU, not swish: SPEC §6).
-pub const LEAKY_SLOPE: f64 = 0.01;
-
-/// Errors of the world model.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum ModelError {
-    /// A buffer handed to the model has the wrong length for its declared shape.
-    #[error("{what}: expected {expected} values, got {actual}")]
-    Dimension {
-        /// Which argument was wrong.
-        what: &'static str,
-        /// Number of values the shape calls for.
-        expected: usize,
-        /// Number of values received.
-        actual: usize,
-    },
-    /// The configuration cannot describe a network (zero sizes, non-positive learning rate...).
-    #[error("invalid world-model configuration: {0}")]
-    Config(String),
-    /// A member index outside `0..members`.
-    #[error("member {member} out of range (ensemble has {members})")]
-    Member {
-        /// The requested member.
-        member: usize,
-        /// The ensemble size.
-        members: usize,
-    },
-    /// Training produced a non-finite loss (diverged or fed NaN data).
-    #[error("world-model loss is not finite ({0})")]
-    NonFinite(f32),
-    /// A saved state does not fit this model (shapes or sizes differ) or is internally corrupt.
-    #[error("world-model state does not fit: {0}")]
-    State(String),
-    /// The tensor backend could not read a tensor back to the host.
-    #[error("reading a tensor back from the device failed: {0}")]
-    Readback(String),
-}
-
-/// Hyper-parameters of the ensemble and its optimiser. Defaults are the code values of SPEC §6/§9.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ModelConfig {
-    /// Ensemble size E (10; all members are used for rollouts, no elites).
-    pub members: usize,
-    /// Width of every hidden layer (200).
-    pub hidden: usize,
-    /// Number of hidden `Linear + LeakyReLU` layers (4).
-    pub hidden_layers: usize,
-    /// Adam learning rate (0.01).
-    pub learning_rate: f64,
-    /// Coupled L2 weight decay on every parameter (0.001).
-    pub weight_decay: f64,
-    /// Adam β₁ (0.9).
-    pub beta1: f64,
-    /// Adam β₂ (0.999).
-    pub beta2: f64,
-    /// Adam ε (1e-8, PyTorch's default).
-    pub epsilon: f64,
-}
-
-impl Default for ModelConfig {
-    fn default() -> Self {
-        Self {
-            members: 10,
-            hidden: 200,
-            hidden_layers: 4,
-            learning_rate: 0.01,
-            weight_decay: 0.001,
-            beta1: 0.9,
-            beta2: 0.999,
-            epsilon: 1e-8,
-        }
-    }
-}
-
-impl ModelConfig {
-    /// The ensemble's optimiser: PyTorch's `Adam(amsgrad=True, weight_decay=λ)` with this rate,
-    /// betas and ε (the f32 element arithmetic takes λ and ε rounded to f32).
-    pub fn optimizer(&self) -> AdamConfig {
-        AdamConfig {
-            lr: self.learning_rate,
-            beta1: self.beta1,
-            beta2: self.beta2,
-            eps: self.epsilon as f32,
-            weight_decay: self.weight_decay as f32,
-            clip_norm: None,
-            amsgrad: true,
-        }
-    }
-
-    /// Rejects configurations that cannot describe a network or an optimiser.
-    pub fn validate(&self) -> Result<(), ModelError> {
-        let bad = |m: &str| Err(ModelError::Config(m.to_string()));
-        if self.members == 0 || self.hidden == 0 || self.hidden_layers == 0 {
-            return bad("members, hidden and hidden_layers must be positive");
-        }
-        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return bad("learning_rate must be a positive finite number");
-        }
-        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
-            return bad("weight_decay must be a non-negative finite number");
-        }
-        if !((0.0..1.0).contains(&self.beta1) && (0.0..1.0).contains(&self.beta2)) {
-            return bad("beta1 and beta2 must lie in [0, 1)");
-        }
-        if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
-            return bad("epsilon must be a positive finite number");
-        }
-        Ok(())
-    }
-}
-
-/// The fixed soft clamp of both log-variance heads:
-/// `lv ← MAX − softplus(MAX − raw)`, then `lv ← MIN + softplus(lv − MIN)`.
-///
-/// The lower clamp comes second, so the result can slightly exceed `MAX` (range (−5, −1.9514]).
-pub fn soft_clamp_log_var<const D: usize>(raw: Tensor<D>) -> Tensor<D> {
-    let upper = softplus(raw.neg().add_scalar(LOG_VAR_MAX), 1.0)
-        .neg()
-        .add_scalar(LOG_VAR_MAX);
-    softplus(upper.sub_scalar(LOG_VAR_MIN), 1.0).add_scalar(LOG_VAR_MIN)
-}
-
-/// SPEC T3: raw log-variances and their soft-clamped values (both implementations test it).
-#[cfg(test)]
-pub(crate) const T3_CLAMP: [(f32, f32); 6] = [
-    (-10.0, -4.993287),
-    (-5.0, -4.330851),
-    (-3.5, -3.460102),
-    (-2.0, -2.598224),
-    (0.0, -2.071943),
-    (5.0, -1.952281),
-];
-
-/// LeakyReLU with slope [`LEAKY_SLOPE`].
-///
-/// Without autodiff (rollouts, predictions) this is burn-flex's own one-pass kernel. Under
-/// autodiff (training) burn's `leaky_relu` decomposes into a comparison and a `mask_where`,
-/// whose forward and backward run as scalar loops in burn-flex; they took a fifth of a MAMBPO env
-/// step. There it is written as `s·x + (1−s)·relu(x)`: `relu` has a dedicated vectorised forward
-/// and backward, so the graph runs on fast element-wise kernels only. For `x < 0` that value is
-/// exactly `s·x`; for `x ≥ 0` it is `x` to within one rounding. Both forms are tested against
-/// the definition.
-pub fn leaky_relu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if !x.is_autodiff() {
-        return burn::tensor::activation::leaky_relu(x, LEAKY_SLOPE);
-    }
-    let slope = LEAKY_SLOPE as f32;
-    relu(x.clone())
-        .mul_scalar(1.0 - slope)
-        .add(x.mul_scalar(slope))
-}
 
 /// Floating-point operations of one member's forward pass on one row: the matrix products,
 /// `2·in·out` per layer (a multiply-add counts 2). Bias additions, activations, the clamp and the
@@ -229,12 +77,8 @@ struct Shard {
 }
 
 impl Shard {
-    /// The parameters as burn tensors (`autodiff`: leaves that require grad), for the burn path.
-    fn tensors(&self, net: &Net, device: &Device, autodiff: bool) -> Vec<Tensor<3>> {
-        to_tensors(self.params.clone(), net, self.members, device, autodiff)
-    }
-
     /// Member `local`'s parameters alone, as a one-member parameter set.
+    #[cfg(feature = "burn-oracle")]
     fn member_params(&self, local: usize) -> Vec<Vec<f32>> {
         self.params
             .iter()
@@ -244,28 +88,6 @@ impl Shard {
             })
             .collect()
     }
-}
-
-/// Host parameters of `members` members as burn tensors (`autodiff`: leaves that require grad).
-fn to_tensors(
-    params: Vec<Vec<f32>>,
-    net: &Net,
-    members: usize,
-    device: &Device,
-    autodiff: bool,
-) -> Vec<Tensor<3>> {
-    params
-        .into_iter()
-        .zip(tensor_shapes(net, members))
-        .map(|(v, shape)| {
-            let t = Tensor::<3>::from_data(TensorData::new(v, shape), device);
-            if autodiff {
-                t.autodiff().require_grad()
-            } else {
-                t
-            }
-        })
-        .collect()
 }
 
 /// `[E_s, in, out]` and `[E_s, 1, out]` of every parameter tensor of a shard of `members`.
@@ -283,21 +105,7 @@ pub struct WorldModel {
     config: ModelConfig,
     net: Net,
     kernels: Kernels,
-    device: Device,
     shards: Vec<Shard>,
-}
-
-/// Runs `f` on every item, one thread per item (the first on the caller, through
-/// [`crate::parallel::for_each_parallel`], which also passes on the floating-point
-/// environment), and returns the results in item order.
-fn on_threads<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
-    let mut slots: Vec<(&mut T, Option<R>)> = items.iter_mut().map(|item| (item, None)).collect();
-    let threads = slots.len();
-    crate::parallel::for_each_parallel(&mut slots, threads, |(item, out)| *out = Some(f(item)));
-    slots
-        .into_iter()
-        .map(|(_, out)| out.expect("for_each_parallel visits every item"))
-        .collect()
 }
 
 impl WorldModel {
@@ -305,15 +113,13 @@ impl WorldModel {
     /// dimensions. Every weight and bias is drawn like PyTorch's default `Linear` init,
     /// U(−1/√fan_in, 1/√fan_in), member after member, layer after layer, from `rng`.
     ///
-    /// `device` is the plain (non-autodiff) device of the burn path. The model runs on one
-    /// thread with the fused kernels; see [`WorldModel::set_threads`] and
-    /// [`WorldModel::set_kernels`].
+    /// The model runs on one thread with the fused kernels; see [`WorldModel::set_threads`]
+    /// and [`WorldModel::set_kernels`].
     pub fn new(
         obs_dim: usize,
         act_dim: usize,
         config: ModelConfig,
         rng: &mut impl RngCore,
-        device: &Device,
     ) -> Result<Self, ModelError> {
         config.validate()?;
         if obs_dim == 0 || act_dim == 0 {
@@ -337,19 +143,16 @@ impl WorldModel {
             }
         }
         let zeros: Vec<Vec<f32>> = host.iter().map(|v| vec![0.0; v.len()]).collect();
-        Self::from_state(
-            ModelState {
-                obs_dim,
-                act_dim,
-                config,
-                parameters: host,
-                optimizer_steps: 0,
-                first_moment: zeros.clone(),
-                second_moment: zeros.clone(),
-                max_second_moment: zeros,
-            },
-            device,
-        )
+        Self::from_state(ModelState {
+            obs_dim,
+            act_dim,
+            config,
+            parameters: host,
+            optimizer_steps: 0,
+            first_moment: zeros.clone(),
+            second_moment: zeros.clone(),
+            max_second_moment: zeros,
+        })
     }
 
     /// Splits the members over `threads` shards (at most one per member) that train and predict
@@ -359,7 +162,7 @@ impl WorldModel {
         if threads != self.shards.len() {
             let kernels = self.kernels;
             let state = self.state()?;
-            *self = Self::from_state_sharded(state, &self.device, threads)?;
+            *self = Self::from_state_sharded(state, threads)?;
             self.kernels = kernels;
         }
         Ok(())
@@ -379,11 +182,6 @@ impl WorldModel {
     /// The implementation in use.
     pub fn kernels(&self) -> Kernels {
         self.kernels
-    }
-
-    /// The plain device of the burn path.
-    pub fn device(&self) -> &Device {
-        &self.device
     }
 
     /// Joint-observation dimension D_o.
@@ -426,41 +224,6 @@ impl WorldModel {
         forward_flops_per_row(self.input_dim(), self.net.obs_dim, &self.config)
     }
 
-    /// Head outputs `(mean, log_var)` of every member of `params`, `[E_s, rows, D_o+1]` each, for
-    /// inputs that are either shared by all members (`[1, rows, in]`, broadcast) or per member
-    /// (`[E_s, rows, in]`). Works with and without autodiff, depending on `params`.
-    fn forward_heads(
-        params: &[Tensor<3>],
-        inputs: Tensor<3>,
-        obs: Tensor<3>,
-        obs_dim: usize,
-    ) -> (Tensor<3>, Tensor<3>) {
-        let layers = params.len() / 2;
-        let mut h = inputs;
-        for l in 0..layers {
-            h = h
-                .matmul(params[2 * l].clone())
-                .add(params[2 * l + 1].clone());
-            if l + 1 < layers {
-                h = leaky_relu(h);
-            }
-        }
-        let [e, rows, width] = h.dims();
-        let target = width / 2;
-        let mean = h.clone().slice([0..e, 0..rows, 0..target]);
-        let raw_log_var = h.slice([0..e, 0..rows, target..width]);
-        // Residual: the obs part of the mean is o + Δ; the reward part has no offset.
-        let [oe, _, _] = obs.dims();
-        let offset = Tensor::cat(
-            vec![
-                obs,
-                Tensor::zeros([oe, rows, target - obs_dim], &mean.device()),
-            ],
-            2,
-        );
-        (mean.add(offset), soft_clamp_log_var(raw_log_var))
-    }
-
     fn check_rows(
         &self,
         what: &'static str,
@@ -478,45 +241,27 @@ impl WorldModel {
         Ok(())
     }
 
-    /// One row-major `[1, rows, cols]` input tensor.
-    fn input(data: &[f32], rows: usize, cols: usize, device: &Device) -> Tensor<3> {
-        Tensor::<2>::from_data(TensorData::new(data.to_vec(), [rows, cols]), device)
-            .unsqueeze_dim::<3>(0)
-    }
-
-    /// The §6 loss of the members in `params`, summed over them, for one batch, as a scalar
-    /// tensor (autodiff when `params` are). `inputs` is `[rows, D_o+D_a]`, `targets`
-    /// `[rows, D_o+1]` = `[o' | r]`.
-    fn loss_tensor(
-        obs_dim: usize,
-        params: &[Tensor<3>],
-        inputs: &[f32],
-        targets: &[f32],
-        rows: usize,
-    ) -> Tensor<1> {
-        let device = params[0].device();
-        let input_dim = inputs.len() / rows;
-        let x = Self::input(inputs, rows, input_dim, &device);
-        let obs = x.clone().slice([0..1, 0..rows, 0..obs_dim]);
-        let y = Self::input(targets, rows, obs_dim + 1, &device);
-        let (mean, log_var) = Self::forward_heads(params, x, obs, obs_dim);
-        let per_member_count = (rows * (obs_dim + 1)) as f64;
-        let weighted = mean.sub(y).square().mul(log_var.clone().neg().exp());
-        weighted.add(log_var).sum().div_scalar(per_member_count)
-    }
-
-    /// The §6 loss of the current parameters on one batch (no gradient), for tests and logging;
-    /// computed with burn's operations whatever the kernels.
+    /// The §6 loss of the current parameters on one batch (no gradient), for tests and logging:
+    /// each member's prediction through the fused forward pass, its Gaussian NLL accumulated in
+    /// f64, summed over the members.
     pub fn loss(&self, inputs: &[f32], targets: &[f32], rows: usize) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let mut total = 0.0;
-        for shard in &self.shards {
-            let params = shard.tensors(&self.net, &self.device, false);
-            let loss = Self::loss_tensor(self.net.obs_dim, &params, inputs, targets, rows);
-            total += scalar(loss)?;
+        if rows == 0 {
+            return Ok(0.0);
         }
-        Ok(total)
+        let count = (rows * self.target_dim()) as f64;
+        let mut total = 0.0f64;
+        for member in 0..self.members() {
+            let p = self.predict_member(member, inputs, rows)?;
+            let mut sum = 0.0f64;
+            for ((&m, &lv), &y) in p.mean.iter().zip(&p.log_var).zip(targets) {
+                let (m, lv, y) = (f64::from(m), f64::from(lv), f64::from(y));
+                sum += (m - y).powi(2) * (-lv).exp() + lv;
+            }
+            total += sum / count;
+        }
+        Ok(total as f32)
     }
 
     /// The loss of one shard's members on one batch, summed over them, with the gradient left
@@ -524,7 +269,6 @@ impl WorldModel {
     fn shard_loss_and_gradients(
         net: &Net,
         kernels: Kernels,
-        device: &Device,
         shard: &mut Shard,
         inputs: &[f32],
         targets: &[f32],
@@ -534,7 +278,7 @@ impl WorldModel {
             Kernels::Fused => {
                 let mut total = 0.0f64;
                 for m in 0..shard.members {
-                    total += ensemble_kernels::loss_and_gradient(
+                    total += ensemble::loss_and_gradient(
                         net,
                         &shard.params,
                         m,
@@ -547,18 +291,17 @@ impl WorldModel {
                 }
                 Ok(total as f32)
             }
-            Kernels::Burn => {
-                let params = shard.tensors(net, device, true);
-                let loss = Self::loss_tensor(net.obs_dim, &params, inputs, targets, rows);
-                let grads = loss.backward();
-                for (p, out) in params.iter().zip(shard.grads.iter_mut()) {
-                    *out = match p.grad(&grads) {
-                        Some(g) => host(g)?,
-                        None => vec![0.0; out.len()],
-                    };
-                }
-                scalar(loss)
-            }
+            #[cfg(feature = "burn-oracle")]
+            Kernels::Burn => crate::nn::oracle::ensemble_loss_and_gradients(
+                net,
+                &shard.params,
+                shard.members,
+                inputs,
+                targets,
+                rows,
+                &mut shard.grads,
+            )
+            .map_err(ModelError::Readback),
         }
     }
 
@@ -573,10 +316,10 @@ impl WorldModel {
     ) -> Result<f32, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         self.check_rows("targets", targets, rows, self.target_dim())?;
-        let (net, kernels, device) = (&self.net, self.kernels, &self.device);
+        let (net, kernels) = (&self.net, self.kernels);
         // Phase 1, per shard: loss and gradients.
-        let losses = on_threads(&mut self.shards, |shard| {
-            Self::shard_loss_and_gradients(net, kernels, device, shard, inputs, targets, rows)
+        let losses = map_parallel(&mut self.shards, |shard| {
+            Self::shard_loss_and_gradients(net, kernels, shard, inputs, targets, rows)
         });
         let mut total = 0.0f32;
         for loss in losses {
@@ -586,7 +329,7 @@ impl WorldModel {
             return Err(ModelError::NonFinite(total));
         }
         // Phase 2, per shard: the Adam update.
-        on_threads(&mut self.shards, |shard| {
+        map_parallel(&mut self.shards, |shard| {
             shard.optimizer.update(&mut shard.params, &shard.grads);
         });
         Ok(total)
@@ -608,7 +351,6 @@ impl WorldModel {
             Self::shard_loss_and_gradients(
                 &self.net,
                 self.kernels,
-                &self.device,
                 &mut scratch,
                 inputs,
                 targets,
@@ -623,7 +365,7 @@ impl WorldModel {
     pub fn predict_all(&self, inputs: &[f32], rows: usize) -> Result<Prediction, ModelError> {
         self.check_rows("inputs", inputs, rows, self.input_dim())?;
         let mut shards: Vec<&Shard> = self.shards.iter().collect();
-        let parts = on_threads(&mut shards, |shard| {
+        let parts = map_parallel(&mut shards, |shard| {
             (0..shard.members)
                 .map(|local| self.predict_in_shard(shard, local, inputs, rows))
                 .collect::<Result<Vec<_>, _>>()
@@ -682,21 +424,17 @@ impl WorldModel {
         match self.kernels {
             Kernels::Fused => {
                 (out.mean, out.log_var) =
-                    ensemble_kernels::predict(&self.net, &shard.params, local, inputs, rows);
+                    ensemble::predict(&self.net, &shard.params, local, inputs, rows);
             }
+            #[cfg(feature = "burn-oracle")]
             Kernels::Burn => {
-                let params = to_tensors(
-                    shard.member_params(local),
+                (out.mean, out.log_var) = crate::nn::oracle::ensemble_predict(
                     &self.net,
-                    1,
-                    &self.device,
-                    false,
-                );
-                let x = Self::input(inputs, rows, self.input_dim(), &self.device);
-                let obs = x.clone().slice([0..1, 0..rows, 0..self.net.obs_dim]);
-                let (mean, log_var) = Self::forward_heads(&params, x, obs, self.net.obs_dim);
-                out.mean = host(mean)?;
-                out.log_var = host(log_var)?;
+                    &shard.member_params(local),
+                    inputs,
+                    rows,
+                )
+                .map_err(ModelError::Readback)?;
             }
         }
         Ok(out)
@@ -721,7 +459,7 @@ impl WorldModel {
             self.check_rows("inputs", x, r, self.input_dim())?;
         }
         let mut shards: Vec<&Shard> = self.shards.iter().collect();
-        let parts = on_threads(&mut shards, |shard| {
+        let parts = map_parallel(&mut shards, |shard| {
             (shard.first..shard.first + shard.members)
                 .map(|m| self.predict_in_shard(shard, m - shard.first, &inputs[m], rows[m]))
                 .collect::<Result<Vec<_>, _>>()
@@ -747,7 +485,7 @@ impl WorldModel {
         let mut state = self.state()?;
         state.parameters = values;
         let kernels = self.kernels;
-        *self = Self::from_state_sharded(state, &self.device, self.shards.len())?;
+        *self = Self::from_state_sharded(state, self.shards.len())?;
         self.kernels = kernels;
         Ok(())
     }
@@ -776,15 +514,11 @@ impl WorldModel {
 
     /// Rebuilds a one-thread, fused-kernel model from [`WorldModel::state`], checking every
     /// shape.
-    pub fn from_state(state: ModelState, device: &Device) -> Result<Self, ModelError> {
-        Self::from_state_sharded(state, device, 1)
+    pub fn from_state(state: ModelState) -> Result<Self, ModelError> {
+        Self::from_state_sharded(state, 1)
     }
 
-    fn from_state_sharded(
-        state: ModelState,
-        device: &Device,
-        threads: usize,
-    ) -> Result<Self, ModelError> {
+    fn from_state_sharded(state: ModelState, threads: usize) -> Result<Self, ModelError> {
         state.config.validate()?;
         if state.obs_dim == 0 || state.act_dim == 0 {
             return Err(ModelError::State("zero obs_dim or act_dim".into()));
@@ -810,7 +544,7 @@ impl WorldModel {
                         v.len()
                     )));
                 }
-                if !crate::simd::all_finite(v) {
+                if !crate::kernels::simd::all_finite(v) {
                     return Err(ModelError::State(format!("{what}: non-finite value")));
                 }
             }
@@ -855,7 +589,6 @@ impl WorldModel {
             config: state.config,
             net,
             kernels: Kernels::default(),
-            device: device.clone(),
             shards,
         })
     }
@@ -871,27 +604,6 @@ fn concat_members(per_shard: Vec<Vec<Vec<f32>>>) -> Vec<Vec<f32>> {
         }
     }
     out
-}
-
-/// Serializable snapshot of a [`WorldModel`] (parameters and optimiser state), for checkpoints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModelState {
-    /// Joint-observation dimension.
-    pub obs_dim: usize,
-    /// Joint-action dimension.
-    pub act_dim: usize,
-    /// The configuration.
-    pub config: ModelConfig,
-    /// Parameters in the layout of [`WorldModel::parameters`].
-    pub parameters: Vec<Vec<f32>>,
-    /// Completed Adam steps.
-    pub optimizer_steps: u64,
-    /// Adam first moments, same layout.
-    pub first_moment: Vec<Vec<f32>>,
-    /// Adam second moments, same layout.
-    pub second_moment: Vec<Vec<f32>>,
-    /// AMSGrad running maxima of the second moments, same layout.
-    pub max_second_moment: Vec<Vec<f32>>,
 }
 
 /// `(fan_in, fan_out)` of every layer, the combined head last.
@@ -910,15 +622,6 @@ fn layer_shapes(input_dim: usize, obs_dim: usize, config: &ModelConfig) -> Vec<(
 fn uniform(rng: &mut impl RngCore, bound: f64) -> f32 {
     let unit = (rng.next_u32() >> 8) as f64 / (1u32 << 24) as f64;
     ((2.0 * unit - 1.0) * bound) as f32
-}
-
-fn host<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, ModelError> {
-    t.try_into_vec_as::<f32>()
-        .map_err(|e| ModelError::Readback(format!("{e:?}")))
-}
-
-fn scalar(t: Tensor<1>) -> Result<f32, ModelError> {
-    Ok(host(t.inner())?[0])
 }
 
 #[cfg(test)]
@@ -942,54 +645,6 @@ mod tests {
 
     fn data(rng: &mut Xoshiro256PlusPlus, n: usize) -> Vec<f32> {
         (0..n).map(|_| uniform(rng, 1.5)).collect()
-    }
-
-    /// T3: the soft clamp at the spec's test points.
-    #[test]
-    fn clamp_matches_t3() {
-        let raw = T3_CLAMP.map(|(r, _)| r);
-        let expected = T3_CLAMP.map(|(_, c)| c);
-        let t = Tensor::<1>::from_floats(raw, &Device::flex());
-        let got = host(soft_clamp_log_var(t)).unwrap();
-        for (g, e) in got.iter().zip(expected) {
-            assert!((g - e).abs() < 2e-6, "clamp {g} vs {e}");
-        }
-    }
-
-    /// Both forms of LeakyReLU (autodiff and plain) against the definition `x ≥ 0 ? x : 0.01·x`,
-    /// with the gradient (1 for positive inputs, 0.01 for negative ones), over a spread of
-    /// magnitudes.
-    #[test]
-    fn leaky_relu_matches_definition() {
-        let xs: Vec<f32> = (-60..=60)
-            .map(|i| (i as f32 / 7.0).powi(3) * 1e-2f32.powi(i % 3))
-            .chain([0.0, -0.0, 1e-30, -1e-30, 3.0e7, -3.0e7])
-            .collect();
-        let n = xs.len();
-        let x = Tensor::<1>::from_floats(xs.as_slice(), &Device::flex())
-            .autodiff()
-            .require_grad();
-        let y = leaky_relu(x.clone());
-        let grads = y.clone().sum().backward();
-        let value = host(y.inner()).unwrap();
-        let slope = host(x.grad(&grads).unwrap()).unwrap();
-        let plain = host(leaky_relu(x.inner())).unwrap();
-        assert_eq!(value.len(), n);
-        for (((&x, v), g), p) in xs.iter().zip(value).zip(slope).zip(plain) {
-            let (want, want_slope) = if x >= 0.0 { (x, 1.0) } else { (0.01 * x, 0.01) };
-            let tol = want.abs() * 2.0 * f32::EPSILON;
-            assert!(
-                (p - want).abs() <= tol,
-                "plain leaky({x}) = {p}, want {want}"
-            );
-            assert!((v - want).abs() <= tol, "leaky({x}) = {v}, want {want}");
-            if x != 0.0 {
-                assert!(
-                    (g - want_slope).abs() < 1e-6,
-                    "leaky'({x}) = {g}, want {want_slope}"
-                );
-            }
-        }
     }
 
     /// Plain f64 forward pass of member `m` read from the host parameters; independent of the
@@ -1033,14 +688,7 @@ mod tests {
     fn loss_matches_independent_computation() {
         let (obs_dim, act_dim, rows) = (3, 2, 7);
         let config = tiny_config(3);
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            config.clone(),
-            &mut rng(1),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, config.clone(), &mut rng(1)).unwrap();
         let mut r = rng(2);
         let x = data(&mut r, rows * (obs_dim + act_dim));
         let y = data(&mut r, rows * (obs_dim + 1));
@@ -1071,14 +719,7 @@ mod tests {
     #[test]
     fn batched_forward_matches_separate_members() {
         let (obs_dim, act_dim, rows) = (48, 6, 9);
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            ModelConfig::default(),
-            &mut rng(3),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, ModelConfig::default(), &mut rng(3)).unwrap();
         let x = data(&mut rng(4), rows * 54);
         let all = model.predict_all(&x, rows).unwrap();
         let d = obs_dim + 1;
@@ -1113,27 +754,13 @@ mod tests {
     fn batched_gradients_match_separate_members() {
         let (obs_dim, act_dim, rows) = (3, 2, 6);
         let members = 3;
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(members),
-            &mut rng(5),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, tiny_config(members), &mut rng(5)).unwrap();
         let mut r = rng(6);
         let x = data(&mut r, rows * 5);
         let y = data(&mut r, rows * 4);
         let batched = model.loss_gradients(&x, &y, rows).unwrap();
         let params = model.parameters().unwrap();
-        let mut single = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(1),
-            &mut rng(7),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut single = WorldModel::new(obs_dim, act_dim, tiny_config(1), &mut rng(7)).unwrap();
         for m in 0..members {
             let slice = |v: &Vec<f32>| {
                 let per = v.len() / members;
@@ -1159,14 +786,7 @@ mod tests {
     fn gradients_match_finite_differences() {
         let (obs_dim, act_dim, rows) = (2, 1, 4);
         let config = tiny_config(2);
-        let model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            config.clone(),
-            &mut rng(8),
-            &Device::flex(),
-        )
-        .unwrap();
+        let model = WorldModel::new(obs_dim, act_dim, config.clone(), &mut rng(8)).unwrap();
         let mut r = rng(9);
         let x = data(&mut r, rows * 3);
         let y = data(&mut r, rows * 3);
@@ -1263,14 +883,7 @@ mod tests {
     #[test]
     fn training_lowers_the_loss_and_state_round_trips() {
         let (obs_dim, act_dim, rows) = (3, 2, 32);
-        let mut model = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(2),
-            &mut rng(10),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut model = WorldModel::new(obs_dim, act_dim, tiny_config(2), &mut rng(10)).unwrap();
         let mut r = rng(11);
         let x = data(&mut r, rows * 5);
         // o' = o + 0.1·a₀, r = a₁: learnable.
@@ -1292,7 +905,7 @@ mod tests {
         let trained = model.loss(&x, &y, rows).unwrap();
         assert!(trained < first - 1.0, "{first} -> {trained}");
         // Resume: a restored model takes the identical next step.
-        let mut restored = WorldModel::from_state(model.state().unwrap(), &Device::flex()).unwrap();
+        let mut restored = WorldModel::from_state(model.state().unwrap()).unwrap();
         assert_eq!(restored.optimizer_steps(), 50);
         model.train_step(&x, &y, rows).unwrap();
         restored.train_step(&x, &y, rows).unwrap();
@@ -1303,14 +916,7 @@ mod tests {
     #[test]
     fn threads_do_not_change_results() {
         let (obs_dim, act_dim, rows) = (3, 2, 16);
-        let mut one = WorldModel::new(
-            obs_dim,
-            act_dim,
-            tiny_config(5),
-            &mut rng(20),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut one = WorldModel::new(obs_dim, act_dim, tiny_config(5), &mut rng(20)).unwrap();
         let mut three = one.clone();
         three.set_threads(3).unwrap();
         assert_eq!(three.threads(), 3);
@@ -1341,8 +947,7 @@ mod tests {
 
     #[test]
     fn bad_input_is_a_typed_error() {
-        let mut model =
-            WorldModel::new(3, 2, tiny_config(2), &mut rng(12), &Device::flex()).unwrap();
+        let mut model = WorldModel::new(3, 2, tiny_config(2), &mut rng(12)).unwrap();
         assert!(matches!(
             model.train_step(&[0.0; 9], &[0.0; 8], 2),
             Err(ModelError::Dimension { .. })
@@ -1364,30 +969,25 @@ mod tests {
             ..ModelConfig::default()
         };
         assert!(matches!(
-            WorldModel::new(3, 2, bad, &mut rng(0), &Device::flex()),
+            WorldModel::new(3, 2, bad, &mut rng(0)),
             Err(ModelError::Config(_))
         ));
         let mut state = model.state().unwrap();
         state.parameters[0].pop();
         assert!(matches!(
-            WorldModel::from_state(state, &Device::flex()),
+            WorldModel::from_state(state),
             Err(ModelError::State(_))
         ));
     }
 
     /// The fused kernels and burn's compute the same model: gradients, predictions and a few
     /// training steps agree to rounding, at full size (tag's joint dimensions).
+    #[cfg(feature = "burn-oracle")]
     #[test]
     fn fused_and_burn_kernels_agree() {
         let (obs_dim, act_dim, rows) = (48, 6, 64);
-        let mut fused = WorldModel::new(
-            obs_dim,
-            act_dim,
-            ModelConfig::default(),
-            &mut rng(30),
-            &Device::flex(),
-        )
-        .unwrap();
+        let mut fused =
+            WorldModel::new(obs_dim, act_dim, ModelConfig::default(), &mut rng(30)).unwrap();
         assert_eq!(fused.kernels(), Kernels::Fused);
         let mut burn = fused.clone();
         burn.set_kernels(Kernels::Burn);

@@ -16,7 +16,7 @@
 
 use crate::config::TrainConfig;
 use crate::masac::{PhaseTimes, N_AGENTS};
-use crate::nets::{forward_flops_per_row, Compute};
+use crate::nn::{forward_flops_per_row, Compute};
 use crate::trainer::{TrainError, Trainer};
 use serde::Serialize;
 use std::time::Instant;
@@ -88,7 +88,6 @@ pub fn bench(
     threads: usize,
     episodes: u64,
     repeats: usize,
-    kernels: crate::nets::Kernels,
 ) -> Result<BenchResult, TrainError> {
     let cfg = TrainConfig {
         threads,
@@ -101,7 +100,7 @@ pub fn bench(
     let mut cpu: Vec<f64> = Vec::new();
     let mut flops = 0.0;
     for _ in 0..repeats {
-        let mut t = Trainer::new(cfg.clone(), Compute::flex().with_kernels(kernels));
+        let mut t = Trainer::new(cfg.clone(), Compute::flex());
         for _ in 0..warm_episodes {
             t.run_episode()?;
         }
