@@ -342,7 +342,7 @@ fn mean_curve(curves: &[Vec<f64>], pick: &[usize], len: usize, out: &mut Vec<f64
 }
 
 /// Fig. 3's band: at every episode that all runs have, the percentile-bootstrap interval at
-/// `level` of the mean over runs, resampling whole runs ([`resampled_runs`]). `None` for fewer
+/// `level` of the mean over runs, resampling whole runs (the same draw of runs for every episode). `None` for fewer
 /// than two runs, an empty curve or a non-finite value.
 pub fn bootstrap_curve_band(
     curves: &[Vec<f64>],
