@@ -47,7 +47,3 @@ pub mod optim;
 pub mod rng;
 pub mod run;
 pub mod trainer;
-
-/// The experiment tools at their former path (the sweep, report and cost code is also edited
-/// on other branches; `lab::experiments` is its home).
-pub use lab::experiments;

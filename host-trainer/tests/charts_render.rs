@@ -3,7 +3,7 @@
 //! coordinate is dropped whole by a renderer), so the check is on the rendered image.
 
 use host_trainer::chart::Chart;
-use host_trainer::experiments::{report, rundir};
+use host_trainer::lab::experiments::{report, rundir};
 use std::path::Path;
 
 /// Renders `svg` and counts, for each colour, the pixels within 40 of it on every channel.

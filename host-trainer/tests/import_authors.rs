@@ -2,7 +2,7 @@
 //! (`experiments/authors-reference/authors_train.py`) becomes a run directory that `eval`
 //! reads, with every weight where PyTorch's layout puts it.
 
-use host_trainer::experiments::authors::import;
+use host_trainer::lab::experiments::authors::import;
 use host_trainer::run::checkpoint::load_policy;
 use serde_json::json;
 use std::path::Path;

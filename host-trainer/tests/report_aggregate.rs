@@ -1,6 +1,6 @@
 //! The aggregation arithmetic against values worked out by hand (in the comments).
 
-use host_trainer::experiments::aggregate::{
+use host_trainer::lab::experiments::aggregate::{
     bootstrap_curve_band, bootstrap_mean_ci, mean, mean_with_sem, pool_samples, sample_efficiency,
     sample_efficiency_ci, sample_std, standard_error, success_cell, trailing_moving_average,
     AggregateError, CountsError, EvalCounts, FailureCounts, SampleSummary, PAPER_WINDOW,

@@ -1,8 +1,8 @@
 //! The cost estimate from benchmark files, against hand arithmetic.
 
 use host_trainer::config::{Algo, ScenarioName};
-use host_trainer::experiments::cost::{estimate, read_bench};
-use host_trainer::experiments::manifest::Manifest;
+use host_trainer::lab::experiments::cost::{estimate, read_bench};
+use host_trainer::lab::experiments::manifest::Manifest;
 
 mod common;
 use common::scratch;

@@ -5,8 +5,8 @@
 use std::process::Command;
 
 use host_trainer::config::Algo;
-use host_trainer::experiments::manifest::Manifest;
-use host_trainer::experiments::{report, rundir, sweep};
+use host_trainer::lab::experiments::manifest::Manifest;
+use host_trainer::lab::experiments::{report, rundir, sweep};
 
 mod common;
 use common::scratch;

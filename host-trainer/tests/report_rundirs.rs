@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use host_trainer::config::{Algo, ScenarioName};
-use host_trainer::experiments::report::{self, Provenance};
-use host_trainer::experiments::rundir;
+use host_trainer::lab::experiments::report::{self, Provenance};
+use host_trainer::lab::experiments::rundir;
 
 mod common;
 use common::scratch;

@@ -3,9 +3,9 @@
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use host_trainer::experiments::manifest::{command_line, Algorithm, Manifest, ManifestError};
-use host_trainer::experiments::rundir;
-use host_trainer::experiments::sweep::{self, RunOutcome, RunState};
+use host_trainer::lab::experiments::manifest::{command_line, Algorithm, Manifest, ManifestError};
+use host_trainer::lab::experiments::rundir;
+use host_trainer::lab::experiments::sweep::{self, RunOutcome, RunState};
 
 mod common;
 use common::scratch;

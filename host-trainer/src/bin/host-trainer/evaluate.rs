@@ -70,8 +70,9 @@ pub(crate) fn eval_command(
     let (episode, _) = find_checkpoint(run, which)?;
     let ckpt = load_checkpoint(run, &episode.to_string())?;
     let seed = fresh_eval_seed(ckpt.config.seed, episode);
-    let out = out
-        .unwrap_or_else(|| host_trainer::experiments::rundir::fresh_eval_path(run, episode, seed));
+    let out = out.unwrap_or_else(|| {
+        host_trainer::lab::experiments::rundir::fresh_eval_path(run, episode, seed)
+    });
     let episodes = episodes.unwrap_or(FRESH_EVAL_EPISODES);
     eval(run, &episode.to_string(), episodes, seed, Some(out)).map(|_| ())
 }

@@ -33,7 +33,7 @@ impl From<RunError> for Failure {
 }
 
 /// Maps a sweep/report error to its exit status (2 bad input, 1 failed runs or writes).
-pub(crate) fn experiment_failure(e: host_trainer::experiments::cli::CliError) -> Failure {
+pub(crate) fn experiment_failure(e: host_trainer::lab::experiments::cli::CliError) -> Failure {
     Failure {
         status: e.exit_status(),
         error: anyhow!(e),

@@ -166,10 +166,10 @@ enum Command {
     },
     /// Runs a manifest of training runs as child processes (skips complete runs, resumes
     /// interrupted ones); see experiments/README.md.
-    Sweep(host_trainer::experiments::cli::SweepArgs),
+    Sweep(host_trainer::lab::experiments::cli::SweepArgs),
     /// The paper's figures and tables (Fig. 3, ratio, Table 1, Fig. 5, Table 3, SUMMARY.md)
     /// from run directories.
-    Report(host_trainer::experiments::cli::ReportArgs),
+    Report(host_trainer::lab::experiments::cli::ReportArgs),
     /// MAMBPO world-model report of a run: RUN/model_report.svg (R² over the learning curve,
     /// Fig. 5), RUN/model_report.md and .json (R² per checkpoint, reward-bias table, Table 3).
     ModelReport {
@@ -251,7 +251,7 @@ fn main() -> ExitCode {
             &overrides,
         ),
         Command::Sweep(args) => {
-            host_trainer::experiments::cli::sweep(&args).map_err(experiment_failure)
+            host_trainer::lab::experiments::cli::sweep(&args).map_err(experiment_failure)
         }
         Command::Report(args) => {
             // The program by its name, not by where this copy of it lies.
@@ -260,7 +260,7 @@ fn main() -> ExitCode {
                 .collect::<Vec<_>>()
                 .join(" ");
             let commit = Some(firmware_sim::provenance::git_commit()).filter(|c| c != "unknown");
-            host_trainer::experiments::cli::report(&args, command, commit)
+            host_trainer::lab::experiments::cli::report(&args, command, commit)
                 .map_err(experiment_failure)
         }
         Command::Eval {
@@ -289,7 +289,7 @@ fn main() -> ExitCode {
             .map_err(|e| input(anyhow!(e))),
         Command::Conformance { files, summary } => conformance(&files, summary),
         Command::ImportAuthors { src, out } => {
-            host_trainer::experiments::authors::import(&src, &out)
+            host_trainer::lab::experiments::authors::import(&src, &out)
                 .map(|done| {
                     println!(
                         "wrote {}: {} episodes of metrics, checkpoints {:?}",

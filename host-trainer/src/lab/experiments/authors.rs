@@ -200,7 +200,10 @@ pub fn import(src: &Path, out: &Path) -> Result<Imported, String> {
         let mut obj = serde_json::Map::new();
         obj.insert("episode".into(), m.episode.into());
         obj.insert("env_steps".into(), m.env_steps.into());
-        obj.insert(crate::experiments::rundir::TAG_RETURN.into(), m.ret.into());
+        obj.insert(
+            crate::lab::experiments::rundir::TAG_RETURN.into(),
+            m.ret.into(),
+        );
         for (i, a) in m.alpha.iter().enumerate() {
             obj.insert(format!("charts/alpha_{i}"), (*a).into());
         }
@@ -209,7 +212,7 @@ pub fn import(src: &Path, out: &Path) -> Result<Imported, String> {
         episodes += 1;
     }
     write_atomic(
-        &out.join(crate::experiments::rundir::METRICS_FILE),
+        &out.join(crate::lab::experiments::rundir::METRICS_FILE),
         lines.as_bytes(),
     )?;
     write_atomic(&out.join("config.toml"), config.to_toml().as_bytes())?;
