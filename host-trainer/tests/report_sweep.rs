@@ -330,7 +330,7 @@ fn fresh_evaluations_get_a_seed_per_run_and_checkpoint_and_a_directory_of_their_
     assert_eq!(seeds.len(), 5);
     assert!(!seeds.contains(&host_trainer::eval::PAPER_EVAL_SEED));
     // A fixed evaluation does not count as a fresh one, nor the reverse.
-    std::fs::create_dir_all(run_eval_fresh(&runs[0].dir)).unwrap();
+    std::fs::create_dir_all(rundir::fresh_eval_dir(&runs[0].dir)).unwrap();
     std::fs::write(out, "{}").unwrap();
     let p = &sweep::plan(&runs).unwrap()[0];
     assert_eq!(p.pending_evals, [2, 6]);
@@ -345,8 +345,4 @@ fn fresh_evaluations_get_a_seed_per_run_and_checkpoint_and_a_directory_of_their_
         .to_string();
     assert!(e.contains("fresh_eval_episodes"), "{e}");
     let _ = std::fs::remove_dir_all(&root);
-}
-
-fn run_eval_fresh(dir: &Path) -> std::path::PathBuf {
-    rundir::fresh_eval_dir(dir)
 }

@@ -295,13 +295,12 @@ pub fn checkpoints(dir: &Path) -> Result<Vec<u64>, RunDirError> {
 
 /// The evaluation files directly in `edir`, by checkpoint.
 fn read_evals(edir: &Path) -> Result<BTreeMap<u64, EvalCounts>, RunDirError> {
-    let edir = edir.to_owned();
     let mut out = BTreeMap::new();
     if !edir.exists() {
         return Ok(out);
     }
-    let entries = std::fs::read_dir(&edir).map_err(|source| RunDirError::Io {
-        path: edir.clone(),
+    let entries = std::fs::read_dir(edir).map_err(|source| RunDirError::Io {
+        path: edir.to_owned(),
         source,
     })?;
     let mut files: Vec<PathBuf> = entries
