@@ -57,12 +57,14 @@ fn a_run_killed_at_a_random_moment_loses_little_and_resumes_to_the_same_bits() {
         std::env::temp_dir().join(format!("host-trainer-resume-points-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let run = dir.join("killed");
-    // A resume point after every episode end that is 12 ms past the previous one.
+    // A resume point at every episode end: 60 ns of wall time is always past. (A longer
+    // interval races the warm-up episodes, which take microseconds on a fast machine: four
+    // of them can end inside one interval, so the bound below would not hold.)
     let mut child = bin()
         .args(["train", "--episodes", "100000", "--out"])
         .arg(&run)
         .args(FLAGS)
-        .arg("--set=resume_every_minutes=0.0002")
+        .arg("--set=resume_every_minutes=1e-9")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -99,7 +101,7 @@ fn a_run_killed_at_a_random_moment_loses_little_and_resumes_to_the_same_bits() {
     );
     assert_eq!(metrics.len(), 14, "metrics lines");
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
-    assert!(config.contains("resume_every_minutes = 0.0002"), "{config}");
+    assert!(config.contains("resume_every_minutes = 1e-9"), "{config}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
