@@ -15,10 +15,20 @@ use serde::{Deserialize, Serialize};
 /// Row dimensions of a joint transition.
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RowDims {
-    /// Joint observation length (3 × per-agent observation).
+    /// Joint observation length (N × per-agent observation).
     pub obs: usize,
-    /// Joint action length (3 × 2).
+    /// Joint action length (N × per-agent action).
     pub act: usize,
+}
+
+impl RowDims {
+    /// The joint row of `n_agents` agents with `obs_dim` observations and `act_dim` actions each.
+    pub fn joint(n_agents: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            obs: n_agents * obs_dim,
+            act: n_agents * act_dim,
+        }
+    }
 }
 
 /// A store of transitions that batches can be drawn from (shared by the threads that fill a

@@ -6,37 +6,140 @@
 //! override single fields, then [`TrainConfig::validate`] rejects inconsistent combinations. The
 //! resolved configuration is saved as `config.toml` in the run directory.
 
+use firmware_sim::world::swarm::ScenarioSpec;
+use firmware_sim::world::PreyPolicy;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Which task to train on.
-#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+/// Which world to train in: one of the paper's two scenarios, or the user's own swarm.
+///
+/// In a config file a preset is its name (`scenario = "simple_spread"`) and a swarm is a table
+/// in the world's scenario format (`[scenario]` with `task = "navigation"`, `[scenario.robots]
+/// count = 6`, … : see `firmware_sim::world::swarm` and TRAINER.md), whose left-out keys take
+/// their task family's preset values. Inside checkpoints (postcard) the two presets keep the
+/// encoding they always had (variant 0 and 1), so checkpoints of preset runs are unchanged;
+/// a swarm is variant 2 carrying its description as TOML text.
+// One per configuration and copied rarely: a few hundred bytes in place keep it `Copy`.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ScenarioName {
     /// Cooperative navigation: 3 agents cover 3 landmarks without colliding (SPEC §2).
-    #[serde(rename = "simple_spread")]
     SimpleSpread,
     /// Cooperative predator–prey: 3 predators catch a scripted prey (SPEC §3).
-    #[serde(rename = "simple_tag_coop")]
     SimpleTagCoop,
+    /// The user's own swarm: any N, counts, sizes, rewards and observation layout.
+    Swarm(ScenarioSpec),
 }
 
 impl ScenarioName {
-    /// Parses the command-line spelling (`simple_spread`, `simple_tag_coop`).
+    /// Parses the command-line spelling of a preset (`simple_spread` or `spread`,
+    /// `simple_tag_coop` or `tag`).
     pub fn parse(s: &str) -> Result<Self, ConfigError> {
         match s {
             "simple_spread" | "spread" => Ok(Self::SimpleSpread),
             "simple_tag_coop" | "tag" => Ok(Self::SimpleTagCoop),
             other => Err(ConfigError::Invalid(format!(
-                "unknown scenario {other:?}: expected simple_spread or simple_tag_coop"
+                "unknown scenario {other:?}: expected simple_spread, simple_tag_coop or the path \
+                 of a swarm description (.toml)"
             ))),
         }
     }
 
-    /// The canonical name.
-    pub fn as_str(self) -> &'static str {
+    /// `--scenario` on the command line: a preset name, or the path of a swarm description
+    /// (a `.toml` or `.json` file in the world's scenario format).
+    pub fn from_arg(arg: &str) -> Result<Self, ConfigError> {
+        let path = Path::new(arg);
+        let is_file = path.extension().is_some_and(|e| e == "toml" || e == "json");
+        if !is_file {
+            return Self::parse(arg);
+        }
+        let table = TrainConfig::read_fields(path)?;
+        let spec: ScenarioSpec =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| ConfigError::Parse {
+                    path: arg.to_string(),
+                    message: e.to_string(),
+                })?;
+        Ok(Self::Swarm(spec))
+    }
+
+    /// The canonical name (`swarm` for a configured swarm).
+    pub fn as_str(&self) -> &'static str {
         match self {
             Self::SimpleSpread => "simple_spread",
             Self::SimpleTagCoop => "simple_tag_coop",
+            Self::Swarm(_) => "swarm",
+        }
+    }
+
+    /// Whether this is one of the paper's two scenarios.
+    pub fn is_preset(&self) -> bool {
+        !matches!(self, Self::Swarm(_))
+    }
+}
+
+impl Serialize for ScenarioName {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match (self, s.is_human_readable()) {
+            (Self::Swarm(spec), true) => spec.serialize(s),
+            (Self::Swarm(spec), false) => {
+                let text = toml::to_string(spec).map_err(serde::ser::Error::custom)?;
+                s.serialize_newtype_variant("ScenarioName", 2, "swarm", &text)
+            }
+            (preset, true) => s.serialize_str(preset.as_str()),
+            (Self::SimpleSpread, false) => {
+                s.serialize_unit_variant("ScenarioName", 0, "simple_spread")
+            }
+            (Self::SimpleTagCoop, false) => {
+                s.serialize_unit_variant("ScenarioName", 1, "simple_tag_coop")
+            }
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ScenarioName {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::{self, value::MapAccessDeserializer, EnumAccess, VariantAccess};
+        struct Visit;
+        impl<'de> de::Visitor<'de> for Visit {
+            type Value = ScenarioName;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"simple_spread\", \"simple_tag_coop\" or a swarm table")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<ScenarioName, E> {
+                match v {
+                    "simple_spread" => Ok(ScenarioName::SimpleSpread),
+                    "simple_tag_coop" => Ok(ScenarioName::SimpleTagCoop),
+                    other => Err(E::invalid_value(de::Unexpected::Str(other), &self)),
+                }
+            }
+            fn visit_map<A: de::MapAccess<'de>>(self, map: A) -> Result<ScenarioName, A::Error> {
+                ScenarioSpec::deserialize(MapAccessDeserializer::new(map)).map(ScenarioName::Swarm)
+            }
+            fn visit_enum<A: EnumAccess<'de>>(self, data: A) -> Result<ScenarioName, A::Error> {
+                let (index, variant): (u32, _) = data.variant()?;
+                match index {
+                    0 => variant.unit_variant().map(|()| ScenarioName::SimpleSpread),
+                    1 => variant.unit_variant().map(|()| ScenarioName::SimpleTagCoop),
+                    2 => {
+                        let text: String = variant.newtype_variant()?;
+                        toml::from_str(&text)
+                            .map(ScenarioName::Swarm)
+                            .map_err(de::Error::custom)
+                    }
+                    other => Err(de::Error::invalid_value(
+                        de::Unexpected::Unsigned(other.into()),
+                        &"scenario variant 0, 1 or 2",
+                    )),
+                }
+            }
+        }
+        if d.is_human_readable() {
+            d.deserialize_any(Visit)
+        } else {
+            const VARIANTS: &[&str] = &["simple_spread", "simple_tag_coop", "swarm"];
+            d.deserialize_enum("ScenarioName", VARIANTS, Visit)
         }
     }
 }
@@ -78,7 +181,8 @@ pub enum PreyPolicyName {
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
-    /// Task. Default `simple_spread`.
+    /// The world: `simple_spread`, `simple_tag_coop` or a `[scenario]` table describing the
+    /// user's swarm ([`ScenarioName`]). Default `simple_spread`.
     pub scenario: ScenarioName,
     /// Algorithm. Default `masac`.
     pub algo: Algo,
@@ -367,18 +471,54 @@ impl TrainConfig {
     /// The configuration as TOML text (what is saved beside the results): every field, the
     /// operational ones last.
     pub fn to_toml(&self) -> String {
-        let mut text = self.identity_toml();
-        text.push_str(&format!(
-            "resume_every_minutes = {:?}\n",
-            self.resume_every_minutes
-        ));
-        text
+        let text = self.identity_toml();
+        let operational = format!("resume_every_minutes = {:?}\n", self.resume_every_minutes);
+        // After the plain keys and before the first table (a swarm's `[scenario]`), where a
+        // top-level key still belongs to the top level.
+        let tables = text
+            .match_indices('\n')
+            .map(|(i, _)| i + 1)
+            .find(|&i| text[i..].starts_with('['))
+            .unwrap_or(text.len());
+        let (keys, rest) = text.split_at(tables);
+        if rest.is_empty() {
+            format!("{keys}{operational}")
+        } else {
+            format!("{}\n{operational}\n{rest}", keys.trim_end())
+        }
     }
 
     /// The fields that decide what a run computes, as TOML text: [`TrainConfig::to_toml`]
     /// without the [`TrainConfig::OPERATIONAL_FIELDS`]. The run id of exported blobs hashes it.
     pub fn identity_toml(&self) -> String {
         toml::to_string(self).expect("a flat struct of numbers and enums always serialises")
+    }
+
+    /// The world this configuration trains in: a preset's description (with `prey_policy`),
+    /// or the swarm's own.
+    pub fn world_spec(&self) -> ScenarioSpec {
+        match self.scenario {
+            ScenarioName::SimpleSpread => ScenarioSpec::simple_spread(),
+            ScenarioName::SimpleTagCoop => {
+                let mut spec = ScenarioSpec::simple_tag_coop();
+                spec.prey.policy = match self.prey_policy {
+                    PreyPolicyName::Random => PreyPolicy::RandomForce,
+                    PreyPolicyName::Flee => PreyPolicy::Flee,
+                };
+                spec
+            }
+            ScenarioName::Swarm(spec) => spec,
+        }
+    }
+
+    /// Learning robots N.
+    pub fn n_agents(&self) -> usize {
+        self.world_spec().robots.count
+    }
+
+    /// Steps per episode (the presets: 25).
+    pub fn episode_len(&self) -> usize {
+        self.world_spec().episode_len
     }
 
     /// Rejects values that cannot run or that contradict each other.
@@ -471,8 +611,17 @@ impl TrainConfig {
                 self.resume_every_minutes
             ));
         }
-        if self.prey_policy == PreyPolicyName::Flee && self.scenario == ScenarioName::SimpleSpread {
-            problems.push("prey_policy = flee only applies to simple_tag_coop".into());
+        match self.scenario {
+            ScenarioName::SimpleSpread if self.prey_policy == PreyPolicyName::Flee => {
+                problems.push("prey_policy = flee only applies to simple_tag_coop".into())
+            }
+            ScenarioName::Swarm(_) if self.prey_policy != PreyPolicyName::Random => problems.push(
+                "prey_policy applies to the presets; a swarm sets scenario.prey.policy".into(),
+            ),
+            _ => {}
+        }
+        if let Err(e) = firmware_sim::world::swarm::SwarmWorld::new(self.world_spec()) {
+            problems.push(format!("scenario: {e}"));
         }
         if problems.is_empty() {
             Ok(())

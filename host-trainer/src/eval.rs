@@ -11,13 +11,12 @@
 //! [`FRESH_EVAL_EPISODES`] episodes whose seed [`fresh_eval_seed`] differs per run and
 //! checkpoint, so that the luck of the one fixed set does not repeat through a whole table.
 
-use crate::masac::{ACT_DIM, N_AGENTS};
+use crate::masac::ACT_DIM;
 use crate::nn::{actor_deterministic, Compute, LogStdClamp, Net};
 use crate::run::checkpoint::PolicyCheckpoint;
-use crate::trainer::env_config;
-use firmware_sim::world::{
-    episode_rng, Env, EpisodeOutcome, EpisodeTracker, NavFailure, ObsBuf, EPISODE_LEN, MAX_OBS_DIM,
-};
+use crate::trainer::{build_world, TrainError};
+use firmware_sim::world::episode_rng;
+use firmware_sim::world::swarm::{SwarmTracker, SwarmWorld, TaskFamily};
 use serde::Serialize;
 
 /// Seed of the paper's fixed evaluation episodes.
@@ -72,41 +71,75 @@ pub struct EvalReport {
     pub nav_failures: Option<NavBreakdown>,
 }
 
-/// Drives one deterministic episode, calling `on_step(t, obs, actions, env)` before each step.
+/// Why a navigation episode failed (paper Sec. IV-C), from its success flags.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NavFailure {
+    /// Every landmark was covered at some step, but robots collided.
+    CollisionOnly,
+    /// No collision, but the landmarks were never all covered.
+    NotCoveredOnly,
+    /// Never covered, and a collision.
+    Both,
+}
+
+/// The failure of a navigation episode, `None` for a success.
+pub fn nav_failure(episode: &SwarmTracker) -> Option<NavFailure> {
+    match (episode.goal, episode.violation) {
+        (true, false) => None,
+        (true, true) => Some(NavFailure::CollisionOnly),
+        (false, false) => Some(NavFailure::NotCoveredOnly),
+        (false, true) => Some(NavFailure::Both),
+    }
+}
+
+/// Drives one deterministic episode of `world` with one actor per robot, calling
+/// `on_step(t, obs, actions, world)` before each step.
 pub fn deterministic_episode(
     cx: &Compute,
     actors: &[Net],
     clamp: LogStdClamp,
-    env: &mut Env,
+    world: &mut SwarmWorld,
     seed: u64,
     episode: u64,
-    mut on_step: impl FnMut(usize, &[Vec<f32>; N_AGENTS], &[[f32; ACT_DIM]; N_AGENTS], &Env),
-) -> EpisodeOutcome {
+    mut on_step: impl FnMut(usize, &[Vec<f32>], &[[f32; ACT_DIM]], &SwarmWorld),
+) -> SwarmTracker {
+    let (n, d) = (world.n_robots(), world.obs_dim());
     let mut rng = episode_rng(seed, episode);
-    env.reset(&mut rng);
-    let d = env.obs_dim();
-    let mut tracker = EpisodeTracker::new(env.scenario());
-    let mut obs: [ObsBuf; N_AGENTS] = [[0.0; MAX_OBS_DIM]; N_AGENTS];
-    let mut obs32: [Vec<f32>; N_AGENTS] = [vec![0.0; d], vec![0.0; d], vec![0.0; d]];
-    let mut act = [[0.0f32; ACT_DIM]; N_AGENTS];
-    for t in 0..EPISODE_LEN {
-        env.observe_all(&mut obs);
-        for i in 0..N_AGENTS {
-            for (dst, &src) in obs32[i].iter_mut().zip(&obs[i][..d]) {
+    world.reset(&mut rng);
+    let mut tracker = SwarmTracker::default();
+    let mut obs = vec![0.0f64; n * d];
+    let mut obs32 = vec![vec![0.0f32; d]; n];
+    let mut act = vec![[0.0f32; ACT_DIM]; n];
+    let mut actions = vec![[0.0f64; ACT_DIM]; n];
+    for t in 0..world.episode_len() {
+        world
+            .observe_all(&mut obs)
+            .expect("the buffer is sized from the world");
+        for i in 0..n {
+            for (dst, &src) in obs32[i].iter_mut().zip(&obs[i * d..(i + 1) * d]) {
                 *dst = src as f32;
             }
             actor_deterministic(cx, &actors[i], clamp, &obs32[i], 1, &mut act[i]);
         }
-        on_step(t, &obs32, &act, env);
-        let actions = act.map(|a| [a[0] as f64, a[1] as f64]);
-        let info = env.step(&actions, &mut rng);
+        on_step(t, &obs32, &act, world);
+        for (f, a) in actions.iter_mut().zip(&act) {
+            *f = [a[0] as f64, a[1] as f64];
+        }
+        let info = world
+            .step(&actions, &mut rng)
+            .expect("one action per robot");
         tracker.record(&info);
     }
-    tracker.outcome()
+    tracker
 }
 
 /// Evaluates `ckpt` for `episodes` deterministic episodes seeded `seed`.
-pub fn evaluate(cx: &Compute, ckpt: &PolicyCheckpoint, episodes: u64, seed: u64) -> EvalReport {
+pub fn evaluate(
+    cx: &Compute,
+    ckpt: &PolicyCheckpoint,
+    episodes: u64,
+    seed: u64,
+) -> Result<EvalReport, TrainError> {
     evaluate_with_progress(cx, ckpt, episodes, seed, |_| {})
 }
 
@@ -117,9 +150,16 @@ pub fn evaluate_with_progress(
     episodes: u64,
     seed: u64,
     mut done: impl FnMut(u64),
-) -> EvalReport {
+) -> Result<EvalReport, TrainError> {
     let cfg = &ckpt.config;
-    let mut env = Env::new(env_config(cfg));
+    let mut world = build_world(cfg)?;
+    if ckpt.actors.len() != world.n_robots() {
+        return Err(TrainError::Mismatch(format!(
+            "the checkpoint holds {} actors but its world has {} robots",
+            ckpt.actors.len(),
+            world.n_robots()
+        )));
+    }
     let clamp = LogStdClamp {
         min: cfg.log_std_min,
         max: cfg.log_std_max,
@@ -127,11 +167,18 @@ pub fn evaluate_with_progress(
     let (mut successes, mut ret_sum) = (0u64, 0.0f64);
     let (mut col, mut cov, mut both) = (0u64, 0u64, 0u64);
     for e in 0..episodes {
-        let out =
-            deterministic_episode(cx, &ckpt.actors, clamp, &mut env, seed, e, |_, _, _, _| {});
+        let out = deterministic_episode(
+            cx,
+            &ckpt.actors,
+            clamp,
+            &mut world,
+            seed,
+            e,
+            |_, _, _, _| {},
+        );
         successes += out.success() as u64;
         ret_sum += out.ret;
-        match out.nav_failure() {
+        match nav_failure(&out) {
             Some(NavFailure::CollisionOnly) => col += 1,
             Some(NavFailure::NotCoveredOnly) => cov += 1,
             Some(NavFailure::Both) => both += 1,
@@ -140,7 +187,7 @@ pub fn evaluate_with_progress(
         done(e + 1);
     }
     let n = episodes.max(1) as f64;
-    let nav = (cfg.scenario == crate::config::ScenarioName::SimpleSpread).then(|| {
+    let nav = (world.spec().task == TaskFamily::Navigation).then(|| {
         let failed = col + cov + both;
         let frac = |c: u64| {
             if failed == 0 {
@@ -156,7 +203,7 @@ pub fn evaluate_with_progress(
             both: frac(both),
         }
     });
-    EvalReport {
+    Ok(EvalReport {
         scenario: cfg.scenario.as_str().into(),
         checkpoint_episode: ckpt.episode,
         seed,
@@ -164,5 +211,5 @@ pub fn evaluate_with_progress(
         success_rate: successes as f64 / n,
         mean_return: ret_sum / n,
         nav_failures: nav,
-    }
+    })
 }

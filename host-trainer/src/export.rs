@@ -11,11 +11,10 @@
 
 use crate::config::{Algo, ScenarioName};
 use crate::eval::deterministic_episode;
-use crate::masac::N_AGENTS;
 use crate::nn::{actor_deterministic, actor_sample, Compute, LogStdClamp, Net};
 use crate::rng::{fill_normal, stream_rng, Stream};
 use crate::run::checkpoint::{write_atomic, PolicyCheckpoint};
-use crate::trainer::env_config;
+use crate::trainer::build_world;
 use firmware_sim::manifest::{SwarmManifest, MANIFEST_FILE};
 use firmware_sim::trajectory::{
     ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryFile, TRAJECTORY_FORMAT_VERSION,
@@ -117,11 +116,24 @@ pub fn export(
         min: cfg.log_std_min,
         max: cfg.log_std_max,
     };
-    let mut env = Env::new(env_config(cfg));
-    let scenario = env.scenario();
+    let blob_scenario = match cfg.scenario {
+        ScenarioName::SimpleSpread => Scenario::SimpleSpread,
+        ScenarioName::SimpleTagCoop => Scenario::SimpleTagCoop,
+        ScenarioName::Swarm(_) => {
+            return Err(ExportError::Refused(
+                "this build exports the paper's two scenarios only".into(),
+            ))
+        }
+    };
+    let mut env = build_world(cfg).map_err(|e| ExportError::Refused(e.to_string()))?;
+    let scenario = Env::new(firmware_sim::world::EnvConfig {
+        scenario: blob_scenario_world(blob_scenario),
+        prey: cfg.world_spec().prey.policy,
+    })
+    .scenario();
 
     // Closed-loop deterministic episodes; every visited observation becomes an open-loop record.
-    let mut robots: Vec<RobotTrajectory> = (0..N_AGENTS)
+    let mut robots: Vec<RobotTrajectory> = (0..ckpt.actors.len())
         .map(|agent| RobotTrajectory {
             agent,
             records: Vec::new(),
@@ -141,7 +153,7 @@ pub fn export(
             e,
             |_, obs, act, env| {
                 positions.push(env.agent_positions().to_vec());
-                actions.push(*act);
+                actions.push(<[[f32; 2]; 3]>::try_from(act).expect("a preset has 3 robots"));
                 for (i, robot) in robots.iter_mut().enumerate() {
                     let mut eps = [0.0f32; 2];
                     fill_normal(&mut noise, &mut eps);
@@ -184,10 +196,6 @@ pub fn export(
     };
 
     // Blobs, encoded in memory before anything is written.
-    let blob_scenario = match cfg.scenario {
-        ScenarioName::SimpleSpread => Scenario::SimpleSpread,
-        ScenarioName::SimpleTagCoop => Scenario::SimpleTagCoop,
-    };
     let mut encoded = Vec::new();
     for (i, actor) in ckpt.actors.iter().enumerate() {
         let (obs_dim, h1) = actor.shapes[0];
@@ -288,4 +296,11 @@ pub fn export(
         manifest,
         episodes: episodes as usize,
     })
+}
+
+fn blob_scenario_world(s: Scenario) -> firmware_sim::world::Scenario {
+    match s {
+        Scenario::SimpleSpread => firmware_sim::world::Scenario::SimpleSpread,
+        Scenario::SimpleTagCoop => firmware_sim::world::Scenario::SimpleTagCoop,
+    }
 }

@@ -22,8 +22,6 @@ use crate::rng::{Draws, Rng};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
-/// Learning agents.
-pub const N_AGENTS: usize = 3;
 /// Action dimension of one agent.
 pub const ACT_DIM: usize = 2;
 
@@ -101,7 +99,7 @@ pub struct Masac {
     hyper: Hyper,
     scratch: Vec<Scratch>,
     /// Per-agent statistics since the last [`Masac::take_stats`].
-    stats: [AgentStats; N_AGENTS],
+    stats: Vec<AgentStats>,
     /// Accumulated phase times.
     pub times: PhaseTimes,
     /// Joint observations of the batch the α updates use.
@@ -110,6 +108,8 @@ pub struct Masac {
 
 #[derive(Debug, Clone, Copy)]
 struct Hyper {
+    /// Learning agents N (the paper: 3).
+    n_agents: usize,
     obs_dim: usize,
     dims: RowDims,
     batch: usize,
@@ -180,14 +180,15 @@ struct Part {
 }
 
 impl Part {
-    fn new(start: usize, rows: usize, obs_dim: usize, dims: RowDims, actor_len: usize) -> Self {
+    fn new(start: usize, rows: usize, h: &Hyper, actor_len: usize) -> Self {
+        let (obs_dim, dims) = (h.obs_dim, h.dims);
         let critic_in = dims.obs + dims.act;
         Self {
             start,
             rows,
             obs_slice: vec![0.0; rows * obs_dim],
             act_tmp: vec![0.0; rows * ACT_DIM],
-            next_logp_all: vec![0.0; N_AGENTS * rows],
+            next_logp_all: vec![0.0; h.n_agents * rows],
             next_act: vec![0.0; rows * dims.act],
             x: vec![0.0; rows * critic_in],
             q: [vec![0.0; rows], vec![0.0; rows]],
@@ -212,9 +213,9 @@ fn joint_input(obs: &[f32], act: &[f32], dims: RowDims, rows: usize, x: &mut [f3
     }
 }
 
-/// Copies agent `j`'s observation columns of joint rows into `out` (rows × obs_dim).
+/// Copies agent `j`'s observation columns of `rows` joint rows into `out` (rows × obs_dim).
 fn agent_obs(joint: &[f32], obs_dim: usize, j: usize, rows: usize, out: &mut [f32]) {
-    let w = obs_dim * N_AGENTS;
+    let w = joint.len() / rows.max(1);
     for r in 0..rows {
         out[r * obs_dim..(r + 1) * obs_dim]
             .copy_from_slice(&joint[r * w + j * obs_dim..r * w + (j + 1) * obs_dim]);
@@ -222,15 +223,12 @@ fn agent_obs(joint: &[f32], obs_dim: usize, j: usize, rows: usize, out: &mut [f3
 }
 
 impl Masac {
-    /// Fresh networks for a scenario with per-agent observations of `obs_dim`, initialised from
-    /// `init_rng` (agent by agent: actor, critic 1, critic 2; targets are exact copies).
-    pub fn new(cfg: &TrainConfig, obs_dim: usize, init_rng: &mut Rng) -> Self {
-        let dims = RowDims {
-            obs: obs_dim * N_AGENTS,
-            act: ACT_DIM * N_AGENTS,
-        };
+    /// Fresh networks for `n_agents` agents with observations of `obs_dim` each, initialised
+    /// from `init_rng` (agent by agent: actor, critic 1, critic 2; targets are exact copies).
+    pub fn new(cfg: &TrainConfig, n_agents: usize, obs_dim: usize, init_rng: &mut Rng) -> Self {
+        let dims = RowDims::joint(n_agents, obs_dim, ACT_DIM);
         let critic_in = dims.obs + dims.act;
-        let agents = (0..N_AGENTS)
+        let agents = (0..n_agents)
             .map(|_| {
                 let actor =
                     Net::pytorch_init(&Net::actor_shapes(obs_dim, cfg.actor_hidden), init_rng);
@@ -255,20 +253,19 @@ impl Masac {
         Self::from_agents(cfg, obs_dim, agents, 0)
     }
 
-    /// A learner around existing agent states (checkpoint restore).
+    /// A learner around existing agent states, one per agent (checkpoint restore).
     pub fn from_agents(
         cfg: &TrainConfig,
         obs_dim: usize,
         agents: Vec<AgentState>,
         grad_steps: u64,
     ) -> Self {
-        let dims = RowDims {
-            obs: obs_dim * N_AGENTS,
-            act: ACT_DIM * N_AGENTS,
-        };
+        let n_agents = agents.len();
+        let dims = RowDims::joint(n_agents, obs_dim, ACT_DIM);
         let rows = cfg.batch_size;
         let critic_in = dims.obs + dims.act;
         let hyper = Hyper {
+            n_agents,
             obs_dim,
             dims,
             batch: rows,
@@ -297,7 +294,7 @@ impl Masac {
                 critic_idx: Vec::with_capacity(rows),
                 actor_idx: Vec::with_capacity(rows),
                 actor_batch: Batch::new(dims, rows),
-                target_eps: vec![0.0; N_AGENTS * rows * ACT_DIM],
+                target_eps: vec![0.0; n_agents * rows * ACT_DIM],
                 actor_eps: vec![0.0; rows * ACT_DIM],
                 alpha_eps: vec![0.0; rows * ACT_DIM],
                 x: vec![0.0; rows * critic_in],
@@ -306,8 +303,8 @@ impl Masac {
                 critic_grads: [vec![0.0; a.critics[0].len()], vec![0.0; a.critics[1].len()]],
                 actor_grads: vec![0.0; a.actor.len()],
                 parts: [
-                    Part::new(0, half, obs_dim, dims, a.actor.len()),
-                    Part::new(half, rows - half, obs_dim, dims, a.actor.len()),
+                    Part::new(0, half, &hyper, a.actor.len()),
+                    Part::new(half, rows - half, &hyper, a.actor.len()),
                 ],
                 critic_loss: [0.0; 2],
                 critic_finite: [true; 2],
@@ -320,7 +317,7 @@ impl Masac {
             grad_steps,
             hyper,
             scratch,
-            stats: Default::default(),
+            stats: vec![AgentStats::default(); n_agents],
             times: PhaseTimes::default(),
             alpha_obs: vec![0.0; rows * dims.obs],
         }
@@ -329,6 +326,11 @@ impl Masac {
     /// Per-agent observation length.
     pub fn obs_dim(&self) -> usize {
         self.hyper.obs_dim
+    }
+
+    /// Learning agents N.
+    pub fn n_agents(&self) -> usize {
+        self.hyper.n_agents
     }
 
     /// The actor head's log-std clamp.
@@ -342,8 +344,9 @@ impl Masac {
     }
 
     /// Returns and resets the per-agent statistics.
-    pub fn take_stats(&mut self) -> [AgentStats; N_AGENTS] {
-        std::mem::take(&mut self.stats)
+    pub fn take_stats(&mut self) -> Vec<AgentStats> {
+        let fresh = vec![AgentStats::default(); self.hyper.n_agents];
+        std::mem::replace(&mut self.stats, fresh)
     }
 
     /// One gradient step of SPEC §5, in the paper's order: sample the batches, the critics'
@@ -452,7 +455,7 @@ impl Masac {
         // agent.
         {
             let targets: Vec<&Net> = self.agents.iter().map(|a| &a.actor_target).collect();
-            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            let mut tasks = Vec::with_capacity(2 * h.n_agents);
             for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
                 let Scratch {
                     critic_batch,
@@ -482,7 +485,7 @@ impl Masac {
         // in this gradient step, so updating them here gives the same values as after the α
         // step, while the online weights are still in cache and inside a balanced phase.
         {
-            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            let mut tasks = Vec::with_capacity(2 * h.n_agents);
             for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
                 let AgentState {
                     critics,
@@ -555,7 +558,7 @@ impl Masac {
         // 2. Actors, each on its own batch through its own updated critics: the two halves'
         // gradients in parallel, then the combination and the Adam step per agent.
         {
-            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            let mut tasks = Vec::with_capacity(2 * h.n_agents);
             for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
                 let Scratch {
                     actor_batch,
@@ -606,12 +609,12 @@ impl Masac {
         let step = self.grad_steps;
         // 3. α: every agent uses the batch of the last agent's actor update, with its own obs.
         self.alpha_obs
-            .copy_from_slice(&self.scratch[N_AGENTS - 1].actor_batch.obs);
+            .copy_from_slice(&self.scratch[h.n_agents - 1].actor_batch.obs);
         {
             // log π on the two row halves of every agent in parallel (2·N tasks), then each
             // agent's one-parameter Adam step.
             let alpha_obs = &self.alpha_obs;
-            let mut tasks = Vec::with_capacity(2 * N_AGENTS);
+            let mut tasks = Vec::with_capacity(2 * h.n_agents);
             for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
                 let eps = &s.alpha_eps;
                 let [p0, p1] = &mut s.parts;
@@ -771,7 +774,7 @@ fn actor_loss_part(
     let act = &batch.act[start * h.dims.act..(start + rows) * h.dims.act];
     agent_obs(obs, h.obs_dim, i, rows, &mut p.obs_slice);
     let left_cols = h.dims.obs + i * ACT_DIM;
-    let right_cols = (N_AGENTS - 1 - i) * ACT_DIM;
+    let right_cols = (h.n_agents - 1 - i) * ACT_DIM;
     for r in 0..rows {
         let o = &obs[r * h.dims.obs..(r + 1) * h.dims.obs];
         let a = &act[r * h.dims.act..(r + 1) * h.dims.act];
@@ -838,6 +841,8 @@ mod tests {
     use crate::rng::{fill_normal, stream_rng, Stream};
 
     const OBS: usize = 3;
+    /// The paper's team size.
+    const N: usize = 3;
 
     fn tiny_config() -> TrainConfig {
         TrainConfig {
@@ -886,7 +891,7 @@ mod tests {
     fn filled_learner() -> (Masac, TrainConfig) {
         let cfg = tiny_config();
         let mut rng = stream_rng(11, Stream::Init);
-        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        let mut m = Masac::new(&cfg, N, OBS, &mut rng);
         // Make the targets differ from the online networks so the test can tell them apart.
         for a in m.agents.iter_mut() {
             for p in a.actor_target.params.iter_mut() {
@@ -933,7 +938,7 @@ mod tests {
         let (mut m, cfg) = filled_learner();
         let cx = Compute::flex();
         let rows = cfg.batch_size;
-        for i in 0..N_AGENTS {
+        for i in 0..N {
             let targets: Vec<&Net> = m.agents.iter().map(|a| &a.actor_target).collect();
             let h = m.hyper;
             let agent = m.agents[i].clone();
@@ -1040,7 +1045,7 @@ mod tests {
         let alpha_obs: Vec<f32> = (0..h.batch * 9)
             .map(|_| crate::rng::standard_normal(&mut data))
             .collect();
-        for i in 0..N_AGENTS {
+        for i in 0..N {
             fill_normal(&mut data, &mut m.scratch[i].alpha_eps);
             let eps = m.scratch[i].alpha_eps.clone();
             let want_mean = (0..h.batch)
@@ -1105,7 +1110,7 @@ mod tests {
         let (mut m, _) = filled_learner();
         let cx = Compute::flex();
         let h = m.hyper;
-        for i in 0..N_AGENTS {
+        for i in 0..N {
             // Each critic's backward pass runs on the rows where it is the minimum: both kinds
             // of row must be present for the test to check that split.
             // Shift critic 1's output bias to the middle of the two gaps around the median,
@@ -1172,7 +1177,7 @@ mod tests {
         let cfg = tiny_config();
         let mut rng = stream_rng(5, Stream::Init);
         let buf = eight_transitions(|t| (t as f32 * 0.1 - 0.3, 0.2, t as f32 - 4.0));
-        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        let mut m = Masac::new(&cfg, N, OBS, &mut rng);
         for a in m.agents.iter_mut() {
             // Targets unequal to their online networks, so the average is visible.
             a.actor_target.params.iter_mut().for_each(|p| *p *= 0.5);
@@ -1226,7 +1231,7 @@ mod tests {
         let mut replay = stream_rng(3, Stream::Replay);
         let mut noise = stream_rng(3, Stream::Learner);
 
-        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        let mut m = Masac::new(&cfg, N, OBS, &mut rng);
         m.gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)
             .unwrap();
         m.agents[1].critics[1].params[0] = f32::NAN;
@@ -1236,7 +1241,7 @@ mod tests {
         assert_eq!(err.network, "critic 2 of agent 1");
         assert_eq!(err.grad_step, 1);
 
-        let mut m = Masac::new(&cfg, OBS, &mut rng);
+        let mut m = Masac::new(&cfg, N, OBS, &mut rng);
         m.agents[2].actor.params[1] = f32::INFINITY;
         let err = m
             .gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)

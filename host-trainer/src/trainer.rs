@@ -1,5 +1,9 @@
 //! The training run: the episode loop of SPEC §4 and the per-learner-call schedule of §7.
 //!
+//! The world is the configuration's [`SwarmWorld`] (the paper's presets reproduce its `Env`
+//! bit for bit), with N learning agents and episodes of `episode_len` steps (the presets: 3
+//! and 25; the text below uses the presets' numbers).
+//!
 //! Per episode: reset the world from `episode_rng(seed, episode)`, then for t = 0..24 pick each
 //! agent's action (uniform for the very first step of the run, else a sample from its actor), make
 //! the *learner call* — store `(o_old, a_old, R, o_t, done = 0)`, run the schedule, remember
@@ -13,29 +17,20 @@
 //!    `batch − real_rows` rows from the hook's AC source (B_env when there is no hook) and
 //!    `real_rows` from B_env.
 
+use crate::buffer::RowDims;
 use crate::buffer::{ReplayBuffer, TransitionSource};
-use crate::config::{PreyPolicyName, ScenarioName, TrainConfig};
-use crate::masac::{AgentState, AgentStats, Divergence, Masac, ACT_DIM, N_AGENTS};
+use crate::config::TrainConfig;
+use crate::masac::{AgentState, AgentStats, Divergence, Masac, ACT_DIM};
 use crate::nn::{actor_sample, Compute};
 use crate::rng::{fill_normal, stream_rng, uniform_pm1, Draws, Rng, Stream};
-use firmware_sim::world::{
-    episode_rng, Env, EnvConfig, EpisodeOutcome, EpisodeTracker, ObsBuf, PreyPolicy, Scenario,
-    EPISODE_LEN, MAX_OBS_DIM,
-};
+use firmware_sim::world::episode_rng;
+use firmware_sim::world::swarm::{SwarmTracker, SwarmWorld};
 use serde::{Deserialize, Serialize};
 
-/// The world configuration for a run configuration.
-pub fn env_config(cfg: &TrainConfig) -> EnvConfig {
-    EnvConfig {
-        scenario: match cfg.scenario {
-            ScenarioName::SimpleSpread => Scenario::SimpleSpread,
-            ScenarioName::SimpleTagCoop => Scenario::SimpleTagCoop,
-        },
-        prey: match cfg.prey_policy {
-            PreyPolicyName::Random => PreyPolicy::RandomForce,
-            PreyPolicyName::Flee => PreyPolicy::Flee,
-        },
-    }
+/// The world of a run configuration. A configuration that passed [`TrainConfig::validate`]
+/// always builds one; others get the world's own message.
+pub fn build_world(cfg: &TrainConfig) -> Result<SwarmWorld, TrainError> {
+    SwarmWorld::new(cfg.world_spec()).map_err(|e| TrainError::World(e.to_string()))
 }
 
 /// Why training stopped early.
@@ -50,6 +45,9 @@ pub enum TrainError {
     /// A restored state does not fit the configuration.
     #[error("state does not match the configuration: {0}")]
     Mismatch(String),
+    /// The configured world cannot be built.
+    #[error("scenario: {0}")]
+    World(String),
 }
 
 /// What a model hook sees at a learner call (MAMBPO plugs in here).
@@ -135,14 +133,14 @@ pub struct TrainState {
 pub struct EpisodeReport {
     /// Index of the episode (0-based).
     pub episode: u64,
-    /// Sum of the 25 team rewards (the logged return of every agent).
+    /// Sum of the episode's team rewards (the logged return of every agent).
     pub ret: f64,
     /// Success flags of the stochastic training episode.
-    pub outcome: EpisodeOutcome,
+    pub outcome: SwarmTracker,
     /// Per-agent statistics of this episode's gradient steps.
-    pub stats: [AgentStats; N_AGENTS],
+    pub stats: Vec<AgentStats>,
     /// α of each agent at the end of the episode.
-    pub alpha: [f32; N_AGENTS],
+    pub alpha: Vec<f32>,
     /// Learner calls made so far.
     pub k: u64,
     /// Gradient steps taken so far.
@@ -172,11 +170,16 @@ pub struct Trainer {
     /// Wall time of previous sessions of this run, seconds.
     pub wall_time_before_s: f64,
     model: Option<Box<dyn ModelHook>>,
-    env: Env,
+    world: SwarmWorld,
+    n_agents: usize,
     obs_dim: usize,
-    obs: [ObsBuf; N_AGENTS],
+    episode_len: usize,
+    /// The world's joint observation (f64, N × obs_dim), converted into `joint_obs`.
+    obs: Vec<f64>,
     joint_obs: Vec<f32>,
     joint_act: Vec<f32>,
+    /// `joint_act` as the world's per-robot forces.
+    actions: Vec<[f64; ACT_DIM]>,
     old_obs: Vec<f32>,
     old_act: Vec<f32>,
     eps: [f32; ACT_DIM],
@@ -184,19 +187,15 @@ pub struct Trainer {
 
 impl Trainer {
     /// A fresh run: networks initialised from the seed's init stream, empty buffer.
-    pub fn new(cfg: TrainConfig, cx: Compute) -> Self {
-        let env = Env::new(env_config(&cfg));
-        let obs_dim = env.obs_dim();
+    pub fn new(cfg: TrainConfig, cx: Compute) -> Result<Self, TrainError> {
+        let world = build_world(&cfg)?;
+        let (n_agents, obs_dim) = (world.n_robots(), world.obs_dim());
+        let episode_len = world.episode_len();
         let mut init = stream_rng(cfg.seed, Stream::Init);
-        let masac = Masac::new(&cfg, obs_dim, &mut init);
-        let buffer = ReplayBuffer::new(
-            crate::buffer::RowDims {
-                obs: obs_dim * N_AGENTS,
-                act: ACT_DIM * N_AGENTS,
-            },
-            cfg.buffer_capacity,
-        );
-        Self {
+        let masac = Masac::new(&cfg, n_agents, obs_dim, &mut init);
+        let dims = RowDims::joint(n_agents, obs_dim, ACT_DIM);
+        let buffer = ReplayBuffer::new(dims, cfg.buffer_capacity);
+        Ok(Self {
             exploration: stream_rng(cfg.seed, Stream::Exploration),
             replay: stream_rng(cfg.seed, Stream::Replay),
             learner: stream_rng(cfg.seed, Stream::Learner),
@@ -207,17 +206,20 @@ impl Trainer {
             k: 0,
             wall_time_before_s: 0.0,
             model: None,
-            env,
+            world,
+            n_agents,
             obs_dim,
-            obs: [[0.0; MAX_OBS_DIM]; N_AGENTS],
-            joint_obs: vec![0.0; obs_dim * N_AGENTS],
-            joint_act: vec![0.0; ACT_DIM * N_AGENTS],
-            old_obs: vec![0.0; obs_dim * N_AGENTS],
-            old_act: vec![0.0; ACT_DIM * N_AGENTS],
+            episode_len,
+            obs: vec![0.0; dims.obs],
+            joint_obs: vec![0.0; dims.obs],
+            joint_act: vec![0.0; dims.act],
+            actions: vec![[0.0; ACT_DIM]; n_agents],
+            old_obs: vec![0.0; dims.obs],
+            old_act: vec![0.0; dims.act],
             eps: [0.0; ACT_DIM],
             cfg,
             cx,
-        }
+        })
     }
 
     /// Installs the world-model hook (MAMBPO).
@@ -228,6 +230,16 @@ impl Trainer {
     /// Per-agent observation length.
     pub fn obs_dim(&self) -> usize {
         self.obs_dim
+    }
+
+    /// Learning agents N.
+    pub fn n_agents(&self) -> usize {
+        self.n_agents
+    }
+
+    /// Steps (learner calls) per episode.
+    pub fn episode_len(&self) -> usize {
+        self.episode_len
     }
 
     /// The state needed to continue this run exactly.
@@ -272,9 +284,9 @@ impl Trainer {
                     .into(),
             ));
         }
-        let mut t = Self::new(cfg, cx);
+        let mut t = Self::new(cfg, cx)?;
         let fresh = &t.masac.agents;
-        let shapes_ok = state.agents.len() == N_AGENTS
+        let shapes_ok = state.agents.len() == t.n_agents
             && state.agents.iter().zip(fresh).all(|(a, b)| {
                 a.actor.same_shape(&b.actor)
                     && a.actor_target.same_shape(&b.actor)
@@ -301,7 +313,7 @@ impl Trainer {
                 "replay buffer layout differs from the config".into(),
             ));
         }
-        if state.k != state.episode * EPISODE_LEN as u64 {
+        if state.k != state.episode * t.episode_len as u64 {
             return Err(TrainError::Mismatch(format!(
                 "learner calls {} do not match {} completed episodes",
                 state.k, state.episode
@@ -332,12 +344,11 @@ impl Trainer {
     }
 
     fn gather_obs(&mut self) {
-        self.env.observe_all(&mut self.obs);
-        let d = self.obs_dim;
-        for (i, o) in self.obs.iter().enumerate() {
-            for (dst, &src) in self.joint_obs[i * d..(i + 1) * d].iter_mut().zip(&o[..d]) {
-                *dst = src as f32;
-            }
+        self.world
+            .observe_all(&mut self.obs)
+            .expect("the buffer is sized from the world");
+        for (dst, &src) in self.joint_obs.iter_mut().zip(&self.obs) {
+            *dst = src as f32;
         }
     }
 
@@ -352,7 +363,7 @@ impl Trainer {
             return;
         }
         let mut logp = [0.0f32];
-        for i in 0..N_AGENTS {
+        for i in 0..self.n_agents {
             fill_normal(&mut self.exploration, &mut self.eps);
             actor_sample(
                 &self.cx,
@@ -461,19 +472,24 @@ impl Trainer {
     /// Runs one training episode (SPEC §4).
     pub fn run_episode(&mut self) -> Result<EpisodeReport, TrainError> {
         let mut env_rng = episode_rng(self.cfg.seed, self.episode);
-        self.env.reset(&mut env_rng);
-        let mut tracker = EpisodeTracker::new(self.env.scenario());
+        self.world.reset(&mut env_rng);
+        let mut tracker = SwarmTracker::default();
         let mut prev_reward = 0.0f32;
-        let mut actions = [[0.0f64; ACT_DIM]; N_AGENTS];
-        for t in 0..EPISODE_LEN {
+        for t in 0..self.episode_len {
             self.gather_obs();
             self.behaviour_actions();
             self.learner_call(prev_reward, t > 0, None)?;
-            for (i, a) in actions.iter_mut().enumerate() {
-                a[0] = self.joint_act[i * ACT_DIM] as f64;
-                a[1] = self.joint_act[i * ACT_DIM + 1] as f64;
+            for (a, joint) in self
+                .actions
+                .iter_mut()
+                .zip(self.joint_act.chunks_exact(ACT_DIM))
+            {
+                *a = [joint[0] as f64, joint[1] as f64];
             }
-            let info = self.env.step(&actions, &mut env_rng);
+            let info = self
+                .world
+                .step(&self.actions, &mut env_rng)
+                .expect("one action per robot");
             tracker.record(&info);
             prev_reward = info.team_reward as f32;
         }
@@ -487,13 +503,12 @@ impl Trainer {
                 0.0,
             );
         }
-        let outcome = tracker.outcome();
         self.episode += 1;
-        let alpha = [0, 1, 2].map(|i| self.masac.alpha(i));
+        let alpha = (0..self.n_agents).map(|i| self.masac.alpha(i)).collect();
         Ok(EpisodeReport {
             episode: self.episode - 1,
-            ret: outcome.ret,
-            outcome,
+            ret: tracker.ret,
+            outcome: tracker,
             stats: self.masac.take_stats(),
             alpha,
             k: self.k,

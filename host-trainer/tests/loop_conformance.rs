@@ -94,7 +94,7 @@ fn compare_with(name: &str) {
         ..TrainConfig::default()
     };
     let cx = Compute::flex();
-    let mut t = Trainer::new(cfg.clone(), cx.clone());
+    let mut t = Trainer::new(cfg.clone(), cx.clone()).unwrap();
     if algo == Algo::Mambpo {
         let hook = host_trainer::mambpo::make_hook(&cfg, t.obs_dim(), &cx).unwrap();
         t.set_model_hook(hook);

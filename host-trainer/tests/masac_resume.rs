@@ -29,7 +29,7 @@ fn without_wall_time(mut s: TrainState) -> TrainState {
 }
 
 fn run(cfg: &TrainConfig, episodes: u64) -> (Trainer, Vec<f64>) {
-    let mut t = Trainer::new(cfg.clone(), Compute::flex());
+    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
     let returns = (0..episodes)
         .map(|_| t.run_episode().unwrap().ret)
         .collect();

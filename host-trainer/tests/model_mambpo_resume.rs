@@ -35,7 +35,7 @@ fn tiny() -> TrainConfig {
 }
 
 fn trainer(cfg: &TrainConfig) -> Trainer {
-    let mut t = Trainer::new(cfg.clone(), Compute::flex());
+    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
     t.set_model_hook(make_hook(cfg, t.obs_dim(), &t.cx).unwrap());
     t
 }

@@ -15,7 +15,7 @@
 //! is reported; the serial (1-thread) run is the baseline measured in the same invocation.
 
 use crate::config::TrainConfig;
-use crate::masac::{PhaseTimes, N_AGENTS};
+use crate::masac::PhaseTimes;
 use crate::nn::{forward_flops_per_row, Compute};
 use crate::trainer::{TrainError, Trainer};
 use serde::Serialize;
@@ -70,13 +70,18 @@ pub fn process_cpu_seconds() -> Option<f64> {
     Some((utime + stime) / 100.0)
 }
 
-/// FLOPs of one gradient step of all agents.
+/// FLOPs of one gradient step of all N agents. Per agent and batch row: N target-actor
+/// forwards for the critic target, the actor's forward and backward (3 forwards' worth) and the
+/// α step's forward, so (N + 4) actor forwards; two target-critic forwards, two critic
+/// regressions (3 each) and the actor loss through both critics (3 in all), so 11 critic
+/// forwards.
 pub fn flops_per_grad_step(t: &Trainer) -> f64 {
     let a = &t.masac.agents[0];
     let fa = forward_flops_per_row(&a.actor);
     let fc = forward_flops_per_row(&a.critics[0]);
     let b = t.cfg.batch_size as f64;
-    N_AGENTS as f64 * b * (7.0 * fa + 11.0 * fc)
+    let n = t.n_agents() as f64;
+    n * b * ((n + 4.0) * fa + 11.0 * fc)
 }
 
 use firmware_sim::bench::median;
@@ -100,7 +105,7 @@ pub fn bench(
     let mut cpu: Vec<f64> = Vec::new();
     let mut flops = 0.0;
     for _ in 0..repeats {
-        let mut t = Trainer::new(cfg.clone(), Compute::flex());
+        let mut t = Trainer::new(cfg.clone(), Compute::flex())?;
         for _ in 0..warm_episodes {
             t.run_episode()?;
         }

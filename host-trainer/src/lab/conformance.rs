@@ -36,7 +36,10 @@
 use crate::buffer::{ReplayBuffer, RowDims, TransitionSource};
 use crate::config::{ScenarioName, TrainConfig};
 use crate::mambpo::{Mambpo, MambpoSettings, RolloutDraws};
-use crate::masac::{AgentState, ACT_DIM, N_AGENTS};
+use crate::masac::{AgentState, ACT_DIM};
+
+/// The authors' recordings are of the paper's team of three.
+const N_AGENTS: usize = 3;
 use crate::nn::{Compute, Net};
 use crate::optim::AdamState;
 use crate::rng::{stream_rng, Draws, Stream};
@@ -837,7 +840,9 @@ fn check(file: &VectorFile) -> Result<Report, ConformanceError> {
     let cfg = config_for(file)?;
     let cx = Compute::flex();
     let obs_dim = file.dims.obs;
-    let env_obs = Trainer::new(cfg.clone(), cx.clone()).obs_dim();
+    let env_obs = Trainer::new(cfg.clone(), cx.clone())
+        .map_err(|e| ConformanceError::Mismatch(e.to_string()))?
+        .obs_dim();
     if obs_dim != env_obs {
         return Err(ConformanceError::Mismatch(format!(
             "observations of {obs_dim} values in the file, {env_obs} in {}",

@@ -122,7 +122,7 @@ pub fn bench_mambpo(
         ..base.clone()
     };
     // Fill B_env past one batch (and past the model's training threshold).
-    let mut t = Trainer::new(cfg.clone(), Compute::flex());
+    let mut t = Trainer::new(cfg.clone(), Compute::flex()).map_err(|e| e.to_string())?;
     while t.buffer.len() <= cfg.batch_size.max(cfg.model_batch_size) {
         t.run_episode().map_err(|e| e.to_string())?;
     }

@@ -41,11 +41,11 @@ use crate::config::TrainConfig;
 use crate::kernels::parallel::for_each_parallel;
 use crate::mambpo::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
 use crate::mambpo::quality::{one_step_samples, ModelQualityReport};
-use crate::masac::{Masac, ACT_DIM, N_AGENTS};
+use crate::masac::{Masac, ACT_DIM};
 use crate::nn::{actor_sample, Compute};
 use crate::rng::{fill_normal_pairs, index, Draws, Rng};
 use crate::trainer::{HookContext, ModelHook};
-use firmware_sim::world::{EnvConfig, EPISODE_LEN};
+use firmware_sim::world::swarm::ScenarioSpec;
 use rand_core::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -82,8 +82,8 @@ pub struct MambpoSettings {
     pub checkpoint_every: u64,
     /// Evaluation episodes of each R² measurement (250; 0 = off).
     pub r2_episodes: u64,
-    /// The world the R² episodes run in.
-    pub env: EnvConfig,
+    /// The world: its N and episode length shape the hook, and the R² episodes run in it.
+    pub world: ScenarioSpec,
     /// Run seed (derives the R² episodes' streams).
     pub seed: u64,
     /// Threads for model training, model prediction and the rollout actors (results do not
@@ -115,22 +115,37 @@ impl MambpoSettings {
             critic_rows_only: true,
             checkpoint_every: cfg.checkpoint_every,
             r2_episodes: cfg.model_r2_episodes,
-            env: crate::trainer::env_config(cfg),
+            world: cfg.world_spec(),
             seed: cfg.seed,
             threads: cfg.threads,
         }
     }
 }
 
-/// The B_model indices that `grad_steps` gradient steps will draw from a source of `model_rows`
-/// rows, given the replay stream they start from; in draw order, with repeats.
+impl MambpoSettings {
+    /// Learning agents N.
+    pub fn n_agents(&self) -> usize {
+        self.world.robots.count
+    }
+
+    /// Learner calls per episode.
+    pub fn episode_len(&self) -> u64 {
+        self.world.episode_len as u64
+    }
+}
+
+/// The B_model indices that `grad_steps` gradient steps of `n_agents` agents will draw from a
+/// source of `model_rows` rows, given the replay stream they start from; in draw order, with
+/// repeats.
 ///
 /// This replays [`crate::masac::Masac::gradient_step`]'s sampling: per step, `2·N` batches (the
 /// critic batches of agents 0..N, then their actor batches), each drawing `batch − real_rows`
 /// AC indices and then `real_rows` real indices through [`crate::buffer::sample_batch`]. A test
 /// checks it against the indices a real gradient step requests.
+#[allow(clippy::too_many_arguments)]
 pub fn drawn_model_indices(
     replay: &Rng,
+    n_agents: usize,
     grad_steps: u32,
     batch: usize,
     real_rows: usize,
@@ -139,9 +154,9 @@ pub fn drawn_model_indices(
 ) -> Vec<usize> {
     let mut rng = replay.clone();
     let ac_rows = batch - real_rows;
-    let mut out = Vec::with_capacity(grad_steps as usize * 2 * N_AGENTS * ac_rows);
+    let mut out = Vec::with_capacity(grad_steps as usize * 2 * n_agents * ac_rows);
     for _ in 0..grad_steps {
-        for _ in 0..2 * N_AGENTS {
+        for _ in 0..2 * n_agents {
             for _ in 0..ac_rows {
                 out.push(index(&mut rng, model_rows));
             }
@@ -155,8 +170,8 @@ pub fn drawn_model_indices(
 
 /// Whether draw number `position` of [`drawn_model_indices`] belongs to a critic batch (the
 /// first `N` of each gradient step's `2·N` batches) rather than an actor batch.
-pub fn is_critic_draw(position: usize, ac_rows: usize) -> bool {
-    (position / ac_rows) % (2 * N_AGENTS) < N_AGENTS
+pub fn is_critic_draw(position: usize, ac_rows: usize, n_agents: usize) -> bool {
+    (position / ac_rows) % (2 * n_agents) < n_agents
 }
 
 /// B_model: M logical rows, of which the generated ones are stored in `rows`.
@@ -375,9 +390,10 @@ fn rollout_actions(
     threads: usize,
 ) -> Vec<f32> {
     let n = draws.start.len();
-    let (o_dim, a_dim) = (obs_dim * N_AGENTS, ACT_DIM * N_AGENTS);
+    let n_agents = masac.n_agents();
+    let (o_dim, a_dim) = (obs_dim * n_agents, ACT_DIM * n_agents);
     // (agent, rows, the agent's actions on them)
-    let mut tasks: Vec<(usize, std::ops::Range<usize>, Vec<f32>)> = (0..N_AGENTS)
+    let mut tasks: Vec<(usize, std::ops::Range<usize>, Vec<f32>)> = (0..n_agents)
         .flat_map(|j| {
             (0..n)
                 .step_by(ROLLOUT_ACTOR_ROWS)
@@ -426,10 +442,7 @@ impl Mambpo {
         init_rng: &mut impl RngCore,
         cx: &Compute,
     ) -> Result<Self, ModelError> {
-        let dims = RowDims {
-            obs: obs_dim * N_AGENTS,
-            act: ACT_DIM * N_AGENTS,
-        };
+        let dims = RowDims::joint(settings.n_agents(), obs_dim, ACT_DIM);
         let mut model = WorldModel::new(dims.obs, dims.act, settings.model.clone(), init_rng)?;
         // One shard per core at most: shards beyond the cores would only share them unevenly.
         model.set_threads(settings.threads.min(crate::kernels::parallel::cores()))?;
@@ -585,7 +598,8 @@ impl Mambpo {
         // The online actors' stochastic actions, and for the modelled rows a sample
         // `[ô' | r̂]` of their chosen member.
         let act = rollout_actions(cx, masac, self.obs_dim, &obs, &draws, self.settings.threads);
-        self.profile.rollout_flops += n as f64 * N_AGENTS as f64 * actor_flops_per_row(masac);
+        self.profile.rollout_flops +=
+            n as f64 * masac.n_agents() as f64 * actor_flops_per_row(masac);
         let rows: Vec<usize> = (0..n).filter(|&r| modelled[r]).collect();
         let sampled = self.model_samples(&rows, &obs, &act, &draws, dims)?;
 
@@ -662,6 +676,7 @@ impl Mambpo {
         let ac_rows = s.ac_batch - s.real_rows;
         let draws = drawn_model_indices(
             replay,
+            s.n_agents(),
             grad_steps,
             s.ac_batch,
             s.real_rows,
@@ -669,7 +684,7 @@ impl Mambpo {
             real_len,
         );
         for (p, &i) in draws.iter().enumerate() {
-            let need = if !s.critic_rows_only || is_critic_draw(p, ac_rows) {
+            let need = if !s.critic_rows_only || is_critic_draw(p, ac_rows, s.n_agents()) {
                 2
             } else {
                 1
@@ -833,8 +848,9 @@ impl ModelHook for Mambpo {
                  batch sampling is out of date; set model_drawn_rows_only = false)"
             ));
         }
-        let episode_start = ctx.k.is_multiple_of(EPISODE_LEN as u64);
-        let episode = ctx.k / EPISODE_LEN as u64;
+        let episode_len = self.settings.episode_len();
+        let episode_start = ctx.k.is_multiple_of(episode_len);
+        let episode = ctx.k / episode_len;
         if episode_start {
             // Before this call's training: the measured model is the checkpoint's.
             if let Some(q) = self.checkpoint_quality(ctx.masac, ctx.cx, episode)? {
@@ -971,7 +987,7 @@ impl Mambpo {
             &self.model,
             masac,
             cx,
-            self.settings.env,
+            self.settings.world,
             self.settings.r2_episodes,
             eval_seed,
             &mut rng,
@@ -989,6 +1005,8 @@ mod tests {
     use std::sync::Mutex;
 
     const OBS: usize = 16; // simple_tag_coop per-agent observation
+    /// The preset's team size.
+    const N_AGENTS: usize = 3;
 
     fn small_config() -> TrainConfig {
         TrainConfig {
@@ -1036,7 +1054,7 @@ mod tests {
 
     fn setup(cfg: &TrainConfig) -> (Mambpo, Masac, Compute) {
         let cx = Compute::flex();
-        let masac = Masac::new(cfg, OBS, &mut stream_rng(1, Stream::Init));
+        let masac = Masac::new(cfg, N_AGENTS, OBS, &mut stream_rng(1, Stream::Init));
         let hook = Mambpo::new(
             MambpoSettings::from_config(cfg),
             OBS,
@@ -1076,8 +1094,15 @@ mod tests {
             inner: real_buffer(80),
         };
         let mut replay = stream_rng(3, Stream::Replay);
-        let predicted =
-            drawn_model_indices(&replay, 2, cfg.batch_size, cfg.real_rows, 80, real.len());
+        let predicted = drawn_model_indices(
+            &replay,
+            N_AGENTS,
+            2,
+            cfg.batch_size,
+            cfg.real_rows,
+            80,
+            real.len(),
+        );
         let mut learner = stream_rng(3, Stream::Learner);
         for _ in 0..2 {
             masac
@@ -1263,7 +1288,7 @@ mod tests {
         assert_eq!(fd - fs, obs_act_only as f64 * row);
         // Critic batches are identical whole; actor batches in their (o, a).
         assert_same_batches(&drawn, &short, &real, &cfg, replay, |b| {
-            if is_critic_draw(b, 1) {
+            if is_critic_draw(b, 1, N_AGENTS) {
                 Needs::Transition
             } else {
                 Needs::ObsAct
@@ -1434,7 +1459,7 @@ mod tests {
             hook.model(),
             &masac,
             &cx,
-            hook.settings().env,
+            hook.settings().world,
             6,
             9,
             &mut stream_rng(1, Stream::Model),

@@ -17,10 +17,11 @@
 //! values in a line of their own with `"episode"` = that checkpoint.
 
 use crate::mambpo::model::{ModelError, WorldModel};
-use crate::masac::{Masac, ACT_DIM, N_AGENTS};
+use crate::masac::{Masac, ACT_DIM};
 use crate::nn::{actor_deterministic, Compute};
 use crate::rng::{index, standard_normal, Rng};
-use firmware_sim::world::{episode_rng, Env, EnvConfig, ObsBuf, EPISODE_LEN, MAX_OBS_DIM};
+use firmware_sim::world::episode_rng;
+use firmware_sim::world::swarm::{ScenarioSpec, SwarmWorld};
 use serde::Serialize;
 use serde_json::Value;
 
@@ -204,44 +205,45 @@ pub fn one_step_samples(
     model: &WorldModel,
     masac: &Masac,
     cx: &Compute,
-    env_config: EnvConfig,
+    world: ScenarioSpec,
     episodes: u64,
     eval_seed: u64,
     rng: &mut Rng,
 ) -> Result<OneStepSamples, ModelError> {
-    let mut env = Env::new(env_config);
-    let od = env.obs_dim();
-    let o_dim = od * N_AGENTS;
-    let a_dim = ACT_DIM * N_AGENTS;
+    let world_error = |e: firmware_sim::world::swarm::SwarmError| ModelError::Config(e.to_string());
+    let mut env = SwarmWorld::new(world).map_err(world_error)?;
+    let (n, od) = (env.n_robots(), env.obs_dim());
+    let o_dim = od * n;
+    let a_dim = ACT_DIM * n;
     let mut out = OneStepSamples {
         obs_dim: o_dim,
         ..OneStepSamples::default()
     };
-    let mut obs: [ObsBuf; N_AGENTS] = [[0.0; MAX_OBS_DIM]; N_AGENTS];
+    let mut obs = vec![0.0f64; o_dim];
+    let mut actions = vec![[0.0f64; ACT_DIM]; n];
     let mut x = vec![0.0f32; o_dim + a_dim];
     for e in 0..episodes {
         let mut env_rng = episode_rng(eval_seed, e);
         env.reset(&mut env_rng);
         // t ∈ {0..23}: the transition (o_t, a_t) → (o_{t+1}, R_{t+1}) the buffer would hold.
-        let chosen = index(rng, EPISODE_LEN - 1);
+        let chosen = index(rng, env.episode_len() - 1);
         for t in 0..=chosen {
-            env.observe_all(&mut obs);
-            let mut actions = [[0.0f64; ACT_DIM]; N_AGENTS];
-            for i in 0..N_AGENTS {
-                let o: Vec<f32> = obs[i][..od].iter().map(|&v| v as f32).collect();
+            env.observe_all(&mut obs).map_err(world_error)?;
+            for i in 0..n {
+                let o: Vec<f32> = obs[i * od..(i + 1) * od]
+                    .iter()
+                    .map(|&v| v as f32)
+                    .collect();
                 let mut a = [0.0f32; ACT_DIM];
                 actor_deterministic(cx, &masac.agents[i].actor, masac.clamp(), &o, 1, &mut a);
                 x[i * od..(i + 1) * od].copy_from_slice(&o);
                 x[o_dim + i * ACT_DIM..o_dim + (i + 1) * ACT_DIM].copy_from_slice(&a);
                 actions[i] = [a[0] as f64, a[1] as f64];
             }
-            let info = env.step(&actions, &mut env_rng);
+            let info = env.step(&actions, &mut env_rng).map_err(world_error)?;
             if t == chosen {
-                env.observe_all(&mut obs);
-                for o in obs.iter() {
-                    out.obs_true
-                        .extend(o[..od].iter().map(|&v| v as f32 as f64));
-                }
+                env.observe_all(&mut obs).map_err(world_error)?;
+                out.obs_true.extend(obs.iter().map(|&v| v as f32 as f64));
                 out.reward_true.push(info.team_reward as f32 as f64);
                 let member = index(rng, model.members());
                 let p = model.predict_member(member, &x, 1)?;

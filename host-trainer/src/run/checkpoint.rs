@@ -179,13 +179,18 @@ pub fn load_policy(path: &Path) -> Result<PolicyCheckpoint, CheckpointError> {
         path: path.to_path_buf(),
         problem: problem.to_string(),
     };
-    if ckpt.actors.len() != 3 || ckpt.critics.len() != 3 || ckpt.log_alpha.len() != 3 {
-        return Err(corrupt("expected 3 agents"));
+    let world = crate::trainer::build_world(&ckpt.config)
+        .map_err(|e| corrupt(&format!("its configuration's world: {e}")))?;
+    let (n, obs_dim) = (world.n_robots(), world.obs_dim());
+    if ckpt.actors.len() != n || ckpt.critics.len() != n || ckpt.log_alpha.len() != n {
+        return Err(corrupt(&format!(
+            "expected {n} agents (its world's robots), found {} actors, {} critic pairs and {} \
+             temperatures",
+            ckpt.actors.len(),
+            ckpt.critics.len(),
+            ckpt.log_alpha.len()
+        )));
     }
-    let obs_dim = match ckpt.config.scenario {
-        crate::config::ScenarioName::SimpleSpread => 18,
-        crate::config::ScenarioName::SimpleTagCoop => 16,
-    };
     for a in &ckpt.actors {
         let expected: usize = a.shapes.iter().map(|&(i, o)| i * o + o).sum();
         if a.shapes.len() != 4 || a.params.len() != expected {

@@ -16,7 +16,9 @@ use std::path::Path;
 pub fn episode_line(report: &EpisodeReport, steps_per_sec: f64, wall_time: f64) -> Value {
     let mut m = Map::new();
     m.insert("episode".into(), report.episode.into());
-    m.insert("env_steps".into(), ((report.episode + 1) * 25).into());
+    // Every learner call is one env step (the 25th step of an episode's call is never stored,
+    // but it is taken).
+    m.insert("env_steps".into(), report.k.into());
     m.insert("grad_steps".into(), report.grad_steps.into());
     m.insert("charts/episodic_return".into(), report.ret.into());
     m.insert("charts/success".into(), report.outcome.success().into());

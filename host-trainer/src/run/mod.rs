@@ -191,7 +191,7 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
                 run.display()
             )));
         }
-        let mut t = Trainer::new(cfg.clone(), cx);
+        let mut t = Trainer::new(cfg.clone(), cx).map_err(|e| RunError::Input(e.to_string()))?;
         if let Some(make) = opts.model_hook {
             t.set_model_hook(make(&t.cfg, t.obs_dim(), &t.cx).map_err(RunError::Input)?);
         }
@@ -259,7 +259,7 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
             )),
             other => RunError::Runtime(format!("training stopped in episode {e}: {other}")),
         })?;
-        let sps = 25.0 / t0.elapsed().as_secs_f64();
+        let sps = trainer.episode_len() as f64 / t0.elapsed().as_secs_f64();
         metrics
             .write(&episode_line(&report, sps, wall(&started)))
             .map_err(|err| RunError::Runtime(format!("metrics.jsonl: {err}")))?;
@@ -269,8 +269,8 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
         }
         let mean_ret = recent.iter().sum::<f64>() / recent.len() as f64;
         let msg = format!(
-            "{sps:6.0} steps/s  return(100) {mean_ret:8.2}  alpha {:.3} {:.3} {:.3}",
-            report.alpha[0], report.alpha[1], report.alpha[2]
+            "{sps:6.0} steps/s  return(100) {mean_ret:8.2}  alpha {}",
+            alpha_summary(&report.alpha)
         );
         if progress.is_bar() {
             progress.set(trainer.episode, || msg);
@@ -281,4 +281,15 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
     progress.finish();
     write_plot(run)?;
     Ok(end)
+}
+
+/// Every agent's α for a small team, the range of them for a swarm.
+fn alpha_summary(alpha: &[f32]) -> String {
+    if alpha.len() <= 4 {
+        let each: Vec<String> = alpha.iter().map(|a| format!("{a:.3}")).collect();
+        return each.join(" ");
+    }
+    let lo = alpha.iter().copied().fold(f32::INFINITY, f32::min);
+    let hi = alpha.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    format!("{lo:.3}..{hi:.3} ({} agents)", alpha.len())
 }

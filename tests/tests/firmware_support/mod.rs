@@ -33,7 +33,7 @@ pub fn short_training(scenario: ScenarioName, seed: u64) -> PolicyCheckpoint {
         ..TrainConfig::default()
     };
     assert_eq!(cfg.actor_hidden, 128, "the onboard actor type is 128/128");
-    let mut t = Trainer::new(cfg.clone(), Compute::flex());
+    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
     for _ in 0..cfg.episodes {
         t.run_episode().unwrap();
     }

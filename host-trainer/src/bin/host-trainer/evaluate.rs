@@ -95,7 +95,8 @@ pub(crate) fn eval(
         episodes,
         seed,
         |n| progress.set(n, String::new),
-    );
+    )
+    .map_err(|e| input(anyhow!("{}: {e}", run.display())))?;
     progress.finish();
     let out = out.unwrap_or_else(|| {
         run.join("eval")

@@ -11,7 +11,8 @@ use crate::failure::{input, Failure};
 
 #[derive(clap::Args, Default)]
 pub(crate) struct Overrides {
-    /// Task: simple_spread or simple_tag_coop.
+    /// World: simple_spread, simple_tag_coop, or the path of a swarm description (.toml or
+    /// .json in the scenario format; see TRAINER.md).
     #[arg(long)]
     pub(crate) scenario: Option<String>,
     /// Algorithm: masac or mambpo.
@@ -29,7 +30,9 @@ pub(crate) struct Overrides {
     /// Worker threads for the per-agent updates.
     #[arg(long)]
     pub(crate) threads: Option<usize>,
-    /// Any config field, as TOML: `--set warmup_calls=100 --set log_alpha_init=-2.302585`.
+    /// Any config field, as TOML: `--set warmup_calls=100 --set log_alpha_init=-2.302585`; a
+    /// dotted key sets one key of the scenario: `--set scenario.robots.count=6` (a preset
+    /// becomes the swarm it describes, with that key changed).
     #[arg(long = "set", value_name = "FIELD=VALUE")]
     pub(crate) set: Vec<String>,
 }
@@ -46,14 +49,49 @@ pub(crate) fn apply_set(cfg: TrainConfig, assignments: &[String]) -> Result<Trai
         let (key, value) = a
             .split_once('=')
             .ok_or_else(|| anyhow!("--set {a:?}: expected FIELD=VALUE"))?;
-        let key = key.trim();
-        if !known.contains_key(key) {
-            return Err(anyhow!("--set {a:?}: unknown config field {key:?}"));
+        let mut path = key.trim().split('.');
+        let top = path.next().unwrap_or_default();
+        let inner: Vec<&str> = path.collect();
+        if !known.contains_key(top) {
+            return Err(anyhow!("--set {a:?}: unknown config field {top:?}"));
         }
         let parsed: toml::Table = toml::from_str(&format!("v = {}", value.trim()))
             .or_else(|_| toml::from_str(&format!("v = {:?}", value.trim())))
             .with_context(|| format!("--set {a:?}: value is not valid TOML"))?;
-        fields.insert(key.to_string(), parsed["v"].clone());
+        let value = parsed["v"].clone();
+        let Some((leaf, tables)) = inner.split_last() else {
+            fields.insert(top.to_string(), value);
+            continue;
+        };
+        // A dotted key changes one key inside a table field (the scenario), keeping the rest:
+        // the table as set so far, else as configured; a preset name becomes its description.
+        let mut whole = fields.get(top).unwrap_or(&known[top]).clone();
+        if let (toml::Value::String(name), "scenario") = (&whole, top) {
+            let preset = TrainConfig {
+                scenario: ScenarioName::parse(name)?,
+                ..cfg.clone()
+            };
+            whole = toml::Value::try_from(preset.world_spec()).context("scenario as TOML")?;
+            // The preset's prey policy now lives in the description.
+            fields.insert("prey_policy".into(), toml::Value::String("random".into()));
+        }
+        let mut table = whole
+            .as_table_mut()
+            .ok_or_else(|| anyhow!("--set {a:?}: {top} is not a table"))?;
+        for (depth, part) in tables.iter().enumerate() {
+            table = table
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                .as_table_mut()
+                .ok_or_else(|| {
+                    anyhow!(
+                        "--set {a:?}: {top}.{} is not a table",
+                        tables[..=depth].join(".")
+                    )
+                })?;
+        }
+        table.insert(leaf.to_string(), value);
+        fields.insert(top.to_string(), whole);
     }
     cfg.with_fields(fields).map_err(|e| anyhow!("--set: {e}"))
 }
@@ -93,7 +131,7 @@ pub(crate) fn new_run_base(config: Option<&std::path::Path>, o: &Overrides) -> R
 pub(crate) fn resolve(base: TrainConfig, o: &Overrides) -> Result<TrainConfig> {
     let mut cfg = base;
     if let Some(s) = &o.scenario {
-        cfg.scenario = ScenarioName::parse(s)?;
+        cfg.scenario = ScenarioName::from_arg(s)?;
     }
     if let Some(a) = &o.algo {
         cfg.algo = Algo::parse(a)?;

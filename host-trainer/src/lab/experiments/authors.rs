@@ -13,7 +13,8 @@
 
 use crate::config::{Algo, ScenarioName, TrainConfig};
 use crate::lab::conformance::push_torch_linear;
-use crate::masac::N_AGENTS;
+/// The authors' runs are of the paper's team of three.
+const N_AGENTS: usize = 3;
 use crate::nn::Net;
 use crate::run::checkpoint::{policy_file_name, save_policy, PolicyCheckpoint};
 use serde::Deserialize;
@@ -136,6 +137,7 @@ pub fn import(src: &Path, out: &Path) -> Result<Imported, String> {
         let obs_dim = match scenario {
             ScenarioName::SimpleSpread => 18,
             ScenarioName::SimpleTagCoop => 16,
+            ScenarioName::Swarm(_) => return Err(format!("{what}: not a paper scenario")),
         };
         let actors = doc
             .agents

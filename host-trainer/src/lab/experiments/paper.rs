@@ -1,22 +1,25 @@
 //! The numbers the paper reports, so that every measured figure can be printed next to its
 //! published counterpart. Source: the paper (Willemsen et al., MAMBPO; Fig. 3 captions, Sec. IV-C,
-//! Table 1, Table 3).
+//! Table 1, Table 3). A configured swarm has no published numbers: every function is `None`
+//! for it.
 
 use crate::config::ScenarioName;
 
 /// Fig. 3 captions: MAMBPO reaches MASAC (1 step)'s 5000-episode return after this many episodes.
-pub fn crossing_episodes(scenario: ScenarioName) -> u32 {
+pub fn crossing_episodes(scenario: ScenarioName) -> Option<u32> {
     match scenario {
-        ScenarioName::SimpleSpread => 2980,
-        ScenarioName::SimpleTagCoop => 1340,
+        ScenarioName::SimpleSpread => Some(2980),
+        ScenarioName::SimpleTagCoop => Some(1340),
+        ScenarioName::Swarm(_) => None,
     }
 }
 
 /// Fig. 3 captions: the sample-efficiency ratio ("about 1.7 / 3.7 times").
-pub fn efficiency_ratio(scenario: ScenarioName) -> f64 {
+pub fn efficiency_ratio(scenario: ScenarioName) -> Option<f64> {
     match scenario {
-        ScenarioName::SimpleSpread => 1.7,
-        ScenarioName::SimpleTagCoop => 3.7,
+        ScenarioName::SimpleSpread => Some(1.7),
+        ScenarioName::SimpleTagCoop => Some(3.7),
+        ScenarioName::Swarm(_) => None,
     }
 }
 
@@ -25,12 +28,13 @@ pub const TABLE1_EPISODES: [u32; 3] = [1250, 2500, 5000];
 
 /// Table 1: success (navigation) or catch (predator-prey) rate in percent, for MASAC (1 step) and
 /// MAMBPO, at [`TABLE1_EPISODES`].
-pub fn table1_percent(scenario: ScenarioName, mambpo: bool) -> [f64; 3] {
+pub fn table1_percent(scenario: ScenarioName, mambpo: bool) -> Option<[f64; 3]> {
     match (scenario, mambpo) {
-        (ScenarioName::SimpleSpread, false) => [0.3, 3.8, 25.9],
-        (ScenarioName::SimpleSpread, true) => [3.2, 20.1, 37.1],
-        (ScenarioName::SimpleTagCoop, false) => [43.5, 55.0, 76.3],
-        (ScenarioName::SimpleTagCoop, true) => [72.1, 97.8, 98.8],
+        (ScenarioName::SimpleSpread, false) => Some([0.3, 3.8, 25.9]),
+        (ScenarioName::SimpleSpread, true) => Some([3.2, 20.1, 37.1]),
+        (ScenarioName::SimpleTagCoop, false) => Some([43.5, 55.0, 76.3]),
+        (ScenarioName::SimpleTagCoop, true) => Some([72.1, 97.8, 98.8]),
+        (ScenarioName::Swarm(_), _) => None,
     }
 }
 
@@ -56,8 +60,8 @@ pub struct BiasRow {
 }
 
 /// Table 3 of the paper.
-pub fn table3(scenario: ScenarioName) -> BiasRow {
-    match scenario {
+pub fn table3(scenario: ScenarioName) -> Option<BiasRow> {
+    Some(match scenario {
         ScenarioName::SimpleSpread => BiasRow {
             real: -4.95,
             real_2se: 0.11,
@@ -72,7 +76,8 @@ pub fn table3(scenario: ScenarioName) -> BiasRow {
             predicted_2se: 0.29,
             bias_percent: 1.39,
         },
-    }
+        ScenarioName::Swarm(_) => return None,
+    })
 }
 
 /// Sec. IV-D: the final R² of the prey-velocity observation in predator-prey, "≈ 0.60".

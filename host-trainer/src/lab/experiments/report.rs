@@ -697,7 +697,7 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
         let ci = row.ci95.map(|c| c.ratio);
         let _ = writeln!(
             s,
-            "| {} | {} episodes{} | {:.2} | {} | {} | {} | {} episodes, {:.1}x | {} |",
+            "| {} | {} episodes{} | {:.2} | {} | {} | {} | {}, {} | {} |",
             scenario_stem(row.scenario),
             r.reference_episodes,
             if r.at_paper_length {
@@ -709,9 +709,16 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             reached,
             ratio,
             ratio_ci_text(ci),
-            paper::crossing_episodes(row.scenario),
-            paper::efficiency_ratio(row.scenario),
-            yes_no(ratio_inside(paper::efficiency_ratio(row.scenario), ci))
+            opt_text(paper::crossing_episodes(row.scenario), |c| format!(
+                "{c} episodes"
+            )),
+            opt_text(paper::efficiency_ratio(row.scenario), |r| format!(
+                "{r:.1}x"
+            )),
+            opt_text(paper::efficiency_ratio(row.scenario), |r| yes_no(
+                ratio_inside(r, ci)
+            )
+            .to_string())
         );
     }
     if report.efficiency.is_empty() {
@@ -732,13 +739,15 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             let ci = row.ci95.and_then(|c| c.at_baseline_final);
             let _ = writeln!(
                 s,
-                "\n{}: MASAC (1 step)'s {PAPER_FINAL_EPISODES}-episode value is {:.2}; MAMBPO's curve, {} episodes long, {reached}; 95 % CI {} (paper: after {} episodes, {:.1}x).",
+                "\n{}: MASAC (1 step)'s {PAPER_FINAL_EPISODES}-episode value is {:.2}; MAMBPO's curve, {} episodes long, {reached}; 95 % CI {}{}.",
                 scenario_stem(row.scenario),
                 f.target_value,
                 row.result.candidate_episodes,
                 ratio_ci_text(ci),
-                paper::crossing_episodes(row.scenario),
-                paper::efficiency_ratio(row.scenario)
+                match (paper::crossing_episodes(row.scenario), paper::efficiency_ratio(row.scenario)) {
+                    (Some(c), Some(r)) => format!(" (paper: after {c} episodes, {r:.1}x)"),
+                    _ => String::new(),
+                }
             );
         }
     }
@@ -918,10 +927,16 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     let _ = writeln!(s, "| scenario | group | checkpoint | samples | real | predicted | bias | paper real | paper predicted | paper bias |");
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for b in &report.bias {
-        let p = paper::table3(b.key.scenario);
+        let paper_cells =
+            paper::table3(b.key.scenario).map_or("— | — | —".to_string(), |p| {
+                format!(
+                    "{:.2} (± {:.2}) | {:.2} (± {:.2}) | {:+.2}%",
+                    p.real, p.real_2se, p.predicted, p.predicted_2se, p.bias_percent
+                )
+            });
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {:.2} (± {:.2}) | {:.2} (± {:.2}) | {:+.2}% | {:.2} (± {:.2}) | {:.2} (± {:.2}) | {:+.2}% |",
+            "| {} | {} | {} | {} | {:.2} (± {:.2}) | {:.2} (± {:.2}) | {:+.2}% | {paper_cells} |",
             scenario_stem(b.key.scenario),
             b.key.label(),
             b.episodes,
@@ -931,11 +946,6 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
             b.predicted.mean,
             b.predicted.two_standard_errors(),
             b.bias_percent(),
-            p.real,
-            p.real_2se,
-            p.predicted,
-            p.predicted_2se,
-            p.bias_percent
         );
     }
     if report.bias.is_empty() {
@@ -960,8 +970,8 @@ fn paper_table1(key: &GroupKey, episodes: u64) -> Option<f64> {
         .iter()
         .position(|&e| u64::from(e) == episodes)?;
     match (key.algo, key.grad_steps) {
-        (Algo::Masac, 1) => Some(paper::table1_percent(key.scenario, false)[col]),
-        (Algo::Mambpo, 10) => Some(paper::table1_percent(key.scenario, true)[col]),
+        (Algo::Masac, 1) => Some(paper::table1_percent(key.scenario, false)?[col]),
+        (Algo::Mambpo, 10) => Some(paper::table1_percent(key.scenario, true)?[col]),
         _ => None,
     }
 }
@@ -988,6 +998,11 @@ fn pm_percent(v: f64, sem: Option<f64>) -> String {
         Some(e) => format!("{:.1}% ± {:.1}", v * 100.0, e * 100.0),
         None => format!("{:.1}%", v * 100.0),
     }
+}
+
+/// A paper value as text, "—" where the paper has none (a configured swarm).
+fn opt_text<T>(v: Option<T>, show: impl FnOnce(T) -> String) -> String {
+    v.map_or_else(|| "—".to_string(), show)
 }
 
 fn yes_no(inside: Option<bool>) -> &'static str {

@@ -95,19 +95,42 @@ pub fn variant_of(config: &TrainConfig) -> String {
     let table =
         |c: &TrainConfig| toml::from_str::<toml::Table>(&c.identity_toml()).unwrap_or_default();
     let (this, default) = (table(config), table(&TrainConfig::default()));
-    this.iter()
-        .filter(|(k, v)| !NOT_A_VARIANT.contains(&k.as_str()) && default.get(*k) != Some(*v))
-        .map(|(k, v)| match v {
-            // The config's reals are f32; print them as such, not as their f64 widening.
-            toml::Value::Float(f) => format!("{k}={}", *f as f32),
-            v => format!("{k}={v}"),
-        })
+    // Runs of different swarms never share a group: a swarm is named by its size, task and a
+    // hash of its whole description.
+    let swarm = match &config.scenario {
+        ScenarioName::Swarm(spec) => {
+            let text = toml::to_string(spec).unwrap_or_default();
+            let hash = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+            });
+            vec![format!(
+                "swarm={}x{:?}#{:08x}",
+                spec.robots.count,
+                spec.task,
+                hash >> 32
+            )]
+        }
+        _ => Vec::new(),
+    };
+    swarm
+        .into_iter()
+        .chain(
+            this.iter()
+                .filter(|(k, v)| {
+                    !NOT_A_VARIANT.contains(&k.as_str()) && default.get(*k) != Some(*v)
+                })
+                .map(|(k, v)| match v {
+                    // The config's reals are f32; print them as such, not as their f64 widening.
+                    toml::Value::Float(f) => format!("{k}={}", *f as f32),
+                    v => format!("{k}={v}"),
+                }),
+        )
         .collect::<Vec<_>>()
         .join(", ")
 }
 
 /// Runs that differ only in their seed (and length).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct GroupKey {
     /// Scenario.
     pub scenario: ScenarioName,
@@ -125,6 +148,7 @@ impl GroupKey {
         let scenario = match self.scenario {
             ScenarioName::SimpleSpread => 0,
             ScenarioName::SimpleTagCoop => 1,
+            ScenarioName::Swarm(_) => 2,
         };
         let algo = match self.algo {
             Algo::Mambpo => 0,
@@ -172,6 +196,9 @@ impl GroupKey {
     }
 }
 
+// A scenario's numbers are validated (no NaN), so equality is an equivalence.
+impl Eq for GroupKey {}
+
 impl Ord for GroupKey {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.rank()
@@ -191,6 +218,7 @@ pub fn scenario_title(s: ScenarioName) -> &'static str {
     match s {
         ScenarioName::SimpleSpread => "Cooperative navigation (simple_spread)",
         ScenarioName::SimpleTagCoop => "Cooperative predator-prey (simple_tag_coop)",
+        ScenarioName::Swarm(_) => "Configured swarm",
     }
 }
 
@@ -199,5 +227,6 @@ pub fn scenario_stem(s: ScenarioName) -> &'static str {
     match s {
         ScenarioName::SimpleSpread => "spread",
         ScenarioName::SimpleTagCoop => "tag",
+        ScenarioName::Swarm(_) => "swarm",
     }
 }
