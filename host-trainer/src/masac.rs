@@ -888,10 +888,12 @@ mod tests {
         (a, logp)
     }
 
-    fn filled_learner() -> (Masac, TrainConfig) {
+    /// A learner of `n` agents with random batches and targets that differ from the online
+    /// networks. The plain-computation tests run for the paper's three agents and for five.
+    fn filled_learner(n: usize) -> (Masac, TrainConfig) {
         let cfg = tiny_config();
         let mut rng = stream_rng(11, Stream::Init);
-        let mut m = Masac::new(&cfg, N, OBS, &mut rng);
+        let mut m = Masac::new(&cfg, n, OBS, &mut rng);
         // Make the targets differ from the online networks so the test can tell them apart.
         for a in m.agents.iter_mut() {
             for p in a.actor_target.params.iter_mut() {
@@ -935,10 +937,16 @@ mod tests {
 
     #[test]
     fn critic_target_matches_plain_computation() {
-        let (mut m, cfg) = filled_learner();
+        for n in [N, 5] {
+            critic_target_matches_plain_computation_for(n);
+        }
+    }
+
+    fn critic_target_matches_plain_computation_for(n: usize) {
+        let (mut m, cfg) = filled_learner(n);
         let cx = Compute::flex();
         let rows = cfg.batch_size;
-        for i in 0..N {
+        for i in 0..n {
             let targets: Vec<&Net> = m.agents.iter().map(|a| &a.actor_target).collect();
             let h = m.hyper;
             let agent = m.agents[i].clone();
@@ -959,7 +967,7 @@ mod tests {
             let s = &m.scratch[i];
             let b = &s.critic_batch;
             for r in 0..rows {
-                let next_obs: Vec<f64> = b.next_obs[r * 9..(r + 1) * 9]
+                let next_obs: Vec<f64> = b.next_obs[r * n * OBS..(r + 1) * n * OBS]
                     .iter()
                     .map(|&v| v as f64)
                     .collect();
@@ -968,7 +976,8 @@ mod tests {
                 for (j, a) in m.agents.iter().enumerate() {
                     let k = (j * rows + r) * 2;
                     let eps = [s.target_eps[k] as f64, s.target_eps[k + 1] as f64];
-                    let (act, lp) = plain_policy(&a.actor_target, &next_obs[j * 3..j * 3 + 3], eps);
+                    let own_obs = &next_obs[j * OBS..(j + 1) * OBS];
+                    let (act, lp) = plain_policy(&a.actor_target, own_obs, eps);
                     joint_act.extend_from_slice(&act);
                     if j == i {
                         own_logp = lp;
@@ -981,7 +990,7 @@ mod tests {
                 let y = b.rew[r] as f64 + 0.95 * (q1.min(q2) - alpha * own_logp);
                 assert!(
                     (s.y[r] as f64 - y).abs() < 1e-4,
-                    "agent {i} row {r}: {} vs {y}",
+                    "{n} agents, agent {i} row {r}: {} vs {y}",
                     s.y[r]
                 );
             }
@@ -994,13 +1003,14 @@ mod tests {
     fn plain_actor_row(m: &Masac, i: usize, actor: &Net, r: usize) -> (f64, f64, f64) {
         let s = &m.scratch[i];
         let b = &s.actor_batch;
-        let obs: Vec<f64> = b.obs[r * 9..(r + 1) * 9]
+        let n = m.n_agents();
+        let obs: Vec<f64> = b.obs[r * n * OBS..(r + 1) * n * OBS]
             .iter()
             .map(|&v| v as f64)
             .collect();
         let eps = [s.actor_eps[2 * r] as f64, s.actor_eps[2 * r + 1] as f64];
-        let (a_i, logp) = plain_policy(actor, &obs[i * 3..i * 3 + 3], eps);
-        let mut act: Vec<f64> = b.act[r * 6..(r + 1) * 6]
+        let (a_i, logp) = plain_policy(actor, &obs[i * OBS..(i + 1) * OBS], eps);
+        let mut act: Vec<f64> = b.act[r * 2 * n..(r + 1) * 2 * n]
             .iter()
             .map(|&v| v as f64)
             .collect();
@@ -1038,19 +1048,26 @@ mod tests {
     /// `−lr · g / (|g| + ε)` with `g = −(mean log π + H̄)`.
     #[test]
     fn alpha_step_matches_plain_computation() {
-        let (mut m, _) = filled_learner();
+        for n in [N, 5] {
+            alpha_step_matches_plain_computation_for(n);
+        }
+    }
+
+    fn alpha_step_matches_plain_computation_for(n: usize) {
+        let (mut m, _) = filled_learner(n);
         let cx = Compute::flex();
         let h = m.hyper;
         let mut data = stream_rng(13, Stream::Learner);
-        let alpha_obs: Vec<f32> = (0..h.batch * 9)
+        let w = n * OBS;
+        let alpha_obs: Vec<f32> = (0..h.batch * w)
             .map(|_| crate::rng::standard_normal(&mut data))
             .collect();
-        for i in 0..N {
+        for i in 0..n {
             fill_normal(&mut data, &mut m.scratch[i].alpha_eps);
             let eps = m.scratch[i].alpha_eps.clone();
             let want_mean = (0..h.batch)
                 .map(|r| {
-                    let obs: Vec<f64> = alpha_obs[r * 9 + i * 3..r * 9 + i * 3 + 3]
+                    let obs: Vec<f64> = alpha_obs[r * w + i * OBS..r * w + (i + 1) * OBS]
                         .iter()
                         .map(|&v| v as f64)
                         .collect();
@@ -1107,10 +1124,16 @@ mod tests {
 
     #[test]
     fn actor_loss_and_gradient_match_plain_computation() {
-        let (mut m, _) = filled_learner();
+        for n in [N, 5] {
+            actor_loss_and_gradient_match_plain_computation_for(n);
+        }
+    }
+
+    fn actor_loss_and_gradient_match_plain_computation_for(n: usize) {
+        let (mut m, _) = filled_learner(n);
         let cx = Compute::flex();
         let h = m.hyper;
-        for i in 0..N {
+        for i in 0..n {
             // Each critic's backward pass runs on the rows where it is the minimum: both kinds
             // of row must be present for the test to check that split.
             // Shift critic 1's output bias to the middle of the two gaps around the median,
@@ -1137,12 +1160,13 @@ mod tests {
             // for every parameter, each with the step its f32 value really took: within 1e-5
             // of the gradient's largest entry (measured: below 1e-6, f32 rounding and the
             // kernels' fast tanh, exp and softplus; the old bound of 2e-3·(1 + |fd|) accepted
-            // 20 % errors on entries near 1e-2).
+            // 20 % errors on entries near 1e-2). Steps of ±2e-4: at ±1e-3 one row of the
+            // five-agent case crosses a ReLU or twin-min kink, which a difference cannot see.
             let fd: Vec<f64> = (0..grads.len())
                 .map(|k| {
                     let (mut plus, mut minus) = (before.clone(), before.clone());
-                    plus.params[k] += 1e-3;
-                    minus.params[k] -= 1e-3;
+                    plus.params[k] += 2e-4;
+                    minus.params[k] -= 2e-4;
                     let step = plus.params[k] as f64 - minus.params[k] as f64;
                     (plain_actor_loss(&m, i, &plus) - plain_actor_loss(&m, i, &minus)) / step
                 })
