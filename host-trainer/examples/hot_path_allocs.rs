@@ -31,7 +31,7 @@ fn count() {
         return;
     }
     let k = TOTAL.fetch_add(1, Ordering::Relaxed);
-    if k % SAMPLE == 0 {
+    if k.is_multiple_of(SAMPLE) {
         INSIDE.with(|c| c.set(true));
         let trace = std::backtrace::Backtrace::force_capture().to_string();
         SAMPLED.fetch_add(1, Ordering::Relaxed);

@@ -80,10 +80,9 @@ fn presets_keep_their_encoding_and_a_swarm_round_trips() {
         let algo_default = postcard::to_allocvec(&TrainConfig::default()).unwrap();
         assert_eq!(bytes[0], byte, "{scenario:?}");
         assert_eq!(bytes.len(), algo_default.len(), "{scenario:?}: one byte");
-        assert!(cfg.to_toml().starts_with(&format!(
-            "scenario = \"{}\"\n",
-            scenario.as_str()
-        )));
+        assert!(cfg
+            .to_toml()
+            .starts_with(&format!("scenario = \"{}\"\n", scenario.as_str())));
     }
     let spec: ScenarioSpec = toml::from_str(SIX).unwrap();
     let cfg = TrainConfig {
@@ -240,7 +239,10 @@ fn six_robots_train_resume_and_evaluate() {
         "--set=model_r2_episodes=2",
         "--set=checkpoint_every=2",
     ];
-    for (name, extra) in [("masac", &["--set=checkpoint_every=2"][..]), ("mambpo", &mambpo[..])] {
+    for (name, extra) in [
+        ("masac", &["--set=checkpoint_every=2"][..]),
+        ("mambpo", &mambpo[..]),
+    ] {
         let mut flags: Vec<&str> = vec![&scenario];
         flags.extend(SMALL);
         flags.extend(extra);
@@ -261,8 +263,14 @@ fn six_robots_train_resume_and_evaluate() {
         // The last episode's line (MAMBPO appends the final checkpoint's R² line after it).
         let last = metrics.iter().rev().find(|l| l.get("grad_steps").is_some());
         let last = last.unwrap();
-        assert!(last["grad_steps"].as_u64().unwrap() > 0, "{name}: learning ran");
-        assert!(last["losses/qf1_loss_5"].is_number(), "{name}: robot 5 learned");
+        assert!(
+            last["grad_steps"].as_u64().unwrap() > 0,
+            "{name}: learning ran"
+        );
+        assert!(
+            last["losses/qf1_loss_5"].is_number(),
+            "{name}: robot 5 learned"
+        );
         if name == "mambpo" {
             let r2 = &metrics.last().unwrap()["model/r2_reward"];
             assert!(r2.is_number(), "{r2}");
@@ -312,7 +320,10 @@ fn a_checkpoint_with_the_wrong_number_of_robots_is_refused() {
     let bad = dir.join("five-of-six.ckpt");
     save_policy(&bad, &ckpt).unwrap();
     let err = load_policy(&bad).unwrap_err().to_string();
-    assert!(err.contains("expected 6 agents") && err.contains("5 actors"), "{err}");
+    assert!(
+        err.contains("expected 6 agents") && err.contains("5 actors"),
+        "{err}"
+    );
     // The preset's prey policy does not leak into a swarm.
     assert_eq!(config_of(&run).prey_policy, PreyPolicyName::Random);
     assert!(matches!(

@@ -34,230 +34,32 @@
 //! this), and either switch can be turned off for comparison.
 
 pub mod model;
+mod model_buffer;
 pub mod quality;
+mod rollout;
+mod settings;
+
+pub use model_buffer::{drawn_model_indices, is_critic_draw, ModelBuffer, NOT_GENERATED};
+use rollout::{
+    gaussian_sample, rollout_actions, row_rng, splitmix, RolloutRows, Samples, DRAW_ROWS,
+    STORE_ROWS,
+};
+pub use rollout::{KeyedRollout, RolloutDraws};
+pub use settings::MambpoSettings;
 
 use crate::buffer::{Batch, ReplayBuffer, RowDims, TransitionSource};
 use crate::config::TrainConfig;
 use crate::kernels::parallel::for_each_parallel;
-use crate::mambpo::model::{ModelConfig, ModelError, ModelState, Prediction, WorldModel};
+use crate::mambpo::model::{ModelError, ModelState, Prediction, WorldModel};
 use crate::mambpo::quality::{one_step_samples, ModelQualityReport};
 use crate::masac::{Masac, ACT_DIM};
-use crate::nn::{actor_sample, Compute};
-use crate::rng::{fill_normal_pairs, index, Draws, Rng};
+use crate::nn::Compute;
+use crate::rng::{Draws, Rng};
 use crate::trainer::{HookContext, ModelHook};
-use firmware_sim::world::swarm::ScenarioSpec;
 use rand_core::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
-
-/// The MAMBPO-specific part of the run configuration, resolved from [`TrainConfig`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct MambpoSettings {
-    /// Ensemble and optimiser.
-    pub model: ModelConfig,
-    /// Learner calls between model trainings (250).
-    pub train_every: u64,
-    /// Training happens only when B_env holds more than this many rows (256).
-    pub train_min_rows: usize,
-    /// Adam steps per training (500).
-    pub train_steps: u32,
-    /// Rows per model batch (512).
-    pub train_batch: usize,
-    /// Rollouts per gradient step; M = this · G (2000).
-    pub rollouts_per_grad_step: usize,
-    /// Rows per actor-critic batch (256).
-    pub ac_batch: usize,
-    /// Real rows per actor-critic batch (25).
-    pub real_rows: usize,
-    /// Shortcut 1: evaluate only each row's chosen member.
-    pub chosen_member_only: bool,
-    /// Shortcut 2: generate only the rows the gradient steps will draw.
-    pub drawn_rows_only: bool,
-    /// Shortcut 3 (with shortcut 2): a drawn row that no critic batch draws gets its start
-    /// observation and actions only, without the model. Not a run-configuration field (the
-    /// checkpoint format stays as it is); on by default, off for the bench's comparison.
-    pub critic_rows_only: bool,
-    /// Episodes between checkpoints, where the one-step R² is measured (250).
-    pub checkpoint_every: u64,
-    /// Evaluation episodes of each R² measurement (250; 0 = off).
-    pub r2_episodes: u64,
-    /// The world: its N and episode length shape the hook, and the R² episodes run in it.
-    pub world: ScenarioSpec,
-    /// Run seed (derives the R² episodes' streams).
-    pub seed: u64,
-    /// Threads for model training, model prediction and the rollout actors (results do not
-    /// depend on it).
-    pub threads: usize,
-}
-
-impl MambpoSettings {
-    /// The settings of a run configuration.
-    pub fn from_config(cfg: &TrainConfig) -> Self {
-        Self {
-            model: ModelConfig {
-                members: cfg.model_ensemble,
-                hidden: cfg.model_hidden,
-                learning_rate: cfg.model_lr as f64,
-                weight_decay: cfg.model_weight_decay as f64,
-                ..ModelConfig::default()
-            },
-            train_every: cfg.model_train_every,
-            // SPEC §7: `|B_env| > 256`, the actor-critic batch size in the code.
-            train_min_rows: cfg.batch_size,
-            train_steps: cfg.model_train_steps,
-            train_batch: cfg.model_batch_size,
-            rollouts_per_grad_step: cfg.model_rollouts_per_grad_step,
-            ac_batch: cfg.batch_size,
-            real_rows: cfg.real_rows,
-            chosen_member_only: cfg.model_chosen_member_only,
-            drawn_rows_only: cfg.model_drawn_rows_only,
-            critic_rows_only: true,
-            checkpoint_every: cfg.checkpoint_every,
-            r2_episodes: cfg.model_r2_episodes,
-            world: cfg.world_spec(),
-            seed: cfg.seed,
-            threads: cfg.threads,
-        }
-    }
-}
-
-impl MambpoSettings {
-    /// Learning agents N.
-    pub fn n_agents(&self) -> usize {
-        self.world.robots.count
-    }
-
-    /// Learner calls per episode.
-    pub fn episode_len(&self) -> u64 {
-        self.world.episode_len as u64
-    }
-}
-
-/// The B_model indices that `grad_steps` gradient steps of `n_agents` agents will draw from a
-/// source of `model_rows` rows, given the replay stream they start from; in draw order, with
-/// repeats.
-///
-/// This replays [`crate::masac::Masac::gradient_step`]'s sampling: per step, `2·N` batches (the
-/// critic batches of agents 0..N, then their actor batches), each drawing `batch − real_rows`
-/// AC indices and then `real_rows` real indices through [`crate::buffer::sample_batch`]. A test
-/// checks it against the indices a real gradient step requests.
-#[allow(clippy::too_many_arguments)]
-pub fn drawn_model_indices(
-    replay: &Rng,
-    n_agents: usize,
-    grad_steps: u32,
-    batch: usize,
-    real_rows: usize,
-    model_rows: usize,
-    real_len: usize,
-) -> Vec<usize> {
-    let mut rng = replay.clone();
-    let ac_rows = batch - real_rows;
-    let mut out = Vec::with_capacity(grad_steps as usize * 2 * n_agents * ac_rows);
-    for _ in 0..grad_steps {
-        for _ in 0..2 * n_agents {
-            for _ in 0..ac_rows {
-                out.push(index(&mut rng, model_rows));
-            }
-            for _ in 0..real_rows {
-                index(&mut rng, real_len);
-            }
-        }
-    }
-    out
-}
-
-/// Whether draw number `position` of [`drawn_model_indices`] belongs to a critic batch (the
-/// first `N` of each gradient step's `2·N` batches) rather than an actor batch.
-pub fn is_critic_draw(position: usize, ac_rows: usize, n_agents: usize) -> bool {
-    (position / ac_rows) % (2 * n_agents) < n_agents
-}
-
-/// B_model: M logical rows, of which the generated ones are stored in `rows`.
-///
-/// `slot[i]` is where logical row `i` is stored, or [`NOT_GENERATED`]. Asking for a row that was
-/// not generated is a bug in the drawn-rows prediction; it is counted in `misses` and turned into
-/// an error at the next learner call, instead of silently training on a wrong row.
-#[derive(Debug)]
-pub struct ModelBuffer {
-    rows: ReplayBuffer,
-    slot: Vec<u32>,
-    /// Per stored row: generated without the model (shortcut 3), so only `(o, a)` are valid.
-    obs_act_only: Vec<bool>,
-    logical_len: usize,
-    misses: AtomicUsize,
-}
-
-/// Marks a logical B_model row that was not generated.
-pub const NOT_GENERATED: u32 = u32::MAX;
-
-impl ModelBuffer {
-    fn new(dims: RowDims, capacity: usize) -> Self {
-        Self {
-            rows: ReplayBuffer::new(dims, capacity),
-            slot: vec![NOT_GENERATED; capacity],
-            obs_act_only: Vec::with_capacity(capacity),
-            logical_len: 0,
-            misses: AtomicUsize::new(0),
-        }
-    }
-
-    /// Rows actually generated at the last rollout.
-    pub fn generated(&self) -> usize {
-        self.rows.len()
-    }
-
-    /// The stored copy of logical row `i`, if it was generated.
-    pub fn stored(&self, i: usize) -> Option<usize> {
-        match self.slot.get(i) {
-            Some(&s) if s != NOT_GENERATED => Some(s as usize),
-            _ => None,
-        }
-    }
-
-    /// The underlying storage of the generated rows (in generation order).
-    pub fn storage(&self) -> &ReplayBuffer {
-        &self.rows
-    }
-
-    /// Whether stored row `s` holds `(o, a)` only (its reward and successor were not generated).
-    pub fn is_obs_act_only(&self, s: usize) -> bool {
-        self.obs_act_only[s]
-    }
-
-    fn miss(&self, batch: &mut Batch, row: usize) {
-        self.misses.fetch_add(1, Ordering::Relaxed);
-        // Keep the batch well-formed; the run stops at the next learner call.
-        self.rows.copy_row(0, batch, row);
-    }
-}
-
-impl TransitionSource for ModelBuffer {
-    fn len(&self) -> usize {
-        self.logical_len
-    }
-
-    fn copy_row(&self, idx: usize, batch: &mut Batch, row: usize) {
-        match self.stored(idx) {
-            Some(s) if !self.obs_act_only[s] => self.rows.copy_row(s, batch, row),
-            _ => self.miss(batch, row),
-        }
-    }
-
-    fn copy_obs_act(&self, idx: usize, batch: &mut Batch, row: usize) {
-        match self.stored(idx) {
-            Some(s) => self.rows.copy_row(s, batch, row),
-            None => self.miss(batch, row),
-        }
-    }
-
-    fn prefetch(&self, idx: usize) {
-        if let Some(s) = self.stored(idx) {
-            self.rows.prefetch(s);
-        }
-    }
-}
 
 /// Wall time and work of the hook, accumulated since the last [`Mambpo::take_profile`].
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -302,135 +104,6 @@ pub struct Mambpo {
     quality: Option<ModelQualityReport>,
     /// The rollout's draws' noise and start observations, kept for the next rollout.
     rollout_scratch: (Vec<f32>, Vec<f32>),
-}
-
-/// The generator of logical row `row` of the rollout keyed `key`.
-fn row_rng(key: u64, row: usize) -> Rng {
-    Rng::seed_from_u64(splitmix(key ^ splitmix(row as u64 ^ 0x05EE_D0FB_0DE1)))
-}
-
-fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// The random draws of the rollout rows, drawn from each row's own generator in this order:
-/// the start row in B_env, the member, then the noise: action noise (N·2), observation noise
-/// (D_o), reward noise (1). A row without the model draws its action noise only: the same
-/// values, the first pairs of the same stream.
-struct RolloutRows {
-    start: Vec<usize>,
-    member: Vec<usize>,
-    /// `rows × noise_len`, row-major; a row without the model fills its first N·2 values.
-    noise: Vec<f32>,
-    noise_len: usize,
-}
-
-impl RolloutRows {
-    fn noise(&self, r: usize) -> &[f32] {
-        &self.noise[r * self.noise_len..(r + 1) * self.noise_len]
-    }
-}
-
-/// Where each rollout row's draws come from: its start row in B_env, its ensemble member and
-/// its noise (`[action noise of every agent | observation noise | reward noise]`, as many
-/// values as `noise` holds). Called from parallel tasks, in any order.
-pub trait RolloutDraws: Sync {
-    /// The draws of logical B_model row `row`: `(start row < real_len, member < members)`.
-    fn draw(
-        &self,
-        row: usize,
-        real_len: usize,
-        members: usize,
-        noise: &mut [f32],
-    ) -> (usize, usize);
-}
-
-/// The run's rollout draws: row `row` of the rollout keyed `key` draws from its own
-/// counter-based stream, so rows can be drawn on any thread in any order with the same result.
-#[derive(Debug, Clone, Copy)]
-pub struct KeyedRollout(pub u64);
-
-impl RolloutDraws for KeyedRollout {
-    fn draw(
-        &self,
-        row: usize,
-        real_len: usize,
-        members: usize,
-        noise: &mut [f32],
-    ) -> (usize, usize) {
-        let mut rng = row_rng(self.0, row);
-        let start = index(&mut rng, real_len);
-        let member = index(&mut rng, members);
-        fill_normal_pairs(&mut rng, noise);
-        (start, member)
-    }
-}
-
-/// Rows per parallel task of the rollout draws.
-const DRAW_ROWS: usize = 256;
-
-/// Rows per task of [`rollout_actions`]: an actor's two hidden activations for this many rows
-/// (2 × 256 KiB) stay in a core's L2 cache, where those of a whole half of the ~10,000 rollout
-/// rows (2 × 2.5 MiB) did not.
-const ROLLOUT_ACTOR_ROWS: usize = 512;
-
-/// The online actors' stochastic actions for the rollout rows (`obs` joint, row-major; each
-/// row's action noise from its draws), joint and row-major. Each agent's rows run in blocks of
-/// [`ROLLOUT_ACTOR_ROWS`], as tasks that balance over the threads and gather their own inputs;
-/// rows are independent, and the blocks do not depend on the thread count.
-fn rollout_actions(
-    cx: &Compute,
-    masac: &Masac,
-    obs_dim: usize,
-    obs: &[f32],
-    draws: &RolloutRows,
-    threads: usize,
-) -> Vec<f32> {
-    let n = draws.start.len();
-    let n_agents = masac.n_agents();
-    let (o_dim, a_dim) = (obs_dim * n_agents, ACT_DIM * n_agents);
-    // (agent, rows, the agent's actions on them)
-    let mut tasks: Vec<(usize, std::ops::Range<usize>, Vec<f32>)> = (0..n_agents)
-        .flat_map(|j| {
-            (0..n)
-                .step_by(ROLLOUT_ACTOR_ROWS)
-                .map(move |start| (j, start..(start + ROLLOUT_ACTOR_ROWS).min(n), Vec::new()))
-        })
-        .collect();
-    for_each_parallel(&mut tasks, threads, |(j, rows, agent_act)| {
-        let k = rows.len();
-        let mut agent_obs = crate::kernels::scratch::Buf::uninit(k * obs_dim);
-        let mut eps = crate::kernels::scratch::Buf::uninit(k * ACT_DIM);
-        for (t, r) in rows.clone().enumerate() {
-            agent_obs[t * obs_dim..(t + 1) * obs_dim]
-                .copy_from_slice(&obs[r * o_dim + *j * obs_dim..][..obs_dim]);
-            eps[t * ACT_DIM..(t + 1) * ACT_DIM]
-                .copy_from_slice(&draws.noise(r)[*j * ACT_DIM..][..ACT_DIM]);
-        }
-        *agent_act = vec![0.0f32; k * ACT_DIM];
-        let mut logp = crate::kernels::scratch::Buf::uninit(k);
-        actor_sample(
-            cx,
-            &masac.agents[*j].actor,
-            masac.clamp(),
-            &agent_obs,
-            k,
-            &eps,
-            agent_act,
-            &mut logp,
-        );
-    });
-    let mut act = vec![0.0f32; n * a_dim];
-    for (j, rows, agent_act) in &tasks {
-        for (t, r) in rows.clone().enumerate() {
-            act[r * a_dim + j * ACT_DIM..][..ACT_DIM]
-                .copy_from_slice(&agent_act[t * ACT_DIM..][..ACT_DIM]);
-        }
-    }
-    act
 }
 
 impl Mambpo {
@@ -785,35 +458,6 @@ impl Mambpo {
                 place: (0..nm as u32).map(|m| (0, m)).collect(),
                 width: d,
             })
-        }
-    }
-}
-
-/// Rows per parallel task when the rollout rows are stored into B_model.
-const STORE_ROWS: usize = 512;
-
-/// The sampled `[ô' | r̂]` of the modelled rollout rows, in the order the model produced them:
-/// per member group (one group when every member ran on every row).
-struct Samples {
-    groups: Vec<Vec<f32>>,
-    /// For the m-th modelled row: its group and its position in the group.
-    place: Vec<(u32, u32)>,
-    width: usize,
-}
-
-impl Samples {
-    /// The sample of the m-th modelled row.
-    fn row(&self, m: usize) -> &[f32] {
-        let (g, j) = self.place[m];
-        &self.groups[g as usize][j as usize * self.width..][..self.width]
-    }
-}
-
-crate::wide_fn! {
-    /// `out = mean + e^{log_var/2}·noise`, element by element.
-    fn gaussian_sample(out: &mut [f32], mean: &[f32], log_var: &[f32], noise: &[f32]) {
-        for (((v, &mu), &lv), &z) in out.iter_mut().zip(mean).zip(log_var).zip(noise) {
-            *v = mu + crate::kernels::fastmath::exp(0.5 * lv) * z;
         }
     }
 }
