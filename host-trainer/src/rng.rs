@@ -28,8 +28,9 @@ pub enum Stream {
     Init = 6,
 }
 
-/// SplitMix64 finaliser: a bijective mixer, so distinct (seed, stream) pairs give distinct seeds.
-fn mix(mut z: u64) -> u64 {
+/// SplitMix64 finaliser: a bijective mixer, so distinct (seed, stream) pairs give distinct seeds
+/// (and every derived seed of the trainer is spread over the whole 64-bit range).
+pub fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -38,7 +39,7 @@ fn mix(mut z: u64) -> u64 {
 
 /// The generator of `stream` for the run seeded with `seed`.
 pub fn stream_rng(seed: u64, stream: Stream) -> Rng {
-    Rng::seed_from_u64(mix(seed) ^ mix(0xA5A5_0000 + stream as u64))
+    Rng::seed_from_u64(splitmix64(seed) ^ splitmix64(0xA5A5_0000 + stream as u64))
 }
 
 /// Where a learner's random draws come from: a seeded stream ([`Rng`], what `train` uses), or

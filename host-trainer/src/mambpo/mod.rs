@@ -41,8 +41,7 @@ mod settings;
 
 pub use model_buffer::{drawn_model_indices, is_critic_draw, ModelBuffer, NOT_GENERATED};
 use rollout::{
-    gaussian_sample, rollout_actions, row_rng, splitmix, RolloutRows, Samples, DRAW_ROWS,
-    STORE_ROWS,
+    gaussian_sample, rollout_actions, row_rng, RolloutRows, Samples, DRAW_ROWS, STORE_ROWS,
 };
 pub use rollout::{KeyedRollout, RolloutDraws};
 pub use settings::MambpoSettings;
@@ -54,7 +53,7 @@ use crate::mambpo::model::{ModelError, ModelState, Prediction, WorldModel};
 use crate::mambpo::quality::{one_step_samples, ModelQualityReport};
 use crate::masac::{Masac, ACT_DIM};
 use crate::nn::Compute;
-use crate::rng::{Draws, Rng};
+use crate::rng::{splitmix64, Draws, Rng};
 use crate::trainer::{HookContext, ModelHook};
 use rand_core::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -471,7 +470,7 @@ pub fn make_hook(
     obs_dim: usize,
     cx: &Compute,
 ) -> Result<Box<dyn ModelHook>, String> {
-    let mut init = Rng::seed_from_u64(splitmix(cfg.seed ^ 0x4D4F_4445_4C49_4E49));
+    let mut init = Rng::seed_from_u64(splitmix64(cfg.seed ^ 0x4D4F_4445_4C49_4E49));
     let hook = Mambpo::new(MambpoSettings::from_config(cfg), obs_dim, &mut init, cx)
         .map_err(|e| format!("world model: {e}"))?;
     Ok(Box::new(hook))
@@ -625,7 +624,7 @@ impl Mambpo {
         cx: &Compute,
         episode: u64,
     ) -> Result<ModelQualityReport, ModelError> {
-        let eval_seed = splitmix(self.settings.seed ^ 0x0052_325F_4556_414C);
+        let eval_seed = splitmix64(self.settings.seed ^ 0x0052_325F_4556_414C);
         let mut rng = row_rng(eval_seed, episode as usize);
         let samples = one_step_samples(
             &self.model,

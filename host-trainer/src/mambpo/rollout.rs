@@ -3,19 +3,12 @@
 use crate::kernels::parallel::for_each_parallel;
 use crate::masac::{Masac, ACT_DIM};
 use crate::nn::{actor_sample, Compute};
-use crate::rng::{fill_normal_pairs, index, Rng};
+use crate::rng::{fill_normal_pairs, index, splitmix64, Rng};
 use rand_core::SeedableRng;
 
 /// The generator of logical row `row` of the rollout keyed `key`.
 pub(super) fn row_rng(key: u64, row: usize) -> Rng {
-    Rng::seed_from_u64(splitmix(key ^ splitmix(row as u64 ^ 0x05EE_D0FB_0DE1)))
-}
-
-pub(super) fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    Rng::seed_from_u64(splitmix64(key ^ splitmix64(row as u64 ^ 0x05EE_D0FB_0DE1)))
 }
 
 /// The random draws of the rollout rows, drawn from each row's own generator in this order:
