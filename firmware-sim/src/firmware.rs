@@ -1,32 +1,45 @@
 //! One robot's firmware, and a swarm of them driving the particle world.
 //!
 //! This is Centralized Learning for Decentralized Execution made concrete. After training each
-//! robot is an independent [`Robot`]: it owns the weights decoded from *its own* blob bytes, knows
-//! its agent index and scenario, optionally owns a seeded generator for stochastic actions, and
-//! maps *its own* observation to an action. Nothing in a robot can see another robot.
+//! robot is an independent [`Robot`]: it owns *its own* blob bytes and runs them in place as a
+//! `policy-core` [`RuntimeActor`] (any layer sizes up to [`MAX_LAYER_WIDTH`]), knows its agent
+//! index and the world it was trained for, optionally owns a seeded generator for stochastic
+//! actions, and maps *its own* observation to an action. Nothing in a robot can see another robot.
 //!
 //! Layers, top to bottom:
-//! * [`Swarm`]: loads `robot_<i>.blob` for every robot from a directory and runs evaluation
-//!   episodes; each step it writes robot *i*'s observation into one buffer and hands only that
-//!   buffer to robot *i*;
-//! * [`Robot::boot`]: validates the blob (structure and CRC in `policy-core`, then scenario, agent
-//!   index and layer sizes here) and runs the boot self-test on the blob's golden pairs;
+//! * [`Swarm`]: N robots for one world ([`WorldIdentity`]: team size, scenario fingerprint,
+//!   observation length). [`Swarm::load_export`] reads an export directory (`robot_<i>.blob` and
+//!   `swarm.json`, whose scenario spec says which world; without one, the preset of the blobs'
+//!   scenario). Each step it writes robot *i*'s observation into one buffer and hands only that
+//!   buffer to robot *i*, in a [`SwarmWorld`] (any N) or, for the paper's presets, the 3-robot
+//!   [`Env`] (the same numbers bit for bit);
+//! * [`Robot::boot_in`]: validates the blob (structure and CRC in `policy-core`, then scenario,
+//!   agent index, team size, world fingerprint, observation and action lengths here) and runs the
+//!   boot self-test on the blob's golden pairs;
 //! * [`Robot::control_step`]: observation → action, no allocation;
-//! * [`OnboardActor`]: the one place that dispatches between the spread (18-dim) and tag
-//!   (16-dim) actor types.
+//! * [`OnboardActor`]: the robot's runtime-sized actor.
 
 use std::path::{Path, PathBuf};
 
 use policy_core::blob::{self, SelfTestReport, SELF_TEST_TOLERANCE};
-use policy_core::{BlobError, BlobMeta, Policy, SelfTestError, SpreadActor, TagActor};
+use policy_core::runtime::{MAX_HIDDEN, MAX_OBS};
+use policy_core::{BlobError, BlobMeta, RuntimeActor, SelfTestError, SumOrder};
 use rand_core::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::manifest::{check_swarm, ManifestError, SwarmDifference, SwarmManifest, MANIFEST_FILE};
+use crate::world::swarm::{ScenarioSpec, SwarmError, SwarmInfo, SwarmTracker, SwarmWorld};
 use crate::world::{
-    episode_rng, Env, EnvConfig, EpisodeOutcome, EpisodeTracker, ObsBuf, Scenario, StepInfo, Vec2,
-    ACT_DIM, EPISODE_LEN, N_AGENTS,
+    episode_rng, Env, EpisodeOutcome, EpisodeTracker, ObsBuf, Scenario, StepInfo, Vec2, ACT_DIM,
+    EPISODE_LEN, N_AGENTS,
 };
+
+/// The widest layer (h1, h2) the onboard actor runs; a wider blob is refused at boot with
+/// [`BlobError::LayerTooLarge`]. 256 keeps the stack per action near 2.6 KiB, within a
+/// Cortex-M4's budget; the observation may be up to [`MAX_OBS_LEN`] numbers.
+pub const MAX_LAYER_WIDTH: usize = MAX_HIDDEN;
+/// The longest observation the onboard actor takes.
+pub const MAX_OBS_LEN: usize = MAX_OBS;
 
 /// Why a robot refused to start (or a swarm could not be assembled). Every variant names the
 /// robot it is about.
@@ -42,7 +55,7 @@ pub enum FirmwareError {
         /// The I/O error.
         cause: std::io::Error,
     },
-    /// `policy-core` rejected the bytes (truncated, corrupted, bad header, wrong layer sizes…).
+    /// `policy-core` rejected the bytes (truncated, corrupted, bad header, layers too wide…).
     #[error("robot {robot}: invalid blob: {cause}")]
     Blob {
         /// Robot (agent) index.
@@ -68,6 +81,58 @@ pub enum FirmwareError {
         /// Agent index recorded in the blob.
         found: u8,
     },
+    /// The blob was trained in a team of another size.
+    #[error(
+        "robot {robot}: blob was trained in a team of {blob} robots (n_robots), but the world \
+         has {world}"
+    )]
+    WrongTeamSize {
+        /// Robot (agent) index.
+        robot: usize,
+        /// The blob's `n_robots`.
+        blob: u16,
+        /// The world's N.
+        world: usize,
+    },
+    /// The blob was trained in another world (its scenario fingerprint differs).
+    #[error(
+        "robot {robot}: blob was trained in world {blob:#018x} (scenario fingerprint), but the \
+         swarm runs world {world:#018x}"
+    )]
+    WrongWorld {
+        /// Robot (agent) index.
+        robot: usize,
+        /// The blob's fingerprint.
+        blob: u64,
+        /// The world's `ScenarioSpec::fingerprint`.
+        world: u64,
+    },
+    /// The blob's input layer does not take the world's observation.
+    #[error("robot {robot}: blob takes observations of {blob} numbers, the world gives {world}")]
+    WrongObservation {
+        /// Robot (agent) index.
+        robot: usize,
+        /// The blob's `obs` layer size.
+        blob: usize,
+        /// The world's observation length.
+        world: usize,
+    },
+    /// The blob's action is not the world's 2-D force direction.
+    #[error("robot {robot}: blob has {blob} action outputs, the world takes {ACT_DIM}")]
+    WrongActionSize {
+        /// Robot (agent) index.
+        robot: usize,
+        /// The blob's `act` layer size.
+        blob: usize,
+    },
+    /// There are not as many blobs as the world has robots.
+    #[error("the world has {world} robots, but there are {blobs} blobs")]
+    WrongRobotCount {
+        /// Blobs given (or `robot_<i>.blob` files found).
+        blobs: usize,
+        /// The world's N.
+        world: usize,
+    },
     /// The boot self-test did not reproduce the trainer's golden actions.
     #[error("robot {robot}: boot self-test failed, refusing to start: {cause}")]
     SelfTest {
@@ -82,13 +147,15 @@ pub enum FirmwareError {
         /// Robot (agent) index.
         robot: usize,
     },
-    /// A file in the blob directory claims a robot the scenario does not have.
-    #[error("{path}: the swarm has robots 0..{N_AGENTS} only")]
+    /// A file in the blob directory claims a robot the world does not have.
+    #[error("{path}: the swarm has robots 0..{n_robots} only")]
     ExtraRobot {
         /// The unexpected blob file.
         path: PathBuf,
+        /// The world's N.
+        n_robots: usize,
     },
-    /// The blob directory itself cannot be listed.
+    /// The blobs are not one co-trained swarm.
     #[error("the blobs do not form one swarm: {}", .differences.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
     MixedSwarm {
         /// Every difference found.
@@ -97,6 +164,9 @@ pub enum FirmwareError {
     /// The manifest beside the blobs could not be read.
     #[error("swarm manifest: {0}")]
     Manifest(#[from] ManifestError),
+    /// The world's scenario spec is not a world (or not one the built-in task can run).
+    #[error("the swarm's world: {0}")]
+    World(#[from] SwarmError),
     /// The blob directory could not be listed.
     #[error("cannot list blob directory {path}: {cause}")]
     Directory {
@@ -107,125 +177,165 @@ pub enum FirmwareError {
     },
 }
 
-/// The policy-core scenario id a world scenario is stored under.
-fn blob_scenario(scenario: Scenario) -> blob::Scenario {
+/// The world scenario of a blob's scenario id (`None` for a configured swarm).
+fn world_scenario(scenario: blob::Scenario) -> Option<Scenario> {
     match scenario {
-        Scenario::SimpleSpread => blob::Scenario::SimpleSpread,
-        Scenario::SimpleTagCoop => blob::Scenario::SimpleTagCoop,
+        blob::Scenario::SimpleSpread => Some(Scenario::SimpleSpread),
+        blob::Scenario::SimpleTagCoop => Some(Scenario::SimpleTagCoop),
+        blob::Scenario::Swarm => None,
     }
 }
 
-/// The world scenario of a blob's scenario id.
-fn world_scenario(scenario: blob::Scenario) -> Scenario {
+/// The preset spec of a paper scenario.
+pub fn preset_spec(scenario: Scenario) -> ScenarioSpec {
     match scenario {
-        blob::Scenario::SimpleSpread => Scenario::SimpleSpread,
-        blob::Scenario::SimpleTagCoop => Scenario::SimpleTagCoop,
+        Scenario::SimpleSpread => ScenarioSpec::simple_spread(),
+        Scenario::SimpleTagCoop => ScenarioSpec::simple_tag_coop(),
     }
 }
 
-/// The decoded weights of one robot: the only place where the two scenarios' actor types differ.
-/// Boxed because one actor is ~77 KB; the box is made once at boot, never in the control step.
-#[derive(Clone, Debug)]
-pub enum OnboardActor {
-    /// simple_spread: 18 → 128 → 128 → 2.
-    Spread(Box<SpreadActor>),
-    /// simple_tag_coop: 16 → 128 → 128 → 2.
-    Tag(Box<TagActor>),
+/// The paper scenario a spec runs, if it is one: the spread preset exactly, or the tag preset
+/// with either prey policy (the blob format's scenarios 0 and 1: 3 robots, the full 18- or
+/// 16-number observation, action scale 5 or 3).
+pub fn preset_of(spec: &ScenarioSpec) -> Option<Scenario> {
+    if *spec == ScenarioSpec::simple_spread() {
+        return Some(Scenario::SimpleSpread);
+    }
+    let mut tag = ScenarioSpec::simple_tag_coop();
+    tag.prey.policy = spec.prey.policy;
+    (*spec == tag).then_some(Scenario::SimpleTagCoop)
 }
 
-/// A decoded blob before the firmware has judged its self-test.
-struct Decoded {
-    actor: OnboardActor,
-    meta: BlobMeta,
-    self_test: Result<SelfTestReport, SelfTestError>,
+/// The scenario id a blob trained in `spec` is stored under: 0 or 1 for the paper's presets
+/// ([`preset_of`]), 2 ([`blob::Scenario::Swarm`]) for any other world.
+pub fn blob_scenario(spec: &ScenarioSpec) -> blob::Scenario {
+    match preset_of(spec) {
+        Some(Scenario::SimpleSpread) => blob::Scenario::SimpleSpread,
+        Some(Scenario::SimpleTagCoop) => blob::Scenario::SimpleTagCoop,
+        None => blob::Scenario::Swarm,
+    }
 }
 
-/// Runs `$body` with `$actor` bound to the concrete actor and `$obs_dim` to its input size, so
-/// every operation is written once for both scenarios.
-macro_rules! with_actor {
-    ($self:expr, |$actor:ident, $obs_dim:ident| $body:expr) => {
-        match $self {
-            OnboardActor::Spread($actor) => {
-                #[allow(dead_code)]
-                const $obs_dim: usize = 18;
-                $body
-            }
-            OnboardActor::Tag($actor) => {
-                #[allow(dead_code)]
-                const $obs_dim: usize = 16;
-                $body
-            }
-        }
-    };
+/// What every robot's blob must agree with: the world the swarm runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldIdentity {
+    /// The world's spec.
+    pub spec: ScenarioSpec,
+    /// N.
+    pub n_robots: usize,
+    /// `spec.fingerprint()`.
+    pub fingerprint: u64,
+    /// One robot's observation length.
+    pub obs_dim: usize,
+    /// The paper scenario, when the world is one ([`preset_of`]).
+    pub preset: Option<Scenario>,
 }
 
-/// First `N` entries of an observation as the f32 the network takes (`N` ≤ 18 by construction).
-fn obs_f32<const N: usize>(obs: &ObsBuf) -> [f32; N] {
-    core::array::from_fn(|k| obs[k] as f32)
-}
-
-impl OnboardActor {
-    /// Decodes `bytes` into the actor type of `scenario` and returns it with the blob's
-    /// metadata and self-test result.
-    fn decode(bytes: &[u8], scenario: Scenario) -> Result<Decoded, BlobError> {
-        fn load<const OBS: usize>(
-            bytes: &[u8],
-            actor: &mut policy_core::Actor<OBS, 128, 128, 2>,
-        ) -> Result<(BlobMeta, Result<SelfTestReport, SelfTestError>), BlobError> {
-            let info = blob::decode_into(bytes, actor)?;
-            let test = blob::self_test(actor, &info.golden, SELF_TEST_TOLERANCE);
-            Ok((info.meta, test))
-        }
-        let mut actor = match scenario {
-            Scenario::SimpleSpread => OnboardActor::Spread(SpreadActor::boxed_zeroed()),
-            Scenario::SimpleTagCoop => OnboardActor::Tag(TagActor::boxed_zeroed()),
-        };
-        let (meta, self_test) = with_actor!(&mut actor, |a, OBS| load(bytes, a)?);
-        Ok(Decoded {
-            actor,
-            meta,
-            self_test,
+impl WorldIdentity {
+    /// The identity of the world `spec` describes (built once to learn its observation length).
+    pub fn of(spec: &ScenarioSpec) -> Result<Self, SwarmError> {
+        let world = SwarmWorld::new(*spec)?;
+        Ok(WorldIdentity {
+            spec: *spec,
+            n_robots: world.n_robots(),
+            fingerprint: spec.fingerprint(),
+            obs_dim: world.obs_dim(),
+            preset: preset_of(spec),
         })
     }
 
-    /// Deterministic action tanh(μ(o)) from the first `obs_dim` entries of `obs`.
-    pub fn act(&self, obs: &ObsBuf) -> [f32; ACT_DIM] {
-        with_actor!(self, |a, OBS| a.act(&obs_f32::<OBS>(obs)))
+    /// A paper scenario's world (the exact preset; tag with the random-force prey).
+    pub fn preset(scenario: Scenario) -> Self {
+        let spec = preset_spec(scenario);
+        WorldIdentity {
+            spec,
+            n_robots: N_AGENTS,
+            fingerprint: spec.fingerprint(),
+            obs_dim: scenario.obs_dim(),
+            preset: Some(scenario),
+        }
+    }
+}
+
+/// The decoded actor of one robot: its blob bytes, run in place with run-time layer sizes, in
+/// the owned actor's summation order (what firmware-sim has always computed, bit for bit).
+#[derive(Clone, Debug)]
+pub struct OnboardActor(RuntimeActor<Box<[u8]>>);
+
+impl OnboardActor {
+    /// Validates `bytes` and builds the actor (layers up to [`MAX_LAYER_WIDTH`]).
+    pub fn new(bytes: &[u8]) -> Result<Self, BlobError> {
+        RuntimeActor::new(Box::from(bytes), SumOrder::Owned).map(OnboardActor)
     }
 
-    /// Deterministic action for an f32 observation of exactly the scenario's length (validate).
+    /// The runtime actor itself.
+    pub fn runtime(&self) -> &RuntimeActor<Box<[u8]>> {
+        &self.0
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.0.obs_dim()
+    }
+
+    /// Deterministic action tanh(μ(o)) from the first `obs_dim` entries of `obs` (NaN if `obs`
+    /// is shorter; [`Robot::boot_in`] checked the length against the world).
+    pub fn act(&self, obs: &[f64]) -> [f32; ACT_DIM] {
+        let mut buf = [0.0f32; MAX_OBS];
+        let n = self.obs_dim();
+        let Some(obs) = obs.get(..n) else {
+            return [f32::NAN; ACT_DIM];
+        };
+        buf[..n]
+            .iter_mut()
+            .zip(obs)
+            .for_each(|(b, &o)| *b = o as f32);
+        let mut out = [f32::NAN; ACT_DIM];
+        let _ = self.0.act(&buf[..n], &mut out);
+        out
+    }
+
+    /// Deterministic action for an f32 observation of exactly the actor's length (validate).
     pub fn act_f32(&self, obs: &[f32]) -> Option<[f32; ACT_DIM]> {
-        with_actor!(self, |a, OBS| Some(a.act(obs.try_into().ok()?)))
+        let mut out = [0.0; ACT_DIM];
+        self.0.act(obs, &mut out).ok()?;
+        Some(out)
     }
 
     /// Sampled action tanh(μ + σ·ε) for an f32 observation and a given ε (validate).
     pub fn act_with_eps_f32(&self, obs: &[f32], eps: &[f32; ACT_DIM]) -> Option<[f32; ACT_DIM]> {
-        with_actor!(self, |a, OBS| Some(
-            a.act_with_eps(obs.try_into().ok()?, eps).action
-        ))
+        let mut out = [0.0; ACT_DIM];
+        self.0.act_with_eps(obs, eps, &mut out).ok()?;
+        Some(out)
     }
 
     /// Sampled action with ε drawn from `rng`.
-    pub fn sample(&self, obs: &ObsBuf, rng: &mut Xoshiro256PlusPlus) -> [f32; ACT_DIM] {
-        with_actor!(self, |a, OBS| a.sample(&obs_f32::<OBS>(obs), rng).action)
+    pub fn sample(&self, obs: &[f64], rng: &mut Xoshiro256PlusPlus) -> [f32; ACT_DIM] {
+        let mut buf = [0.0f32; MAX_OBS];
+        let n = self.obs_dim();
+        let Some(obs) = obs.get(..n) else {
+            return [f32::NAN; ACT_DIM];
+        };
+        buf[..n]
+            .iter_mut()
+            .zip(obs)
+            .for_each(|(b, &o)| *b = o as f32);
+        let mut out = [f32::NAN; ACT_DIM];
+        let _ = self.0.sample(&buf[..n], rng, &mut out);
+        out
     }
 
-    /// Bytes this actor occupies in RAM (the boxed weights).
+    /// Bytes this actor occupies in RAM: its blob, which holds the weights it reads.
     pub fn weights_ram_bytes(&self) -> usize {
-        match self {
-            OnboardActor::Spread(_) => core::mem::size_of::<SpreadActor>(),
-            OnboardActor::Tag(_) => core::mem::size_of::<TagActor>(),
-        }
+        self.0.blob().len()
     }
 
     /// The flat weights in blob order (for round-trip checks).
     pub fn flat_weights(&self) -> Vec<f32> {
-        with_actor!(self, |a, OBS| {
-            let mut out = vec![0.0; policy_core::Actor::<OBS, 128, 128, 2>::PARAM_COUNT];
-            // The vector has exactly the actor's parameter count, so this cannot fail.
-            let _ = a.write_flat(&mut out);
-            out
-        })
+        let mut out = vec![0.0; self.0.sizes().param_count()];
+        // The vector has exactly the actor's parameter count, so this cannot fail.
+        let _ = self.0.write_flat(&mut out);
+        out
     }
 }
 
@@ -241,11 +351,12 @@ pub fn robot_rng(seed: u64, agent: usize) -> Xoshiro256PlusPlus {
     rng
 }
 
-/// One robot: its own actor, index, scenario and (for stochastic actions) its own generator.
+/// One robot: its own actor, index, world and (for stochastic actions) its own generator.
 #[derive(Clone, Debug)]
 pub struct Robot {
     agent: usize,
-    scenario: Scenario,
+    world: WorldIdentity,
+    preset: Option<Scenario>,
     actor: OnboardActor,
     meta: BlobMeta,
     self_test: SelfTestReport,
@@ -253,49 +364,78 @@ pub struct Robot {
 }
 
 impl Robot {
-    /// Boots robot `agent` of a `scenario` swarm from its blob bytes: decodes and checks the blob
-    /// (scenario, agent index, layer sizes), then runs the self-test on its golden pairs and
-    /// refuses to start if any golden action is off by more than
-    /// [`policy_core::blob::SELF_TEST_TOLERANCE`] or if there are none. Deterministic actions;
-    /// see [`Robot::with_noise`].
+    /// Boots robot `agent` of a paper-scenario swarm ([`Robot::boot_in`] with the preset world).
     pub fn boot(bytes: &[u8], agent: usize, scenario: Scenario) -> Result<Self, FirmwareError> {
-        let meta = blob::inspect(bytes).map_err(|cause| FirmwareError::Blob {
-            robot: agent,
-            cause,
-        })?;
-        let found = world_scenario(meta.scenario);
-        if found != scenario {
-            return Err(FirmwareError::WrongScenario {
-                robot: agent,
-                expected: scenario,
-                found,
-            });
+        Robot::boot_in(bytes, agent, &WorldIdentity::preset(scenario))
+    }
+
+    /// Boots robot `agent` of a swarm in `world` from its blob bytes: decodes and checks the blob
+    /// (scenario, agent index, team size, world fingerprint, observation and action lengths,
+    /// layer widths), then runs the self-test on its golden pairs and refuses to start if any
+    /// golden action is off by more than [`policy_core::blob::SELF_TEST_TOLERANCE`] or if there
+    /// are none. Deterministic actions; see [`Robot::with_noise`].
+    pub fn boot_in(
+        bytes: &[u8],
+        agent: usize,
+        world: &WorldIdentity,
+    ) -> Result<Self, FirmwareError> {
+        let robot = agent;
+        let meta = blob::inspect(bytes).map_err(|cause| FirmwareError::Blob { robot, cause })?;
+        if let (Some(expected), Some(found)) = (world.preset, world_scenario(meta.scenario)) {
+            if found != expected {
+                return Err(FirmwareError::WrongScenario {
+                    robot,
+                    expected,
+                    found,
+                });
+            }
         }
         if usize::from(meta.agent_index) != agent {
             return Err(FirmwareError::WrongAgent {
-                robot: agent,
+                robot,
                 found: meta.agent_index,
             });
         }
-        let Decoded {
-            actor,
-            meta,
-            self_test,
-        } = OnboardActor::decode(bytes, scenario).map_err(|cause| FirmwareError::Blob {
-            robot: agent,
-            cause,
-        })?;
-        debug_assert_eq!(blob_scenario(scenario), meta.scenario);
-        let self_test = self_test.map_err(|cause| FirmwareError::SelfTest {
-            robot: agent,
-            cause,
-        })?;
+        if usize::from(meta.n_robots) != world.n_robots {
+            return Err(FirmwareError::WrongTeamSize {
+                robot,
+                blob: meta.n_robots,
+                world: world.n_robots,
+            });
+        }
+        if meta.fingerprint != world.fingerprint {
+            return Err(FirmwareError::WrongWorld {
+                robot,
+                blob: meta.fingerprint,
+                world: world.fingerprint,
+            });
+        }
+        let actor =
+            OnboardActor::new(bytes).map_err(|cause| FirmwareError::Blob { robot, cause })?;
+        if actor.obs_dim() != world.obs_dim {
+            return Err(FirmwareError::WrongObservation {
+                robot,
+                blob: actor.obs_dim(),
+                world: world.obs_dim,
+            });
+        }
+        if actor.runtime().act_dim() != ACT_DIM {
+            return Err(FirmwareError::WrongActionSize {
+                robot,
+                blob: actor.runtime().act_dim(),
+            });
+        }
+        let self_test = actor
+            .runtime()
+            .self_test(SELF_TEST_TOLERANCE)
+            .map_err(|cause| FirmwareError::SelfTest { robot, cause })?;
         if self_test.pairs == 0 {
-            return Err(FirmwareError::NoGoldenPairs { robot: agent });
+            return Err(FirmwareError::NoGoldenPairs { robot });
         }
         Ok(Robot {
             agent,
-            scenario,
+            world: *world,
+            preset: world.preset,
             actor,
             meta,
             self_test,
@@ -311,7 +451,7 @@ impl Robot {
 
     /// The control step: this robot's observation (the first `obs_dim` entries of `obs`) to its
     /// action in (−1, 1)², which the world scales to a force. Allocates nothing.
-    pub fn control_step(&mut self, obs: &ObsBuf) -> [f64; ACT_DIM] {
+    pub fn control_step(&mut self, obs: &[f64]) -> [f64; ACT_DIM] {
         let a = match &mut self.noise {
             None => self.actor.act(obs),
             Some(rng) => self.actor.sample(obs, rng),
@@ -329,9 +469,24 @@ impl Robot {
         self.agent
     }
 
-    /// The scenario the robot was trained for.
+    /// The paper scenario the robot was trained for (for a configured swarm, the task family's
+    /// paper scenario: navigation → simple_spread, pursuit → simple_tag_coop; see
+    /// [`Robot::preset`]).
     pub fn scenario(&self) -> Scenario {
-        self.scenario
+        self.preset.unwrap_or(match self.meta.scenario {
+            blob::Scenario::SimpleTagCoop => Scenario::SimpleTagCoop,
+            _ => Scenario::SimpleSpread,
+        })
+    }
+
+    /// The paper scenario the robot's world is, if it is one.
+    pub fn preset(&self) -> Option<Scenario> {
+        self.preset
+    }
+
+    /// The world the robot was booted for.
+    pub fn world(&self) -> &WorldIdentity {
+        &self.world
     }
 
     /// The blob's metadata.
@@ -355,34 +510,79 @@ pub fn blob_path(dir: &Path, agent: usize) -> PathBuf {
     dir.join(format!("robot_{agent}.blob"))
 }
 
-/// Reads `robot_0.blob`, `robot_1.blob`, `robot_2.blob` from `dir`; a `robot_<k>.blob` for a
-/// robot the team does not have is an error too, so a wrongly assembled directory is noticed.
-pub fn read_blob_dir(dir: &Path) -> Result<[Vec<u8>; N_AGENTS], FirmwareError> {
+/// The robot indices of the `robot_<k>.blob` files in `dir`, ascending.
+pub fn blob_indices(dir: &Path) -> Result<Vec<usize>, FirmwareError> {
     let entries = std::fs::read_dir(dir).map_err(|cause| FirmwareError::Directory {
         path: dir.to_owned(),
         cause,
     })?;
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        let index = name
-            .strip_prefix("robot_")
-            .and_then(|rest| rest.strip_suffix(".blob"))
-            .and_then(|k| k.parse::<usize>().ok());
-        if matches!(index, Some(k) if k >= N_AGENTS) {
-            return Err(FirmwareError::ExtraRobot { path: entry.path() });
-        }
+    let mut found: Vec<usize> = entries
+        .flatten()
+        .filter_map(|entry| {
+            let name = entry.file_name();
+            let name = name.to_string_lossy();
+            name.strip_prefix("robot_")
+                .and_then(|rest| rest.strip_suffix(".blob"))
+                .and_then(|k| k.parse::<usize>().ok())
+        })
+        .collect();
+    found.sort_unstable();
+    Ok(found)
+}
+
+/// Reads `robot_0.blob` … `robot_<n−1>.blob` from `dir`; a `robot_<k>.blob` for a robot the
+/// team does not have (k ≥ n) is an error too, so a wrongly assembled directory is noticed.
+pub fn read_blobs(dir: &Path, n_robots: usize) -> Result<Vec<Vec<u8>>, FirmwareError> {
+    if let Some(&k) = blob_indices(dir)?.iter().find(|&&k| k >= n_robots) {
+        return Err(FirmwareError::ExtraRobot {
+            path: blob_path(dir, k),
+            n_robots,
+        });
     }
-    let mut blobs: [Vec<u8>; N_AGENTS] = Default::default();
-    for (agent, slot) in blobs.iter_mut().enumerate() {
-        let path = blob_path(dir, agent);
-        *slot = std::fs::read(&path).map_err(|cause| FirmwareError::Io {
-            robot: agent,
-            path,
-            cause,
-        })?;
+    (0..n_robots)
+        .map(|agent| {
+            let path = blob_path(dir, agent);
+            std::fs::read(&path).map_err(|cause| FirmwareError::Io {
+                robot: agent,
+                path,
+                cause,
+            })
+        })
+        .collect()
+}
+
+/// [`read_blobs`] for a paper scenario's three robots.
+pub fn read_blob_dir(dir: &Path) -> Result<[Vec<u8>; N_AGENTS], FirmwareError> {
+    let blobs = read_blobs(dir, N_AGENTS)?;
+    Ok(blobs
+        .try_into()
+        .unwrap_or_else(|_| unreachable!("read_blobs returns one blob per robot")))
+}
+
+/// The world of an export directory: the scenario spec in its `swarm.json` when there is one,
+/// else the preset of robot 0's blob scenario (exports from before the spec was recorded, and
+/// the testdata). A configured-swarm blob without a manifest spec has no world to run in.
+pub fn export_world(dir: &Path) -> Result<(WorldIdentity, Option<SwarmManifest>), FirmwareError> {
+    let manifest = SwarmManifest::read_if_present(&dir.join(MANIFEST_FILE))?;
+    if let Some(spec) = manifest.as_ref().and_then(|m| m.spec) {
+        return Ok((WorldIdentity::of(&spec)?, manifest));
     }
-    Ok(blobs)
+    let path = blob_path(dir, 0);
+    let bytes = std::fs::read(&path).map_err(|cause| FirmwareError::Io {
+        robot: 0,
+        path,
+        cause,
+    })?;
+    let meta = blob::inspect(&bytes).map_err(|cause| FirmwareError::Blob { robot: 0, cause })?;
+    match world_scenario(meta.scenario) {
+        Some(scenario) => Ok((WorldIdentity::preset(scenario), manifest)),
+        None => Err(FirmwareError::Manifest(ManifestError::Invalid {
+            path: dir.join(MANIFEST_FILE),
+            problem: "the blobs are for a configured swarm (scenario 2), but there is no \
+                      manifest with its scenario spec beside them"
+                .into(),
+        })),
+    }
 }
 
 /// What to do with blobs that do not form one swarm.
@@ -419,40 +619,64 @@ pub struct EpisodeTrace {
     pub outcome: EpisodeOutcome,
 }
 
-/// One action per robot, in agent order, in (−1, 1)².
+/// One action per robot, in agent order, in (−1, 1)² (the paper scenarios' three robots).
 pub type Actions = [[f64; ACT_DIM]; N_AGENTS];
 
-/// The three robots of a team.
+/// N robots of one world.
 #[derive(Clone, Debug)]
 pub struct Swarm {
-    scenario: Scenario,
-    robots: [Robot; N_AGENTS],
+    world: WorldIdentity,
+    robots: Vec<Robot>,
+    /// One robot's observation at a time: every robot sees only its own (reused, so a step
+    /// allocates nothing).
+    own_obs: Vec<f64>,
+    /// The actions of the current step, robot order.
+    actions: Vec<[f64; ACT_DIM]>,
 }
 
 impl Swarm {
-    /// Boots one robot per blob; `blobs[i]` must be robot i's blob. With `noise_seed`, every
-    /// robot acts stochastically with its own generator [`robot_rng`].
+    /// Boots a paper-scenario swarm: [`Swarm::boot_in`] with the preset world.
     pub fn boot(
-        blobs: &[Vec<u8>; N_AGENTS],
+        blobs: &[Vec<u8>],
         scenario: Scenario,
         noise_seed: Option<u64>,
     ) -> Result<Self, FirmwareError> {
-        let mut robots = Vec::with_capacity(N_AGENTS);
+        Swarm::boot_in(blobs, &WorldIdentity::preset(scenario), noise_seed)
+    }
+
+    /// Boots one robot per blob in `world`; `blobs[i]` must be robot i's blob and there must be
+    /// exactly N. With `noise_seed`, every robot acts stochastically with its own generator
+    /// [`robot_rng`].
+    pub fn boot_in(
+        blobs: &[Vec<u8>],
+        world: &WorldIdentity,
+        noise_seed: Option<u64>,
+    ) -> Result<Self, FirmwareError> {
+        if blobs.len() != world.n_robots {
+            return Err(FirmwareError::WrongRobotCount {
+                blobs: blobs.len(),
+                world: world.n_robots,
+            });
+        }
+        let mut robots = Vec::with_capacity(blobs.len());
         for (agent, bytes) in blobs.iter().enumerate() {
-            let robot = Robot::boot(bytes, agent, scenario)?;
+            let robot = Robot::boot_in(bytes, agent, world)?;
             robots.push(match noise_seed {
                 Some(seed) => robot.with_noise(robot_rng(seed, agent)),
                 None => robot,
             });
         }
-        let robots = robots
-            .try_into()
-            .unwrap_or_else(|_| unreachable!("one robot per blob"));
-        Ok(Swarm { scenario, robots })
+        Ok(Swarm {
+            world: *world,
+            own_obs: vec![0.0; world.obs_dim.max(crate::world::MAX_OBS_DIM)],
+            actions: vec![[0.0; ACT_DIM]; robots.len()],
+            robots,
+        })
     }
 
-    /// Reads the blobs of `dir` ([`read_blob_dir`]), boots them, and refuses them unless they
-    /// form one swarm ([`crate::manifest::check_swarm`], against `swarm.json` when present).
+    /// Reads the blobs of `dir` ([`read_blob_dir`]), boots them in the preset world of
+    /// `scenario`, and refuses them unless they form one swarm
+    /// ([`crate::manifest::check_swarm`], against `swarm.json` when present).
     pub fn load_dir(
         dir: &Path,
         scenario: Scenario,
@@ -469,9 +693,38 @@ impl Swarm {
         noise_seed: Option<u64>,
         mixing: Mixing,
     ) -> Result<(Self, SwarmCheck), FirmwareError> {
-        let blobs = read_blob_dir(dir)?;
         let manifest = SwarmManifest::read_if_present(&dir.join(MANIFEST_FILE))?;
-        let swarm = Swarm::boot(&blobs, scenario, noise_seed)?;
+        Swarm::load_checked(
+            dir,
+            &WorldIdentity::preset(scenario),
+            manifest,
+            noise_seed,
+            mixing,
+        )
+    }
+
+    /// Loads an export directory in its own world ([`export_world`]: the manifest's scenario
+    /// spec, or the preset of the blobs' scenario): exactly N blobs, each for this world,
+    /// forming one swarm (or, under [`Mixing::Allow`], reporting how they do not).
+    pub fn load_export(
+        dir: &Path,
+        noise_seed: Option<u64>,
+        mixing: Mixing,
+    ) -> Result<(Self, SwarmCheck), FirmwareError> {
+        let (world, manifest) = export_world(dir)?;
+        Swarm::load_checked(dir, &world, manifest, noise_seed, mixing)
+    }
+
+    /// Loads the blobs of `dir` in `world` and runs the swarm check.
+    pub fn load_checked(
+        dir: &Path,
+        world: &WorldIdentity,
+        manifest: Option<SwarmManifest>,
+        noise_seed: Option<u64>,
+        mixing: Mixing,
+    ) -> Result<(Self, SwarmCheck), FirmwareError> {
+        let blobs = read_blobs(dir, world.n_robots)?;
+        let swarm = Swarm::boot_in(&blobs, world, noise_seed)?;
         let metas: Vec<BlobMeta> = swarm.robots.iter().map(|r| *r.meta()).collect();
         let check = SwarmCheck {
             manifest: manifest.is_some(),
@@ -485,18 +738,32 @@ impl Swarm {
         }
     }
 
-    /// The scenario.
+    /// The paper scenario of the world (for a configured swarm, its task family's; see
+    /// [`Swarm::world`] and [`WorldIdentity::preset`]).
     pub fn scenario(&self) -> Scenario {
-        self.scenario
+        self.world.preset.unwrap_or(match self.world.spec.task {
+            crate::world::swarm::TaskFamily::Navigation => Scenario::SimpleSpread,
+            crate::world::swarm::TaskFamily::Pursuit => Scenario::SimpleTagCoop,
+        })
+    }
+
+    /// The world the robots were booted for.
+    pub fn world(&self) -> &WorldIdentity {
+        &self.world
+    }
+
+    /// A fresh [`SwarmWorld`] of the swarm's world.
+    pub fn new_world(&self) -> Result<SwarmWorld, SwarmError> {
+        SwarmWorld::new(self.world.spec)
     }
 
     /// The robots, in agent order.
-    pub fn robots(&self) -> &[Robot; N_AGENTS] {
+    pub fn robots(&self) -> &[Robot] {
         &self.robots
     }
 
-    /// One decentralised control step: robot i sees only its own observation, written into a
-    /// buffer of its own. Allocates nothing.
+    /// One decentralised control step in the 3-robot [`Env`] of a paper scenario: robot i sees
+    /// only its own observation, written into a buffer of its own. Allocates nothing.
     pub fn act(&mut self, env: &Env) -> Actions {
         let mut actions = [[0.0; ACT_DIM]; N_AGENTS];
         for (robot, action) in self.robots.iter_mut().zip(&mut actions) {
@@ -507,10 +774,24 @@ impl Swarm {
         actions
     }
 
-    /// Runs evaluation episode `episode` of a run seeded `seed`: the env is reset and the prey
-    /// driven by [`episode_rng`]`(seed, episode)`, exactly as the trainer's evaluation does.
-    /// `record` sees the reset state (with `None`), then after every step the new state with
-    /// the actions taken and the step's info; pass `|_, _| {}` to record nothing.
+    /// One decentralised control step in a [`SwarmWorld`] of any N: robot i's observation is
+    /// written into the swarm's one observation buffer and only that buffer is handed to robot
+    /// i. Returns the N actions (robot order). Allocates nothing.
+    pub fn act_world(&mut self, world: &SwarmWorld) -> Result<&[[f64; ACT_DIM]], SwarmError> {
+        let n = world.obs_dim();
+        for (robot, action) in self.robots.iter_mut().zip(self.actions.iter_mut()) {
+            let own = &mut self.own_obs[..n];
+            world.observe(robot.agent, own)?;
+            *action = robot.control_step(own);
+        }
+        Ok(&self.actions)
+    }
+
+    /// Runs evaluation episode `episode` of a run seeded `seed` in the 3-robot [`Env`]: the env
+    /// is reset and the prey driven by [`episode_rng`]`(seed, episode)`, exactly as the
+    /// trainer's evaluation does. `record` sees the reset state (with `None`), then after every
+    /// step the new state with the actions taken and the step's info; pass `|_, _| {}` to record
+    /// nothing.
     pub fn run_episode(
         &mut self,
         env: &mut Env,
@@ -521,7 +802,7 @@ impl Swarm {
         let mut rng = episode_rng(seed, episode);
         env.reset(&mut rng);
         record(env, None);
-        let mut tracker = EpisodeTracker::new(self.scenario);
+        let mut tracker = EpisodeTracker::new(env.scenario());
         for _ in 0..EPISODE_LEN {
             let actions = self.act(env);
             let info = env.step(&actions, &mut rng);
@@ -529,6 +810,28 @@ impl Swarm {
             record(env, Some((&actions, &info)));
         }
         tracker.outcome()
+    }
+
+    /// [`Swarm::run_episode`] in a [`SwarmWorld`] of any N, for `world.episode_len()` steps,
+    /// with the same [`episode_rng`] stream (for a preset world the same numbers bit for bit).
+    pub fn run_world_episode(
+        &mut self,
+        world: &mut SwarmWorld,
+        seed: u64,
+        episode: u64,
+        mut record: impl FnMut(&SwarmWorld, Option<(&[[f64; ACT_DIM]], &SwarmInfo)>),
+    ) -> Result<SwarmTracker, SwarmError> {
+        let mut rng = episode_rng(seed, episode);
+        world.reset(&mut rng);
+        record(world, None);
+        let mut tracker = SwarmTracker::default();
+        for _ in 0..world.episode_len() {
+            self.act_world(world)?;
+            let info = world.step(&self.actions, &mut rng)?;
+            tracker.record(&info);
+            record(world, Some((&self.actions, &info)));
+        }
+        Ok(tracker)
     }
 
     /// Like [`Swarm::run_episode`] but keeps the whole trajectory (allocates; for rendering).
@@ -540,12 +843,27 @@ impl Swarm {
             infos.extend(info.map(|(_, i)| *i));
         });
         EpisodeTrace {
-            scenario: self.scenario,
+            scenario: env.scenario(),
             positions,
             landmarks: env.landmark_positions().to_vec(),
             infos,
             outcome,
         }
+    }
+}
+
+/// A paper scenario's episode flags from the swarm world's tracker: navigation's goal is
+/// "covered" and its violation "collision", pursuit's goal "caught" (the same flags
+/// [`EpisodeTracker`] computes from [`Env`]'s infos).
+pub fn preset_outcome(scenario: Scenario, tracker: &SwarmTracker) -> EpisodeOutcome {
+    let nav = scenario == Scenario::SimpleSpread;
+    EpisodeOutcome {
+        scenario,
+        steps: tracker.steps,
+        ret: tracker.ret,
+        covered: nav && tracker.goal,
+        collision: nav && tracker.violation,
+        caught: !nav && tracker.goal,
     }
 }
 
@@ -566,6 +884,48 @@ pub struct RunSummary {
     pub success_rate: f64,
     /// Navigation only: the failure breakdown, each a fraction of the failed episodes.
     pub nav_failures: Option<NavFailureBreakdown>,
+}
+
+/// What `firmware-sim run` reports for a configured swarm (a world that is not a paper
+/// scenario): the world, and return and success over the episodes.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SwarmRunSummary {
+    /// The task family.
+    pub task: crate::world::swarm::TaskFamily,
+    /// N.
+    pub n_robots: usize,
+    /// The world's scenario fingerprint, as 16 lowercase hex digits.
+    pub fingerprint: String,
+    /// Episodes run (episode indices 0..episodes).
+    pub episodes: u64,
+    /// Seed of [`episode_rng`].
+    pub seed: u64,
+    /// Whether actions were sampled rather than tanh(μ).
+    pub stochastic: bool,
+    /// Mean episode return (sum of the team rewards).
+    pub mean_return: f64,
+    /// Fraction of episodes with the task's goal at some step and a violation at none.
+    pub success_rate: f64,
+}
+
+/// Summarises a configured swarm's episodes.
+pub fn summarize_swarm(
+    world: &WorldIdentity,
+    seed: u64,
+    stochastic: bool,
+    trackers: &[SwarmTracker],
+) -> SwarmRunSummary {
+    let n = trackers.len().max(1) as f64;
+    SwarmRunSummary {
+        task: world.spec.task,
+        n_robots: world.n_robots,
+        fingerprint: format!("{:016x}", world.fingerprint),
+        episodes: trackers.len() as u64,
+        seed,
+        stochastic,
+        mean_return: trackers.iter().map(|t| t.ret).sum::<f64>() / n,
+        success_rate: trackers.iter().filter(|t| t.success()).count() as f64 / n,
+    }
 }
 
 /// Navigation failure categories as fractions of the failed episodes (paper Sec. IV-C).
@@ -619,28 +979,42 @@ pub fn summarize(
     }
 }
 
-/// Runs `episodes` evaluation episodes (indices 0..episodes) and summarises them.
+/// Runs `episodes` evaluation episodes (indices 0..episodes) in a [`SwarmWorld`] of the swarm's
+/// world and summarises them as the paper scenario's (for a configured swarm, its task
+/// family's) outcomes; see [`summarize_swarm`] for a configured swarm's own summary.
 pub fn run_swarm(
     swarm: &mut Swarm,
     seed: u64,
     episodes: u64,
     stochastic: bool,
 ) -> (RunSummary, Vec<EpisodeOutcome>) {
-    let mut env = Env::new(EnvConfig::new(swarm.scenario()));
-    let outcomes: Vec<EpisodeOutcome> = (0..episodes)
-        .map(|e| swarm.run_episode(&mut env, seed, e, |_, _| {}))
+    let scenario = swarm.scenario();
+    let trackers = run_world(swarm, seed, episodes).unwrap_or_default();
+    let outcomes: Vec<EpisodeOutcome> = trackers
+        .iter()
+        .map(|t| preset_outcome(scenario, t))
         .collect();
-    (
-        summarize(swarm.scenario(), seed, stochastic, &outcomes),
-        outcomes,
-    )
+    (summarize(scenario, seed, stochastic, &outcomes), outcomes)
+}
+
+/// Runs `episodes` evaluation episodes (indices 0..episodes) in a [`SwarmWorld`] of the swarm's
+/// world and returns each episode's tracker.
+pub fn run_world(
+    swarm: &mut Swarm,
+    seed: u64,
+    episodes: u64,
+) -> Result<Vec<SwarmTracker>, SwarmError> {
+    let mut world = swarm.new_world()?;
+    (0..episodes)
+        .map(|e| swarm.run_world_episode(&mut world, seed, e, |_, _| {}))
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::testkit::{random_team, team_blobs, ReferencePolicy};
-    use crate::world::MAX_OBS_DIM;
+    use crate::world::{EnvConfig, MAX_OBS_DIM};
     use policy_core::blob::{GoldenRef, LayerSizes};
     use rand_core::RngCore;
 
@@ -839,11 +1213,13 @@ mod tests {
             FirmwareError::WrongAgent { robot: 2, found: 0 }
         ));
 
-        // A well-formed blob with a narrower first layer than the onboard actor type.
+        // A well-formed blob with a first layer wider than the onboard actor's maximum. (This
+        // used to be a 64-wide layer refused as narrower than the actor type; the runtime-sized
+        // actor now runs every width up to MAX_LAYER_WIDTH, issue #21.)
         let mut meta = team[2].meta(2);
         meta.sizes = LayerSizes {
             obs: 18,
-            h1: 64,
+            h1: (MAX_LAYER_WIDTH + 1) as u16,
             h2: 128,
             act: 2,
         };
@@ -855,7 +1231,7 @@ mod tests {
                 err,
                 FirmwareError::Blob {
                     robot: 2,
-                    cause: BlobError::SizeMismatch { field: "h1", .. }
+                    cause: BlobError::LayerTooLarge { field: "h1", .. }
                 }
             ),
             "{err}"

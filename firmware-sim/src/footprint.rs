@@ -1,8 +1,8 @@
 //! What one robot's firmware costs: memory and time per action.
 //!
 //! * memory: the blob size (what flash must hold), the RAM of one runtime instance (the
-//!   [`Robot`] struct plus its boxed owned weights), and the alternative of `policy-core`'s
-//!   zero-copy view whose weights stay in flash;
+//!   [`Robot`] struct plus its copy of the blob, whose weights its runtime-sized actor reads),
+//!   and the alternative of `policy-core`'s zero-copy view whose weights stay in flash;
 //! * time: nanoseconds per deterministic action on this host for the owned actor and for the
 //!   zero-copy view, each as a ratio against one full environment step measured in the same run
 //!   (release build, several timed runs, medians);
@@ -16,10 +16,11 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use policy_core::blob;
-use policy_core::Policy;
+use policy_core::{Policy, RuntimeActor, SumOrder};
 
 use crate::firmware::{OnboardActor, Robot};
-use crate::world::{episode_rng, Env, EnvConfig, ObsBuf, Scenario, EPISODE_LEN, N_AGENTS};
+use crate::world::swarm::SwarmWorld;
+use crate::world::{episode_rng, Scenario};
 
 /// Memory of one robot.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -34,7 +35,8 @@ pub struct MemoryFootprint {
     pub weight_bytes: usize,
     /// `size_of::<Robot>()`: index, scenario, metadata, self-test result, RNG, weight pointer.
     pub robot_struct_bytes: usize,
-    /// The owned actor the robot keeps on the heap (`size_of` of the actor type).
+    /// What the robot's actor keeps on the heap: its copy of the blob, whose weights the
+    /// runtime-sized actor reads in place.
     pub owned_actor_bytes: usize,
     /// RAM of one runtime instance with owned weights: struct + actor.
     pub instance_ram_bytes: usize,
@@ -53,7 +55,8 @@ pub struct ActionTiming {
     pub owned_ns_per_action: f64,
     /// Zero-copy view over the blob bytes: median ns per action.
     pub view_ns_per_action: f64,
-    /// Baseline: one full env step (3 observations, physics, reward, info), median ns.
+    /// Baseline: one full step of the robot's world (`SwarmWorld`: N observations, physics,
+    /// reward, info), median ns.
     pub env_step_ns: f64,
     /// `owned_ns_per_action / env_step_ns`.
     pub owned_per_env_step: f64,
@@ -120,28 +123,40 @@ pub fn memory(robot: &Robot, blob_bytes: usize) -> MemoryFootprint {
         robot_struct_bytes: robot_struct,
         owned_actor_bytes: owned,
         instance_ram_bytes: robot_struct + owned,
-        view_struct_bytes: match robot.scenario() {
-            Scenario::SimpleSpread => std::mem::size_of::<policy_core::SpreadActorView<'_>>(),
-            Scenario::SimpleTagCoop => std::mem::size_of::<policy_core::TagActorView<'_>>(),
+        view_struct_bytes: match robot.preset() {
+            Some(Scenario::SimpleSpread) => std::mem::size_of::<policy_core::SpreadActorView<'_>>(),
+            Some(Scenario::SimpleTagCoop) => std::mem::size_of::<policy_core::TagActorView<'_>>(),
+            None => std::mem::size_of::<RuntimeActor<&[u8]>>(),
         },
     }
 }
 
-/// Observations the robots meet in real episodes (deterministic), for timing.
-fn sample_observations(robot: &mut Robot, count: usize, seed: u64) -> Vec<ObsBuf> {
-    let mut env = Env::new(EnvConfig::new(robot.scenario()));
+/// Observations the robots meet in real episodes (deterministic) of the robot's world, for
+/// timing.
+fn sample_observations(robot: &mut Robot, count: usize, seed: u64) -> Vec<Vec<f64>> {
+    let Ok(mut world) = SwarmWorld::new(robot.world().spec) else {
+        return Vec::new();
+    };
+    let (n, dim) = (world.n_robots(), world.obs_dim());
+    let mut all = vec![0.0; n * dim];
+    let mut actions = vec![[0.0; 2]; n];
     let mut out = Vec::with_capacity(count);
     let mut episode = 0;
     while out.len() < count {
         let mut rng = episode_rng(seed, episode);
-        env.reset(&mut rng);
-        for _ in 0..EPISODE_LEN {
-            let mut obs = [[0.0; crate::world::MAX_OBS_DIM]; N_AGENTS];
-            env.observe_all(&mut obs);
-            out.push(obs[robot.agent()]);
+        world.reset(&mut rng);
+        for _ in 0..world.episode_len() {
+            if world.observe_all(&mut all).is_err() {
+                return out;
+            }
+            out.push(all[robot.agent() * dim..(robot.agent() + 1) * dim].to_vec());
             // Every robot runs this robot's policy: enough to visit realistic states.
-            let actions = obs.map(|o| robot.control_step(&o));
-            env.step(&actions, &mut rng);
+            for (a, o) in actions.iter_mut().zip(all.chunks_exact(dim)) {
+                *a = robot.control_step(o);
+            }
+            if world.step(&actions, &mut rng).is_err() {
+                return out;
+            }
         }
         episode += 1;
     }
@@ -152,50 +167,71 @@ fn sample_observations(robot: &mut Robot, count: usize, seed: u64) -> Vec<ObsBuf
 /// Deterministic actions of the owned actor over `obs`; returns a checksum so nothing is
 /// optimised away.
 #[inline(never)]
-pub fn owned_action_loop(actor: &OnboardActor, obs: &[ObsBuf]) -> f32 {
+pub fn owned_action_loop<O: AsRef<[f64]>>(actor: &OnboardActor, obs: &[O]) -> f32 {
     let mut sum = 0.0;
     for o in obs {
-        let a = actor.act(black_box(o));
+        let a = actor.act(black_box(o.as_ref()));
         sum += a[0] + a[1];
     }
     sum
 }
 
-/// Deterministic actions of the zero-copy view over `obs`.
+/// Deterministic actions of the zero-copy view over `obs`: `policy-core`'s const-generic
+/// [`blob::ActorView`] (what the MCU image runs) for the paper's 128-wide sizes, the
+/// runtime-sized actor in the view's summation order for any other.
 #[inline(never)]
-pub fn view_action_loop(bytes: &[u8], scenario: Scenario, obs: &[ObsBuf]) -> f32 {
-    fn run<const OBS: usize>(bytes: &[u8], obs: &[ObsBuf]) -> f32 {
-        let Ok((view, _)) = blob::view::<OBS, 128, 128, 2>(bytes) else {
-            return f32::NAN;
-        };
+pub fn view_action_loop<O: AsRef<[f64]>>(bytes: &[u8], scenario: Scenario, obs: &[O]) -> f32 {
+    fn run<const OBS: usize, O: AsRef<[f64]>>(bytes: &[u8], obs: &[O]) -> Option<f32> {
+        let (view, _) = blob::view::<OBS, 128, 128, 2>(bytes).ok()?;
         let mut sum = 0.0;
         for o in obs {
-            let x: [f32; OBS] = core::array::from_fn(|k| o[k] as f32);
+            let o = o.as_ref();
+            let x: [f32; OBS] = core::array::from_fn(|k| o.get(k).map_or(f32::NAN, |&v| v as f32));
             let a = view.act(black_box(&x));
             sum += a[0] + a[1];
         }
-        sum
+        Some(sum)
     }
-    match scenario {
-        Scenario::SimpleSpread => run::<18>(bytes, obs),
-        Scenario::SimpleTagCoop => run::<16>(bytes, obs),
+    fn runtime<O: AsRef<[f64]>>(bytes: &[u8], obs: &[O]) -> Option<f32> {
+        let actor = RuntimeActor::<&[u8]>::new(bytes, SumOrder::View).ok()?;
+        let n = actor.obs_dim();
+        let mut x = vec![0.0f32; n];
+        let mut sum = 0.0;
+        for o in obs {
+            x.iter_mut()
+                .zip(o.as_ref())
+                .for_each(|(x, &v)| *x = v as f32);
+            let mut a = [0.0; 2];
+            actor.act(black_box(&x), &mut a).ok()?;
+            sum += a[0] + a[1];
+        }
+        Some(sum)
     }
+    let preset = match scenario {
+        Scenario::SimpleSpread => run::<18, O>(bytes, obs),
+        Scenario::SimpleTagCoop => run::<16, O>(bytes, obs),
+    };
+    preset.or_else(|| runtime(bytes, obs)).unwrap_or(f32::NAN)
 }
 
-/// Baseline: `steps` env steps with fixed actions, observations included.
+/// Baseline: `steps` world steps with fixed actions, observations included.
 #[inline(never)]
-fn env_step_loop(env: &mut Env, steps: usize, seed: u64) -> f64 {
+fn env_step_loop(world: &mut SwarmWorld, steps: usize, seed: u64) -> f64 {
     let mut rng = episode_rng(seed, u64::MAX);
-    let mut obs = [[0.0; crate::world::MAX_OBS_DIM]; N_AGENTS];
+    let mut obs = vec![0.0; world.joint_obs_dim()];
+    let pattern = [[0.3, -0.2], [-0.1, 0.4], [0.2, 0.2]];
+    let a: Vec<[f64; 2]> = (0..world.n_robots()).map(|i| pattern[i % 3]).collect();
     let mut sum = 0.0;
     for t in 0..steps {
-        if t % EPISODE_LEN == 0 {
-            env.reset(&mut rng);
+        if t % world.episode_len() == 0 {
+            world.reset(&mut rng);
         }
-        let a = [[0.3, -0.2], [-0.1, 0.4], [0.2, 0.2]];
-        sum += env.step(black_box(&a), &mut rng).team_reward;
-        env.observe_all(&mut obs);
-        sum += obs[0][0];
+        sum += world
+            .step(black_box(&a), &mut rng)
+            .map_or(f64::NAN, |i| i.team_reward);
+        if world.observe_all(&mut obs).is_ok() {
+            sum += obs[0];
+        }
     }
     sum
 }
@@ -224,7 +260,17 @@ fn ns_per(count: usize, f: impl FnOnce()) -> f64 {
 pub fn time_actions(robot: &Robot, blob_bytes: &[u8], actions: usize, runs: usize) -> ActionTiming {
     let mut probe = robot.clone();
     let obs = sample_observations(&mut probe, actions.max(1), 0xF007);
-    let mut env = Env::new(EnvConfig::new(robot.scenario()));
+    let Ok(mut env) = SwarmWorld::new(robot.world().spec) else {
+        return ActionTiming {
+            actions_per_run: 0,
+            runs: 0,
+            owned_ns_per_action: f64::NAN,
+            view_ns_per_action: f64::NAN,
+            env_step_ns: f64::NAN,
+            owned_per_env_step: f64::NAN,
+            view_per_owned: f64::NAN,
+        };
+    };
     // One untimed pass each to warm caches and page in the weights.
     black_box(owned_action_loop(robot.actor(), &obs));
     black_box(view_action_loop(blob_bytes, robot.scenario(), &obs));
@@ -266,8 +312,9 @@ mod tests {
             let params = 128 * obs + 128 + 128 * 128 + 128 + 2 * (2 * 128 + 2);
             assert_eq!(m.weight_params, params);
             assert_eq!(m.weight_bytes, 4 * params);
-            // Header 76 + weights + 3 golden pairs of (obs + 2) f32 + CRC 4 (FORMAT.md).
-            assert_eq!(m.blob_bytes, 76 + 4 * params + 3 * 4 * (obs + 2) + 4);
+            // Header 88 (version 2; 76 in version 1, which the encoder wrote before) + weights
+            // + 3 golden pairs of (obs + 2) f32 + CRC 4 (FORMAT.md).
+            assert_eq!(m.blob_bytes, 88 + 4 * params + 3 * 4 * (obs + 2) + 4);
             assert!(m.owned_actor_bytes >= m.weight_bytes);
             assert_eq!(
                 m.instance_ram_bytes,

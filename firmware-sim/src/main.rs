@@ -66,12 +66,15 @@ enum Command {
 /// Arguments of `firmware-sim run`.
 #[derive(clap::Args)]
 struct RunArgs {
-    /// Directory with robot_0.blob, robot_1.blob, robot_2.blob.
+    /// Export directory with robot_0.blob … robot_<N−1>.blob and (normally) swarm.json, whose
+    /// scenario spec is the world the N robots run in (without one: the preset of the blobs'
+    /// scenario).
     #[arg(long)]
     blobs: PathBuf,
-    /// Task: simple_spread or simple_tag_coop (every blob must match).
+    /// Insist on a paper scenario: simple_spread or simple_tag_coop (the export's world must be
+    /// it). Default: the export's own world.
     #[arg(long)]
-    scenario: Scenario,
+    scenario: Option<Scenario>,
     /// Evaluation episodes (indices 0..N).
     #[arg(long, default_value_t = 250)]
     episodes: u64,
@@ -99,7 +102,7 @@ struct RunArgs {
 /// Arguments of `firmware-sim validate`.
 #[derive(clap::Args)]
 struct ValidateArgs {
-    /// Directory with robot_0.blob, robot_1.blob, robot_2.blob.
+    /// Export directory with robot_0.blob … robot_<N−1>.blob (and swarm.json).
     #[arg(long)]
     blobs: PathBuf,
     /// The trajectory file (trajectories.json from host-trainer export).
@@ -123,12 +126,14 @@ struct ValidateArgs {
 /// Arguments of `firmware-sim footprint`.
 #[derive(clap::Args)]
 struct FootprintArgs {
-    /// Directory with robot_0.blob, robot_1.blob, robot_2.blob (robot 0 is measured).
+    /// Export directory with robot_0.blob … robot_<N−1>.blob (robot 0 is measured) and
+    /// (normally) swarm.json.
     #[arg(long)]
     blobs: PathBuf,
-    /// Task: simple_spread or simple_tag_coop.
+    /// Insist on a paper scenario: simple_spread or simple_tag_coop. Default: the export's own
+    /// world.
     #[arg(long)]
-    scenario: Scenario,
+    scenario: Option<Scenario>,
     /// Actions per timed run.
     #[arg(long, default_value_t = 20_000)]
     actions: usize,
@@ -254,11 +259,52 @@ fn emit_json(doc: &impl serde::Serialize, out: Option<&Path>) -> anyhow::Result<
     Ok(())
 }
 
-/// Boots the swarm of a blob directory, refusing blobs that are not one swarm unless
-/// `allow_mixed`, and says what the swarm check could and could not check.
+/// The world of an export directory, checked against `--scenario` when one was given.
+fn export_world(
+    dir: &Path,
+    scenario: Option<Scenario>,
+) -> anyhow::Result<(
+    firmware_sim::firmware::WorldIdentity,
+    Option<firmware_sim::manifest::SwarmManifest>,
+)> {
+    let context = || format!("cannot start the swarm from {}", dir.display());
+    if let Some(wanted) = scenario {
+        // Without a spec in the manifest the world is the one named: each blob is then checked
+        // against that preset (and a blob of the other scenario names itself).
+        let path = dir.join(firmware_sim::manifest::MANIFEST_FILE);
+        let manifest = firmware_sim::manifest::SwarmManifest::read_if_present(&path)
+            .with_context(context)
+            .map_err(input_error)?;
+        if manifest.as_ref().is_none_or(|m| m.spec.is_none()) {
+            let world = firmware_sim::firmware::WorldIdentity::preset(wanted);
+            return Ok((world, manifest));
+        }
+    }
+    let (world, manifest) = firmware_sim::firmware::export_world(dir)
+        .with_context(context)
+        .map_err(input_error)?;
+    if let Some(wanted) = scenario {
+        if world.preset != Some(wanted) {
+            return Err(input_error(anyhow::anyhow!(
+                "cannot start the swarm from {}: --scenario is {wanted}, but its world is {} \
+                 ({} robots, scenario fingerprint {:016x})",
+                dir.display(),
+                world
+                    .preset
+                    .map_or("a configured swarm".to_string(), |p| p.to_string()),
+                world.n_robots,
+                world.fingerprint
+            )));
+        }
+    }
+    Ok((world, manifest))
+}
+
+/// Boots the swarm of an export directory in its world, refusing blobs that are not one swarm
+/// unless `allow_mixed`, and says what the swarm check could and could not check.
 fn load_swarm(
     dir: &std::path::Path,
-    scenario: firmware_sim::world::Scenario,
+    scenario: Option<Scenario>,
     noise_seed: Option<u64>,
     allow_mixed: bool,
 ) -> anyhow::Result<firmware_sim::firmware::Swarm> {
@@ -268,7 +314,8 @@ fn load_swarm(
     } else {
         Mixing::Refuse
     };
-    let (swarm, check) = Swarm::load_dir_checked(dir, scenario, noise_seed, mixing)
+    let (world, manifest) = export_world(dir, scenario)?;
+    let (swarm, check) = Swarm::load_checked(dir, &world, manifest, noise_seed, mixing)
         .map_err(|e| match e {
             FirmwareError::MixedSwarm { .. } => {
                 anyhow::anyhow!("{e}\n(pass --allow-mixed-swarm to run them together anyway)")
@@ -280,7 +327,8 @@ fn load_swarm(
     if !check.manifest {
         eprintln!(
             "note: no {} beside the blobs: checked only that their headers agree (run, \
-             checkpoint, scenario, algorithm, seed), not that they are the exported blobs",
+             checkpoint, scenario, algorithm, seed, team size, world), not that they are the \
+             exported blobs",
             firmware_sim::manifest::MANIFEST_FILE
         );
     }
@@ -291,7 +339,7 @@ fn load_swarm(
 }
 
 fn run_swarm(args: &RunArgs) -> anyhow::Result<()> {
-    use firmware_sim::firmware::summarize;
+    use firmware_sim::firmware::{preset_outcome, summarize, summarize_swarm};
     use firmware_sim::world::{Env, EnvConfig};
     if args.episodes == 0 {
         return Err(input_error(anyhow::anyhow!(
@@ -305,6 +353,15 @@ fn run_swarm(args: &RunArgs) -> anyhow::Result<()> {
         noise_seed,
         args.allow_mixed_swarm,
     )?;
+    let world = *swarm.world();
+    eprintln!(
+        "world: {} robots, scenario fingerprint {:016x}{}",
+        world.n_robots,
+        world.fingerprint,
+        world
+            .preset
+            .map_or(String::new(), |p| format!(" ({p} preset)"))
+    );
     for robot in swarm.robots() {
         eprintln!(
             "robot {}: booted, self-test passed on {} golden pairs (max abs error {:e})",
@@ -314,27 +371,62 @@ fn run_swarm(args: &RunArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(dir) = &args.render {
+        if world.preset.is_none() {
+            return Err(input_error(anyhow::anyhow!(
+                "--render draws the paper scenarios only; this world is a configured swarm"
+            )));
+        }
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create render directory {}", dir.display()))
             .map_err(input_error)?;
     }
-    let mut env = Env::new(EnvConfig::new(args.scenario));
-    let mut outcomes = Vec::with_capacity(args.episodes as usize);
+    let mut sw = swarm.new_world().context("building the swarm's world")?;
+    let mut trackers = Vec::with_capacity(args.episodes as usize);
     for episode in 0..args.episodes {
-        match &args.render {
-            Some(dir) if episode < args.render_episodes => {
+        match (&args.render, world.preset) {
+            (Some(dir), Some(scenario)) if episode < args.render_episodes => {
+                // Pictures are drawn from the 3-robot Env, whose numbers are the swarm world's
+                // for a preset bit for bit.
+                let mut env = Env::new(EnvConfig {
+                    scenario,
+                    prey: world.spec.prey.policy,
+                });
                 let trace = swarm.trace_episode(&mut env, args.seed, episode);
                 let path = firmware_sim::render::write_episode_svg(dir, &trace, args.seed, episode)
                     .with_context(|| format!("cannot write a picture into {}", dir.display()))
                     .map_err(input_error)?;
                 eprintln!("wrote {}", path.display());
-                outcomes.push(trace.outcome);
+                let o = trace.outcome;
+                let mut t = firmware_sim::world::swarm::SwarmTracker {
+                    steps: o.steps,
+                    ret: o.ret,
+                    ..Default::default()
+                };
+                t.goal = o.covered || o.caught;
+                t.violation = o.collision;
+                trackers.push(t);
             }
-            _ => outcomes.push(swarm.run_episode(&mut env, args.seed, episode, |_, _| {})),
+            _ => trackers.push(
+                swarm
+                    .run_world_episode(&mut sw, args.seed, episode, |_, _| {})
+                    .context("running an episode")?,
+            ),
         }
     }
-    let summary = summarize(args.scenario, args.seed, args.stochastic, &outcomes);
-    emit_json(&summary, args.out.as_deref())
+    match world.preset {
+        Some(scenario) => {
+            let outcomes: Vec<_> = trackers
+                .iter()
+                .map(|t| preset_outcome(scenario, t))
+                .collect();
+            let summary = summarize(scenario, args.seed, args.stochastic, &outcomes);
+            emit_json(&summary, args.out.as_deref())
+        }
+        None => {
+            let summary = summarize_swarm(&world, args.seed, args.stochastic, &trackers);
+            emit_json(&summary, args.out.as_deref())
+        }
+    }
 }
 
 fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
@@ -350,7 +442,7 @@ fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
         }
     }
     let file = TrajectoryFile::read(&args.trajectories).map_err(input_error)?;
-    let swarm = load_swarm(&args.blobs, file.scenario, None, args.allow_mixed_swarm)?;
+    let swarm = load_swarm(&args.blobs, None, None, args.allow_mixed_swarm)?;
     let report =
         validate(&swarm, &file, args.tolerance, args.position_tolerance).map_err(input_error)?;
     emit_json(&report, args.out.as_deref())?;
@@ -394,15 +486,16 @@ fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
 }
 
 fn run_footprint(args: &FootprintArgs) -> anyhow::Result<()> {
-    use firmware_sim::firmware::{read_blob_dir, Robot};
+    use firmware_sim::firmware::{read_blobs, Robot};
     use firmware_sim::footprint::{memory, time_actions, FootprintReport, McuFigures};
     if args.actions == 0 || args.runs == 0 {
         return Err(input_error(anyhow::anyhow!(
             "--actions and --runs must be at least 1"
         )));
     }
-    let blobs = read_blob_dir(&args.blobs).map_err(input_error)?;
-    let robot = Robot::boot(&blobs[0], 0, args.scenario).map_err(input_error)?;
+    let (world, _) = export_world(&args.blobs, args.scenario)?;
+    let blobs = read_blobs(&args.blobs, world.n_robots).map_err(input_error)?;
+    let robot = Robot::boot_in(&blobs[0], 0, &world).map_err(input_error)?;
     let mcu = match &args.mcu_log {
         Some(path) => Some(McuFigures::parse(
             &std::fs::read_to_string(path)

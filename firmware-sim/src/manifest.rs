@@ -18,10 +18,15 @@ use policy_core::blob::{Algorithm, Scenario};
 use policy_core::BlobMeta;
 use serde::{Deserialize, Serialize};
 
+use crate::world::swarm::ScenarioSpec;
+
 /// File name of the manifest in an export directory.
 pub const MANIFEST_FILE: &str = "swarm.json";
-/// The manifest format this build writes and reads.
-pub const MANIFEST_FORMAT_VERSION: u32 = 1;
+/// The manifest format written with a scenario spec ([`SwarmManifest::describe_world`]); this
+/// build also reads [`MANIFEST_FORMAT_VERSION_V1`].
+pub const MANIFEST_FORMAT_VERSION: u32 = 2;
+/// The first manifest format: no scenario spec (the world is the preset of `scenario`).
+pub const MANIFEST_FORMAT_VERSION_V1: u32 = 1;
 
 /// What `swarm.json` records.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,6 +46,15 @@ pub struct SwarmManifest {
     pub seed: u64,
     /// One entry per robot, in agent order.
     pub robots: Vec<ManifestRobot>,
+    /// Format 2: the world the robots were trained in (absent in format 1: the preset of
+    /// `scenario`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spec: Option<ScenarioSpec>,
+    /// Format 2: `spec.fingerprint()` as 16 lowercase hex digits, the value every blob's header
+    /// carries. Reading checks that the spec read back still hashes to it (JSON cannot write
+    /// `inf`, so a spec that needs one does not survive a JSON round trip and is refused).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fingerprint: Option<String>,
 }
 
 /// One robot's blob in the manifest.
@@ -69,7 +83,10 @@ pub enum ManifestError {
         cause: std::io::Error,
     },
     /// The file is not a manifest of this format.
-    #[error("{path}: not a swarm manifest of format {MANIFEST_FORMAT_VERSION}: {problem}")]
+    #[error(
+        "{path}: not a swarm manifest of format {MANIFEST_FORMAT_VERSION_V1} or \
+         {MANIFEST_FORMAT_VERSION}: {problem}"
+    )]
     Invalid {
         /// The manifest file.
         path: PathBuf,
@@ -86,12 +103,24 @@ struct SwarmIdentity {
     scenario: &'static str,
     algorithm: &'static str,
     seed: u64,
+    n_robots: usize,
+    fingerprint: u64,
 }
 
 fn scenario_name(s: Scenario) -> &'static str {
     match s {
         Scenario::SimpleSpread => "simple_spread",
         Scenario::SimpleTagCoop => "simple_tag_coop",
+        Scenario::Swarm => "swarm",
+    }
+}
+
+/// The fingerprint a manifest without a spec implies: its named preset's.
+fn preset_fingerprint(scenario: &str) -> Option<u64> {
+    match scenario {
+        "simple_spread" => Scenario::SimpleSpread.preset_fingerprint(),
+        "simple_tag_coop" => Scenario::SimpleTagCoop.preset_fingerprint(),
+        _ => None,
     }
 }
 
@@ -110,17 +139,21 @@ impl SwarmIdentity {
             scenario: scenario_name(meta.scenario),
             algorithm: algorithm_name(meta.algorithm),
             seed: meta.seed,
+            n_robots: usize::from(meta.n_robots),
+            fingerprint: meta.fingerprint,
         }
     }
 
     /// `(field, value)` pairs in the order differences are reported.
-    fn fields(&self) -> [(&'static str, String); 5] {
+    fn fields(&self) -> [(&'static str, String); 7] {
         [
             ("run id", self.run_id.clone()),
             ("checkpoint", self.checkpoint_episodes.to_string()),
             ("scenario", self.scenario.to_string()),
             ("algorithm", self.algorithm.to_string()),
             ("seed", self.seed.to_string()),
+            ("team size", self.n_robots.to_string()),
+            ("world fingerprint", format!("{:016x}", self.fingerprint)),
         ]
     }
 }
@@ -134,12 +167,27 @@ pub fn stored_crc(blob: &[u8]) -> u32 {
 }
 
 impl SwarmManifest {
-    /// The manifest of a swarm exported as `robot_<i>.blob`: identity from robot 0's header
-    /// (the exporter writes every robot from one checkpoint), one entry per blob.
+    /// The format-2 manifest of a swarm trained in `spec` and exported as `robot_<i>.blob`:
+    /// [`SwarmManifest::describe`] plus the spec and its fingerprint. What `host-trainer
+    /// export` writes.
+    pub fn describe_world(metas: &[BlobMeta], blobs: &[Vec<u8>], spec: &ScenarioSpec) -> Self {
+        SwarmManifest {
+            format_version: MANIFEST_FORMAT_VERSION,
+            spec: Some(*spec),
+            fingerprint: Some(format!("{:016x}", spec.fingerprint())),
+            ..SwarmManifest::describe(metas, blobs)
+        }
+    }
+
+    /// The format-1 manifest (no spec: the world is the preset of the blobs' scenario) of a
+    /// swarm exported as `robot_<i>.blob`: identity from robot 0's header (the exporter writes
+    /// every robot from one checkpoint), one entry per blob.
     pub fn describe(metas: &[BlobMeta], blobs: &[Vec<u8>]) -> Self {
         let identity = SwarmIdentity::of(&metas[0]);
         SwarmManifest {
-            format_version: MANIFEST_FORMAT_VERSION,
+            format_version: MANIFEST_FORMAT_VERSION_V1,
+            spec: None,
+            fingerprint: None,
             run_id: identity.run_id,
             checkpoint_episodes: identity.checkpoint_episodes,
             scenario: identity.scenario.to_string(),
@@ -176,11 +224,33 @@ impl SwarmManifest {
         };
         let manifest: SwarmManifest =
             serde_json::from_str(&text).map_err(|e| invalid(e.to_string()))?;
-        if manifest.format_version != MANIFEST_FORMAT_VERSION {
-            return Err(invalid(format!(
-                "format_version is {}",
-                manifest.format_version
-            )));
+        match (
+            manifest.format_version,
+            &manifest.spec,
+            &manifest.fingerprint,
+        ) {
+            (MANIFEST_FORMAT_VERSION_V1, None, None) => {}
+            (MANIFEST_FORMAT_VERSION_V1, _, _) => {
+                return Err(invalid(
+                    "format 1 has no spec or fingerprint fields".to_string(),
+                ))
+            }
+            (MANIFEST_FORMAT_VERSION, Some(spec), Some(fingerprint)) => {
+                let computed = format!("{:016x}", spec.fingerprint());
+                if !fingerprint.eq_ignore_ascii_case(&computed) {
+                    return Err(invalid(format!(
+                        "the spec read back hashes to {computed}, but the manifest says \
+                         {fingerprint} (a changed spec, or a value JSON cannot hold such as \
+                         an infinite max_speed that is not its family's default)"
+                    )));
+                }
+            }
+            (MANIFEST_FORMAT_VERSION, _, _) => {
+                return Err(invalid(
+                    "format 2 needs both spec and fingerprint".to_string(),
+                ))
+            }
+            (other, _, _) => return Err(invalid(format!("format_version is {other}"))),
         }
         Ok(Some(manifest))
     }
@@ -194,13 +264,22 @@ impl SwarmManifest {
         })
     }
 
-    fn identity(&self) -> [(&'static str, String); 5] {
+    fn identity(&self) -> [(&'static str, String); 7] {
+        let fingerprint = self
+            .spec
+            .map(|s| s.fingerprint())
+            .or_else(|| preset_fingerprint(&self.scenario));
         [
             ("run id", self.run_id.clone()),
             ("checkpoint", self.checkpoint_episodes.to_string()),
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("seed", self.seed.to_string()),
+            ("team size", self.robots.len().to_string()),
+            (
+                "world fingerprint",
+                fingerprint.map_or_else(|| "unknown".into(), |f| format!("{f:016x}")),
+            ),
         ]
     }
 }
@@ -221,7 +300,8 @@ pub enum SwarmDifference {
     Field {
         /// The robot whose blob differs.
         robot: usize,
-        /// Which field ("run id", "checkpoint", "scenario", "algorithm", "seed").
+        /// Which field ("run id", "checkpoint", "scenario", "algorithm", "seed", "team size",
+        /// "world fingerprint").
         field: &'static str,
         /// The blob's value.
         found: String,

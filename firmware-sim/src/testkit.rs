@@ -10,6 +10,7 @@ use policy_core::blob::{self, Algorithm, BlobMeta, GoldenRef, LayerSizes};
 use rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+use crate::firmware::{blob_scenario, WorldIdentity};
 use crate::world::Scenario;
 
 /// Hidden width of the SPEC §5 actor.
@@ -20,10 +21,14 @@ pub const ACT: usize = 2;
 /// Random actor weights in the blob's flat order with an independent f64 forward pass.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReferencePolicy {
-    /// Task (fixes the observation size).
+    /// Task (the paper scenario, or a configured swarm's task family's).
     pub scenario: Scenario,
     /// W1, b1, W2, b2, W_mean, b_mean, W_logstd, b_logstd; weights `[out][in]` row-major.
     pub flat: Vec<f32>,
+    /// Layer sizes `(obs, h1, h2)` (the action is 2).
+    pub sizes: (usize, usize, usize),
+    /// The world its blobs claim (team size, fingerprint, scenario id, action scale).
+    pub world: WorldIdentity,
 }
 
 /// A uniform f32 in [lo, hi) from the top 24 bits of a draw.
@@ -35,26 +40,37 @@ fn uniform(rng: &mut Xoshiro256PlusPlus, lo: f32, hi: f32) -> f32 {
 impl ReferencePolicy {
     /// Weights drawn like PyTorch's default Linear init from a generator seeded with `seed`.
     pub fn random(scenario: Scenario, seed: u64) -> Self {
-        let obs = scenario.obs_dim();
+        ReferencePolicy::random_in(&WorldIdentity::preset(scenario), (HIDDEN, HIDDEN), seed)
+    }
+
+    /// Random weights of hidden widths `hidden` for a robot of `world` (any N, any observation
+    /// length), drawn as [`ReferencePolicy::random`] does.
+    pub fn random_in(world: &WorldIdentity, hidden: (usize, usize), seed: u64) -> Self {
+        let obs = world.obs_dim;
+        let (h1, h2) = hidden;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let mut flat = Vec::new();
-        for (fan_in, fan_out) in [
-            (obs, HIDDEN),
-            (HIDDEN, HIDDEN),
-            (HIDDEN, ACT),
-            (HIDDEN, ACT),
-        ] {
+        for (fan_in, fan_out) in [(obs, h1), (h1, h2), (h2, ACT), (h2, ACT)] {
             let bound = 1.0 / (fan_in as f32).sqrt();
             for _ in 0..fan_in * fan_out + fan_out {
                 flat.push(uniform(&mut rng, -bound, bound));
             }
         }
-        ReferencePolicy { scenario, flat }
+        let scenario = world.preset.unwrap_or(match world.spec.task {
+            crate::world::swarm::TaskFamily::Navigation => Scenario::SimpleSpread,
+            crate::world::swarm::TaskFamily::Pursuit => Scenario::SimpleTagCoop,
+        });
+        ReferencePolicy {
+            scenario,
+            flat,
+            sizes: (obs, h1, h2),
+            world: *world,
+        }
     }
 
     /// Observation size.
     pub fn obs_dim(&self) -> usize {
-        self.scenario.obs_dim()
+        self.sizes.0
     }
 
     /// The heads (μ, clamped log σ) in f64, computed plainly layer by layer.
@@ -84,13 +100,14 @@ impl ReferencePolicy {
                 .collect()
         };
         let x: Vec<f64> = obs.iter().map(|&v| v as f64).collect();
-        let (w1, b1) = (take(HIDDEN * n), take(HIDDEN));
+        let (_, n1, n2) = self.sizes;
+        let (w1, b1) = (take(n1 * n), take(n1));
         let h1 = dense(w1, b1, &x, true);
-        let (w2, b2) = (take(HIDDEN * HIDDEN), take(HIDDEN));
+        let (w2, b2) = (take(n2 * n1), take(n2));
         let h2 = dense(w2, b2, &h1, true);
-        let (wm, bm) = (take(ACT * HIDDEN), take(ACT));
+        let (wm, bm) = (take(ACT * n2), take(ACT));
         let mean = dense(wm, bm, &h2, false);
-        let (ws, bs) = (take(ACT * HIDDEN), take(ACT));
+        let (ws, bs) = (take(ACT * n2), take(ACT));
         let log_std = dense(ws, bs, &h2, false);
         (
             [mean[0], mean[1]],
@@ -111,26 +128,25 @@ impl ReferencePolicy {
 
     /// Blob metadata for robot `agent` with the SPEC head constants.
     pub fn meta(&self, agent: u8) -> BlobMeta {
-        let scenario = match self.scenario {
-            Scenario::SimpleSpread => blob::Scenario::SimpleSpread,
-            Scenario::SimpleTagCoop => blob::Scenario::SimpleTagCoop,
-        };
+        let scenario = blob_scenario(&self.world.spec);
         BlobMeta {
             scenario,
             agent_index: agent,
             algorithm: Algorithm::Mambpo,
             sizes: LayerSizes {
                 obs: self.obs_dim() as u16,
-                h1: HIDDEN as u16,
-                h2: HIDDEN as u16,
+                h1: self.sizes.1 as u16,
+                h2: self.sizes.2 as u16,
                 act: ACT as u16,
             },
             log_std_min: -20.0,
             log_std_max: 2.0,
-            action_scale: scenario.action_scale(),
+            action_scale: self.world.spec.robots.accel as f32,
             seed: 0,
             episodes_trained: 0,
             run_id: *b"testkit-random\0\0",
+            n_robots: self.world.n_robots as u16,
+            fingerprint: self.world.fingerprint,
         }
     }
 
@@ -226,7 +242,7 @@ pub fn reference_trajectories(
             }
             let act64 = act.map(|a| a.map(f64::from));
             env.step(&act64, &mut rng);
-            actions.push(act);
+            actions.push(act.to_vec());
             positions.push(env.agent_positions().to_vec());
         }
         closed.push(ClosedLoopEpisode {
@@ -239,7 +255,100 @@ pub fn reference_trajectories(
     TrajectoryFile {
         format_version: TRAJECTORY_FORMAT_VERSION,
         scenario,
+        spec: None,
         provenance: "testkit reference policies".into(),
+        robots,
+        episodes: closed,
+    }
+}
+
+/// A team of `world.n_robots` independent random policies of hidden widths `hidden` (seeds
+/// `seed`, `seed+1`, …) for a configured swarm.
+pub fn random_swarm_team(
+    world: &WorldIdentity,
+    hidden: (usize, usize),
+    seed: u64,
+) -> Vec<ReferencePolicy> {
+    (0..world.n_robots as u64)
+        .map(|k| ReferencePolicy::random_in(world, hidden, seed + k))
+        .collect()
+}
+
+/// A team's blobs, robot i's at index i, each with `golden` golden pairs.
+pub fn swarm_blobs(team: &[ReferencePolicy], golden: usize) -> Vec<Vec<u8>> {
+    team.iter()
+        .enumerate()
+        .map(|(k, p)| p.blob(k as u8, golden))
+        .collect()
+}
+
+/// [`reference_trajectories`] for any world: closed-loop episodes in a `SwarmWorld` of the
+/// team's world driven by the f64 reference actions, in a version-2 file carrying the spec.
+pub fn swarm_trajectories(
+    team: &[ReferencePolicy],
+    seed: u64,
+    episodes: u64,
+) -> crate::trajectory::TrajectoryFile {
+    use crate::trajectory::{
+        ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryFile,
+        TRAJECTORY_FORMAT_VERSION_SPEC,
+    };
+    use crate::world::episode_rng;
+    use crate::world::swarm::SwarmWorld;
+    let world = team[0].world;
+    let mut sw = SwarmWorld::new(world.spec).expect("the team's world is valid");
+    let (n, dim) = (sw.n_robots(), sw.obs_dim());
+    let mut noise = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0xE95);
+    let mut robots: Vec<RobotTrajectory> = (0..n)
+        .map(|agent| RobotTrajectory {
+            agent,
+            records: Vec::new(),
+        })
+        .collect();
+    let mut closed = Vec::new();
+    let mut all = vec![0.0; n * dim];
+    for episode in 0..episodes {
+        let mut rng = episode_rng(seed, episode);
+        sw.reset(&mut rng);
+        let mut positions = vec![sw.agent_positions().to_vec()];
+        let mut actions = Vec::new();
+        for _ in 0..sw.episode_len() {
+            sw.observe_all(&mut all)
+                .expect("buffer of the joint length");
+            let mut act = vec![[0.0f32; 2]; n];
+            for (i, robot) in robots.iter_mut().enumerate() {
+                let obs: Vec<f32> = all[i * dim..(i + 1) * dim]
+                    .iter()
+                    .map(|&v| v as f32)
+                    .collect();
+                act[i] = team[i].act_f64(&obs).map(|a| a as f32);
+                let eps = [0, 1]
+                    .map(|_| (0..12).map(|_| uniform(&mut noise, 0.0, 1.0)).sum::<f32>() - 6.0);
+                let sampled = team[i].act_with_eps_f64(&obs, &eps).map(|a| a as f32);
+                robot.records.push(ActionRecord {
+                    obs,
+                    det_action: act[i],
+                    eps,
+                    sampled_action: sampled,
+                });
+            }
+            let act64: Vec<[f64; 2]> = act.iter().map(|a| a.map(f64::from)).collect();
+            sw.step(&act64, &mut rng).expect("one action per robot");
+            actions.push(act);
+            positions.push(sw.agent_positions().to_vec());
+        }
+        closed.push(ClosedLoopEpisode {
+            seed,
+            episode,
+            positions,
+            actions,
+        });
+    }
+    TrajectoryFile {
+        format_version: TRAJECTORY_FORMAT_VERSION_SPEC,
+        scenario: team[0].scenario,
+        spec: Some(world.spec),
+        provenance: "testkit reference policies (swarm)".into(),
         robots,
         episodes: closed,
     }

@@ -16,18 +16,26 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::world::{Scenario, EPISODE_LEN as STEPS_PER_EPISODE};
+use crate::world::swarm::ScenarioSpec;
+use crate::world::Scenario;
 
-/// Version of the layout below; bumped on any incompatible change.
+/// Version of the layout below for a paper scenario's preset world (no `spec`).
 pub const TRAJECTORY_FORMAT_VERSION: u32 = 1;
+/// Version 2: the same layout plus `spec`, the world the episodes ran in (any N); what
+/// `host-trainer export` writes.
+pub const TRAJECTORY_FORMAT_VERSION_SPEC: u32 = 2;
 
 /// The whole file.
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub struct TrajectoryFile {
     /// Must equal [`TRAJECTORY_FORMAT_VERSION`].
     pub format_version: u32,
-    /// Task of every robot and episode in the file (`"simple_spread"` or `"simple_tag_coop"`).
+    /// Task of every robot and episode in the file (`"simple_spread"` or `"simple_tag_coop"`);
+    /// with a `spec`, the paper scenario of its task family (navigation: spread, pursuit: tag).
     pub scenario: Scenario,
+    /// Version 2: the world every episode ran in; absent (version 1): the preset of `scenario`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spec: Option<ScenarioSpec>,
     /// Free text from the exporter (run directory, checkpoint, commit); not interpreted.
     #[serde(default)]
     pub provenance: String,
@@ -41,7 +49,7 @@ pub struct TrajectoryFile {
 /// Observations of one robot and the trainer's actions for them.
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub struct RobotTrajectory {
-    /// Robot (agent) index in world order, 0..3.
+    /// Robot (agent) index in world order, 0..N.
     pub agent: usize,
     /// Open-loop records: each is checked independently.
     pub records: Vec<ActionRecord>,
@@ -50,7 +58,8 @@ pub struct RobotTrajectory {
 /// One observation and what the trainer's actor did with it.
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub struct ActionRecord {
-    /// The observation as the trainer's network received it (f32, length 18 or 16).
+    /// The observation as the trainer's network received it (f32, the world's length: 18 or
+    /// 16 for the presets).
     pub obs: Vec<f32>,
     /// The trainer's deterministic action `tanh(μ)`.
     pub det_action: [f32; 2],
@@ -67,12 +76,14 @@ pub struct ClosedLoopEpisode {
     pub seed: u64,
     /// Episode index passed to `world::episode_rng`.
     pub episode: u64,
-    /// `positions[t][k]`: position of world agent `k` (spread: the 3 robots; tag: the 3
-    /// predators then the prey, see [`Scenario::n_world_agents`]) at time `t`, where `t = 0` is the reset state and
-    /// `t = 1..=25` the post-step states, so 26 rows.
+    /// `positions[t][k]`: position of world agent `k` (the N robots, then the prey; spread: the
+    /// 3 robots; tag: the 3 predators then the prey, see [`Scenario::n_world_agents`]) at time
+    /// `t`, where `t = 0` is the reset state and `t = 1..=L` the post-step states (L = the
+    /// episode length, 25 for the presets), so L + 1 rows.
     pub positions: Vec<Vec<[f64; 2]>>,
-    /// `actions[t][i]`: the trainer's deterministic action of robot `i` at step `t`, 25 rows.
-    pub actions: Vec<[[f32; 2]; 3]>,
+    /// `actions[t][i]`: the trainer's deterministic action of robot `i` at step `t`, L rows of
+    /// N actions.
+    pub actions: Vec<Vec<[f32; 2]>>,
 }
 
 /// Why a trajectory file could not be read or written.
@@ -108,18 +119,30 @@ impl TrajectoryFile {
     /// Checks the invariants documented on the types: version, robot indices, observation
     /// lengths, finite numbers, episode shapes.
     pub fn check(&self) -> Result<(), String> {
-        if self.format_version != TRAJECTORY_FORMAT_VERSION {
-            return Err(format!(
-                "format_version {} is not the supported {}",
-                self.format_version, TRAJECTORY_FORMAT_VERSION
-            ));
+        match (self.format_version, &self.spec) {
+            (TRAJECTORY_FORMAT_VERSION, None) | (TRAJECTORY_FORMAT_VERSION_SPEC, Some(_)) => {}
+            (TRAJECTORY_FORMAT_VERSION, Some(_)) => {
+                return Err("format_version 1 has no spec (version 2 has)".into())
+            }
+            (TRAJECTORY_FORMAT_VERSION_SPEC, None) => {
+                return Err("format_version 2 needs the spec of its world".into())
+            }
+            (other, _) => {
+                return Err(format!(
+                    "format_version {other} is not the supported {TRAJECTORY_FORMAT_VERSION} or \
+                     {TRAJECTORY_FORMAT_VERSION_SPEC}"
+                ))
+            }
         }
-        let obs_dim = self.scenario.obs_dim();
-        let mut seen = [false; 3];
+        let spec = self.world();
+        let world = crate::world::swarm::SwarmWorld::new(spec)
+            .map_err(|e| format!("the file's world: {e}"))?;
+        let (n_robots, obs_dim, steps) = (world.n_robots(), world.obs_dim(), world.episode_len());
+        let mut seen = vec![false; n_robots];
         for robot in &self.robots {
             let slot = seen
                 .get_mut(robot.agent)
-                .ok_or_else(|| format!("robot index {} is not in 0..3", robot.agent))?;
+                .ok_or_else(|| format!("robot index {} is not in 0..{n_robots}", robot.agent))?;
             if *slot {
                 return Err(format!("robot {} appears twice", robot.agent));
             }
@@ -147,20 +170,31 @@ impl TrajectoryFile {
                 }
             }
         }
-        let movers = self.scenario.n_world_agents();
+        let movers = n_robots + spec.prey.count;
         for ep in &self.episodes {
             let name = format!("episode (seed {}, episode {})", ep.seed, ep.episode);
-            if ep.positions.len() != STEPS_PER_EPISODE + 1 {
+            if ep.positions.len() != steps + 1 {
                 return Err(format!(
                     "{name}: {} position rows, expected {}",
                     ep.positions.len(),
-                    STEPS_PER_EPISODE + 1
+                    steps + 1
                 ));
             }
-            if ep.actions.len() != STEPS_PER_EPISODE {
+            if ep.actions.len() != steps {
                 return Err(format!(
-                    "{name}: {} action rows, expected {STEPS_PER_EPISODE}",
+                    "{name}: {} action rows, expected {steps}",
                     ep.actions.len()
+                ));
+            }
+            if let Some((t, row)) = ep
+                .actions
+                .iter()
+                .enumerate()
+                .find(|(_, r)| r.len() != n_robots)
+            {
+                return Err(format!(
+                    "{name}: step {t} has {} actions, expected {n_robots}",
+                    row.len()
                 ));
             }
             for (t, row) in ep.positions.iter().enumerate() {
@@ -176,6 +210,12 @@ impl TrajectoryFile {
             }
         }
         Ok(())
+    }
+
+    /// The world the file's episodes ran in: its spec, or the preset of its scenario.
+    pub fn world(&self) -> ScenarioSpec {
+        self.spec
+            .unwrap_or_else(|| crate::firmware::preset_spec(self.scenario))
     }
 
     /// Reads and checks a trajectory file.
@@ -217,6 +257,7 @@ impl TrajectoryFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::EPISODE_LEN as STEPS_PER_EPISODE;
 
     fn sample() -> TrajectoryFile {
         // Values chosen to need all 24 mantissa bits, so a lossy text form would show.
@@ -224,6 +265,7 @@ mod tests {
         TrajectoryFile {
             format_version: TRAJECTORY_FORMAT_VERSION,
             scenario: Scenario::SimpleSpread,
+            spec: None,
             provenance: "test".into(),
             robots: vec![RobotTrajectory {
                 agent: 1,
@@ -238,7 +280,8 @@ mod tests {
                 seed: 7,
                 episode: 3,
                 positions: vec![vec![[0.1, 1.0 / 3.0]; 3]; STEPS_PER_EPISODE + 1],
-                actions: vec![[[0.5, -0.25]; 3]; STEPS_PER_EPISODE],
+                // One row of 3 actions per step (a `Vec` since the file holds any N).
+                actions: vec![vec![[0.5, -0.25]; 3]; STEPS_PER_EPISODE],
             }],
         }
     }

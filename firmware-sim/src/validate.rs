@@ -18,7 +18,7 @@ pub use crate::trajectory::{
 };
 
 use crate::firmware::Swarm;
-use crate::world::{Env, EnvConfig, Scenario, Vec2, N_AGENTS};
+use crate::world::{Scenario, Vec2};
 
 /// Default tolerance on each action component (the issue's starting point; policy-core's
 /// self-test uses the same bound).
@@ -36,6 +36,17 @@ pub enum ValidateError {
         file: Scenario,
         /// The swarm's scenario.
         blobs: Scenario,
+    },
+    /// The trajectory file's episodes ran in another world than the blobs were booted for.
+    #[error(
+        "trajectory file is for world {file:#018x} (scenario fingerprint), the blobs for world \
+         {blobs:#018x}"
+    )]
+    WorldMismatch {
+        /// The file's world fingerprint.
+        file: u64,
+        /// The swarm's world fingerprint.
+        blobs: u64,
     },
     /// The trajectory file's content is inconsistent (see [`TrajectoryFile::check`]).
     #[error("invalid trajectory file: {0}")]
@@ -168,6 +179,13 @@ pub fn validate(
             blobs: swarm.scenario(),
         });
     }
+    let file_world = file.world().fingerprint();
+    if file_world != swarm.world().fingerprint {
+        return Err(ValidateError::WorldMismatch {
+            file: file_world,
+            blobs: swarm.world().fingerprint,
+        });
+    }
     if swarm.robots().iter().any(|r| r.is_stochastic()) {
         return Err(ValidateError::StochasticSwarm);
     }
@@ -188,7 +206,7 @@ pub fn validate(
         .iter()
         .map(|e| e.max_position_divergence)
         .fold(0.0, nan_max);
-    let unchecked_robots: Vec<usize> = (0..N_AGENTS)
+    let unchecked_robots: Vec<usize> = (0..swarm.robots().len())
         .filter(|&agent| {
             !robots
                 .iter()
@@ -221,7 +239,7 @@ fn nan_max(a: f64, b: f64) -> f64 {
 }
 
 fn open_loop(swarm: &Swarm, traj: &RobotTrajectory, tolerance: f64) -> RobotParity {
-    // TrajectoryFile::check guarantees 0 ≤ agent < 3 and the scenario's observation length.
+    // TrajectoryFile::check guarantees 0 ≤ agent < N and the world's observation length.
     let actor = swarm.robots()[traj.agent].actor();
     let nan = [f32::NAN; 2];
     let det: Vec<[f32; 2]> = traj
@@ -251,11 +269,23 @@ fn distance(a: Vec2, b: Vec2) -> f64 {
 }
 
 fn closed_loop(swarm: &mut Swarm, ep: &ClosedLoopEpisode, tolerance: f64) -> EpisodeParity {
-    let mut env = Env::new(EnvConfig::new(swarm.scenario()));
     let mut worst = (0.0f64, 0usize);
     let mut max_action_diff = 0.0f64;
+    // The swarm's world was built once when it booted, so it cannot fail here; if it did, the
+    // episode would not pass.
+    let Ok(mut world) = swarm.new_world() else {
+        return EpisodeParity {
+            seed: ep.seed,
+            episode: ep.episode,
+            max_position_divergence: f64::NAN,
+            at_step: 0,
+            max_action_diff: f64::NAN,
+            pass: false,
+        };
+    };
     let mut t = 0usize;
-    swarm.run_episode(&mut env, ep.seed, ep.episode, |env, step| {
+    // For a preset world the swarm world's numbers are the 3-robot Env's bit for bit.
+    let run = swarm.run_world_episode(&mut world, ep.seed, ep.episode, |env, step| {
         if let Some((actions, _)) = step {
             // `actions` were taken at time t−1… written as row t−1 of the trainer's actions.
             for (mine, theirs) in actions.iter().zip(&ep.actions[t - 1]) {
@@ -272,6 +302,9 @@ fn closed_loop(swarm: &mut Swarm, ep: &ClosedLoopEpisode, tolerance: f64) -> Epi
         }
         t += 1;
     });
+    if run.is_err() {
+        worst = (f64::NAN, t);
+    }
     debug_assert_eq!(t, ep.positions.len());
     EpisodeParity {
         seed: ep.seed,

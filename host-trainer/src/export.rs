@@ -1,6 +1,12 @@
-//! Export of a policy checkpoint for the robots: one policy-core blob per robot, the swarm
-//! manifest `swarm.json` that ties them together, and a trajectory file for `firmware-sim
-//! validate`.
+//! Export of a policy checkpoint for the robots: one policy-core blob (format version 2) per
+//! robot, the swarm manifest `swarm.json` that ties them together and records the world they
+//! were trained in (its scenario spec), and a trajectory file for `firmware-sim validate`.
+//!
+//! The team size N is the checkpoint's number of actors, and the world is the run's scenario
+//! spec ([`world_spec`]); every blob carries N and the spec's fingerprint, so firmware refuses a
+//! blob trained in another world. The closed-loop episodes (and so every open-loop record and
+//! golden pair) are recorded in `firmware_sim::world::swarm::SwarmWorld`, which for the paper's
+//! presets is the 3-robot `Env` bit for bit.
 //!
 //! Blob weights are in PyTorch `nn.Linear` order `W[out][in]` row-major (W1, b1, W2, b2, W_mean,
 //! b_mean, W_logstd, b_logstd); the trainer stores `W[in][out]`, so every weight is transposed
@@ -9,19 +15,19 @@
 //! episodes. Everything is computed in memory first; files are then written atomically, blobs
 //! last-to-first never partially.
 
-use crate::config::{Algo, ScenarioName};
-use crate::eval::deterministic_episode;
-use crate::masac::N_AGENTS;
+use crate::config::{Algo, PreyPolicyName, ScenarioName, TrainConfig};
 use crate::nn::{actor_deterministic, actor_sample, Compute, LogStdClamp, Net};
 use crate::rng::{fill_normal, stream_rng, Stream};
 use crate::run::checkpoint::{write_atomic, PolicyCheckpoint};
-use crate::trainer::env_config;
+use firmware_sim::firmware::blob_scenario;
 use firmware_sim::manifest::{SwarmManifest, MANIFEST_FILE};
 use firmware_sim::trajectory::{
-    ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryFile, TRAJECTORY_FORMAT_VERSION,
+    ActionRecord, ClosedLoopEpisode, RobotTrajectory, TrajectoryFile,
+    TRAJECTORY_FORMAT_VERSION_SPEC,
 };
-use firmware_sim::world::Env;
-use policy_core::blob::{self, Algorithm, BlobMeta, GoldenRef, LayerSizes, Scenario, MAX_GOLDEN};
+use firmware_sim::world::swarm::{ScenarioSpec, SwarmWorld};
+use firmware_sim::world::{episode_rng, PreyPolicy, Scenario as WorldScenario};
+use policy_core::blob::{self, Algorithm, BlobMeta, GoldenRef, LayerSizes, MAX_GOLDEN};
 use std::path::{Path, PathBuf};
 
 /// Why an export failed.
@@ -90,8 +96,32 @@ fn run_id(ckpt: &PolicyCheckpoint) -> [u8; 16] {
     id
 }
 
-/// Exports `ckpt` into `dir`: `robot_<i>.blob` and `trajectories.json` with `episodes`
-/// closed-loop evaluation episodes seeded `seed`.
+/// The world the run trained in, as a scenario spec: today the paper's preset of
+/// `cfg.scenario`, with the configured prey policy.
+// The trainer's config will carry a full ScenarioSpec; this is the one place to read it from.
+fn world_spec(cfg: &TrainConfig) -> ScenarioSpec {
+    let mut spec = match cfg.scenario {
+        ScenarioName::SimpleSpread => ScenarioSpec::simple_spread(),
+        ScenarioName::SimpleTagCoop => ScenarioSpec::simple_tag_coop(),
+    };
+    spec.prey.policy = match cfg.prey_policy {
+        PreyPolicyName::Random => PreyPolicy::RandomForce,
+        PreyPolicyName::Flee => PreyPolicy::Flee,
+    };
+    spec
+}
+
+/// The paper scenario the trajectory file names: the spec's task family's (the spec itself
+/// says which world).
+fn family_scenario(spec: &ScenarioSpec) -> WorldScenario {
+    match spec.task {
+        firmware_sim::world::swarm::TaskFamily::Navigation => WorldScenario::SimpleSpread,
+        firmware_sim::world::swarm::TaskFamily::Pursuit => WorldScenario::SimpleTagCoop,
+    }
+}
+
+/// Exports `ckpt` into `dir`: `robot_<i>.blob` for each of its N actors, `trajectories.json`
+/// with `episodes` closed-loop evaluation episodes seeded `seed`, and `swarm.json`.
 pub fn export(
     cx: &Compute,
     ckpt: &PolicyCheckpoint,
@@ -100,6 +130,23 @@ pub fn export(
     seed: u64,
     provenance: &str,
 ) -> Result<ExportSummary, ExportError> {
+    let cfg = &ckpt.config;
+    let spec = world_spec(cfg);
+    let mut world = SwarmWorld::new(spec)
+        .map_err(|e| ExportError::Refused(format!("the run's world is invalid: {e}")))?;
+    let n = ckpt.actors.len();
+    if n != world.n_robots() {
+        return Err(ExportError::Refused(format!(
+            "the checkpoint has {n} actors, but its world has {} robots",
+            world.n_robots()
+        )));
+    }
+    if n > usize::from(u8::MAX) + 1 {
+        return Err(ExportError::Refused(format!(
+            "{n} robots: a blob's agent index is one byte (at most 256 robots)"
+        )));
+    }
+    let obs_dim = world.obs_dim();
     for (i, a) in ckpt.actors.iter().enumerate() {
         if !a.is_finite() {
             return Err(ExportError::Refused(format!(
@@ -111,17 +158,20 @@ pub fn export(
                 "actor {i} is not an obs→h→h→(2,2) network"
             )));
         }
+        if a.shapes[0].0 != obs_dim {
+            return Err(ExportError::Refused(format!(
+                "actor {i} takes {} observation numbers, its world gives {obs_dim}",
+                a.shapes[0].0
+            )));
+        }
     }
-    let cfg = &ckpt.config;
     let clamp = LogStdClamp {
         min: cfg.log_std_min,
         max: cfg.log_std_max,
     };
-    let mut env = Env::new(env_config(cfg));
-    let scenario = env.scenario();
 
     // Closed-loop deterministic episodes; every visited observation becomes an open-loop record.
-    let mut robots: Vec<RobotTrajectory> = (0..N_AGENTS)
+    let mut robots: Vec<RobotTrajectory> = (0..n)
         .map(|agent| RobotTrajectory {
             agent,
             records: Vec::new(),
@@ -129,45 +179,52 @@ pub fn export(
         .collect();
     let mut closed = Vec::new();
     let mut noise = stream_rng(cfg.seed, Stream::Export);
+    let mut joint = vec![0.0f64; world.joint_obs_dim()];
     for e in 0..episodes {
-        let mut positions = Vec::new();
-        let mut actions = Vec::new();
-        let out = deterministic_episode(
-            cx,
-            &ckpt.actors,
-            clamp,
-            &mut env,
-            seed,
-            e,
-            |_, obs, act, env| {
-                positions.push(env.agent_positions().to_vec());
-                actions.push(*act);
-                for (i, robot) in robots.iter_mut().enumerate() {
-                    let mut eps = [0.0f32; 2];
-                    fill_normal(&mut noise, &mut eps);
-                    let mut sampled = [0.0f32; 2];
-                    let mut logp = [0.0f32];
-                    actor_sample(
-                        cx,
-                        &ckpt.actors[i],
-                        clamp,
-                        &obs[i],
-                        1,
-                        &eps,
-                        &mut sampled,
-                        &mut logp,
-                    );
-                    robot.records.push(ActionRecord {
-                        obs: obs[i].clone(),
-                        det_action: act[i],
-                        eps,
-                        sampled_action: sampled,
-                    });
-                }
-            },
-        );
-        let _ = out;
-        positions.push(env.agent_positions().to_vec());
+        let mut rng = episode_rng(seed, e);
+        world.reset(&mut rng);
+        let mut positions = vec![world.agent_positions().to_vec()];
+        let mut actions = Vec::with_capacity(world.episode_len());
+        for _ in 0..world.episode_len() {
+            world
+                .observe_all(&mut joint)
+                .map_err(|e| ExportError::Refused(format!("observing the world: {e}")))?;
+            let mut act = vec![[0.0f32; 2]; n];
+            for (i, robot) in robots.iter_mut().enumerate() {
+                // What the trainer's actor saw: the f64 observation rounded to f32.
+                let obs: Vec<f32> = joint[i * obs_dim..(i + 1) * obs_dim]
+                    .iter()
+                    .map(|&v| v as f32)
+                    .collect();
+                actor_deterministic(cx, &ckpt.actors[i], clamp, &obs, 1, &mut act[i]);
+                let mut eps = [0.0f32; 2];
+                fill_normal(&mut noise, &mut eps);
+                let mut sampled = [0.0f32; 2];
+                let mut logp = [0.0f32];
+                actor_sample(
+                    cx,
+                    &ckpt.actors[i],
+                    clamp,
+                    &obs,
+                    1,
+                    &eps,
+                    &mut sampled,
+                    &mut logp,
+                );
+                robot.records.push(ActionRecord {
+                    obs,
+                    det_action: act[i],
+                    eps,
+                    sampled_action: sampled,
+                });
+            }
+            let forces: Vec<[f64; 2]> = act.iter().map(|a| [a[0] as f64, a[1] as f64]).collect();
+            world
+                .step(&forces, &mut rng)
+                .map_err(|e| ExportError::Refused(format!("stepping the world: {e}")))?;
+            actions.push(act);
+            positions.push(world.agent_positions().to_vec());
+        }
         closed.push(ClosedLoopEpisode {
             seed,
             episode: e,
@@ -176,18 +233,17 @@ pub fn export(
         });
     }
     let file = TrajectoryFile {
-        format_version: TRAJECTORY_FORMAT_VERSION,
-        scenario,
+        format_version: TRAJECTORY_FORMAT_VERSION_SPEC,
+        scenario: family_scenario(&spec),
+        spec: Some(spec),
         provenance: provenance.to_string(),
         robots,
         episodes: closed,
     };
 
     // Blobs, encoded in memory before anything is written.
-    let blob_scenario = match cfg.scenario {
-        ScenarioName::SimpleSpread => Scenario::SimpleSpread,
-        ScenarioName::SimpleTagCoop => Scenario::SimpleTagCoop,
-    };
+    let scenario = blob_scenario(&spec);
+    let fingerprint = spec.fingerprint();
     let mut encoded = Vec::new();
     for (i, actor) in ckpt.actors.iter().enumerate() {
         let (obs_dim, h1) = actor.shapes[0];
@@ -199,7 +255,7 @@ pub fn export(
             act: 2,
         };
         let meta = BlobMeta {
-            scenario: blob_scenario,
+            scenario,
             agent_index: i as u8,
             algorithm: match cfg.algo {
                 Algo::Masac => Algorithm::Masac,
@@ -208,10 +264,13 @@ pub fn export(
             sizes,
             log_std_min: cfg.log_std_min,
             log_std_max: cfg.log_std_max,
-            action_scale: blob_scenario.action_scale(),
+            // The world's force per unit action (5.0 spread, 3.0 tag).
+            action_scale: spec.robots.accel as f32,
             seed: cfg.seed,
             episodes_trained: ckpt.episode,
             run_id: run_id(ckpt),
+            n_robots: n as u16,
+            fingerprint,
         };
         // Golden pairs: spread over the recorded observations (or synthetic ones if none).
         let recs = &file.robots[i].records;
@@ -276,7 +335,7 @@ pub fn export(
         .collect::<Result<Vec<_>, _>>()
         .map_err(|source| ExportError::Blob { robot: 0, source })?;
     let manifest = dir.join(MANIFEST_FILE);
-    SwarmManifest::describe(&metas, &encoded)
+    SwarmManifest::describe_world(&metas, &encoded, &spec)
         .write(&manifest)
         .map_err(|e| ExportError::Write {
             path: manifest.clone(),

@@ -189,6 +189,8 @@ fn main() {
         seed: 1,
         episodes_trained: 0,
         run_id: [0; 16],
+        n_robots: 3,
+        fingerprint: policy_core::blob::SIMPLE_SPREAD_FINGERPRINT,
     };
     let bytes = blob::encode(&meta, &flat, &[]).expect("encode");
     let (view, _) = blob::view::<18, 128, 128, 2>(&bytes).expect("view");

@@ -75,19 +75,26 @@ pub fn tanh_gaussian_log_prob<const ACT: usize>(
     total
 }
 
+/// One dimension of a squashed Gaussian sample: `(u, tanh u, log-density term)` for the mean,
+/// clamped log-std and standard-normal draw of that dimension. Shared by every policy (the
+/// const-generic ones and [`crate::runtime::RuntimeActor`]) so that they agree bit for bit.
+pub(crate) fn squash_dim(mean: f32, log_std: f32, eps: f32) -> (f32, f32, f32) {
+    let u = mean + libm::expf(log_std) * eps;
+    // (u−μ)/σ is ε by construction; using ε directly avoids a division's rounding.
+    let term = -0.5 * eps * eps - log_std - HALF_LN_TWO_PI - log_one_minus_tanh_sq(u);
+    (u, libm::tanhf(u), term)
+}
+
 /// Squashes a Gaussian sample given its standard-normal draw `eps`; shared by every policy.
 fn squash_sample<const ACT: usize>(heads: &Heads<ACT>, eps: &[f32; ACT]) -> Sampled<ACT> {
     let mut u = [0.0; ACT];
     let mut action = [0.0; ACT];
     let mut log_prob = 0.0;
     for d in 0..ACT {
-        u[d] = heads.mean[d] + libm::expf(heads.log_std[d]) * eps[d];
-        action[d] = libm::tanhf(u[d]);
-        // (u−μ)/σ is ε by construction; using ε directly avoids a division's rounding.
-        log_prob += -0.5 * eps[d] * eps[d]
-            - heads.log_std[d]
-            - HALF_LN_TWO_PI
-            - log_one_minus_tanh_sq(u[d]);
+        let (ud, ad, term) = squash_dim(heads.mean[d], heads.log_std[d], eps[d]);
+        u[d] = ud;
+        action[d] = ad;
+        log_prob += term;
     }
     Sampled {
         action,

@@ -21,10 +21,25 @@ use serde::{Deserialize, Serialize};
 
 /// The first eight bytes of every blob.
 pub const MAGIC: [u8; 8] = *b"MAMBPOpb";
-/// The format version this code reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
-/// Length of the fixed header in bytes.
-pub const HEADER_LEN: usize = 76;
+/// The format version this code writes (it also reads [`FORMAT_VERSION_V1`]).
+pub const FORMAT_VERSION: u16 = 2;
+/// The first format version, still read: no team size or scenario fingerprint in the header
+/// (both are implied: 3 robots, the preset's fingerprint).
+pub const FORMAT_VERSION_V1: u16 = 1;
+/// Length of the version-2 header in bytes (a multiple of 4, so that the weights of a 4-aligned
+/// blob are 4-aligned too).
+pub const HEADER_LEN: usize = 88;
+/// Length of the version-1 header in bytes.
+pub const HEADER_LEN_V1: usize = 76;
+/// Fingerprint ([`Scenario::preset_fingerprint`]) of firmware-sim's
+/// `ScenarioSpec::simple_spread()`, the world every version-1 spread blob was trained in.
+/// firmware-sim's tests check that its `ScenarioSpec::fingerprint` gives this value.
+pub const SIMPLE_SPREAD_FINGERPRINT: u64 = 0x892f_93cd_cf10_acff;
+/// Fingerprint of firmware-sim's `ScenarioSpec::simple_tag_coop()` (random-force prey), the
+/// world every version-1 tag blob is run in.
+pub const SIMPLE_TAG_COOP_FINGERPRINT: u64 = 0xacb8_53f3_585e_5caa;
+/// Team size of both paper scenarios (and of every version-1 blob).
+pub const PRESET_N_ROBOTS: u16 = 3;
 /// Length of the CRC-32 trailer in bytes.
 pub const CRC_LEN: usize = 4;
 /// Most golden pairs a blob may carry (bounded so decoding needs no heap).
@@ -37,10 +52,14 @@ pub const SELF_TEST_TOLERANCE: f32 = 1e-5;
 /// Which task the policy was trained on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Scenario {
-    /// simple_spread (id 0): observation 18, action scale 5.0.
+    /// simple_spread (id 0): observation 18, action scale 5.0, 3 robots.
     SimpleSpread,
-    /// simple_tag_coop (id 1): observation 16, action scale 3.0.
+    /// simple_tag_coop (id 1): observation 16, action scale 3.0, 3 robots.
     SimpleTagCoop,
+    /// A configured swarm (id 2, version 2 only): any team size, the observation length is the
+    /// blob's `obs` layer size and the action scale the header's; which world it is, is said by
+    /// the header's scenario fingerprint alone.
+    Swarm,
 }
 
 impl Scenario {
@@ -49,28 +68,52 @@ impl Scenario {
         match self {
             Self::SimpleSpread => 0,
             Self::SimpleTagCoop => 1,
+            Self::Swarm => 2,
         }
     }
-    /// Parses a stored id.
+    /// Parses a stored id (any version; [`Scenario::Swarm`] is refused in a version-1 header
+    /// by the header check).
     pub const fn from_id(id: u8) -> Result<Self, BlobError> {
         match id {
             0 => Ok(Self::SimpleSpread),
             1 => Ok(Self::SimpleTagCoop),
+            2 => Ok(Self::Swarm),
             other => Err(BlobError::UnknownScenario(other)),
         }
     }
-    /// Per-agent observation size (SPEC §11).
-    pub const fn obs_dim(self) -> usize {
+    /// Per-agent observation size of a paper scenario (SPEC §11); `None` for a configured
+    /// swarm, whose observation length is the blob's `obs` layer size.
+    pub const fn fixed_obs_dim(self) -> Option<usize> {
         match self {
-            Self::SimpleSpread => 18,
-            Self::SimpleTagCoop => 16,
+            Self::SimpleSpread => Some(18),
+            Self::SimpleTagCoop => Some(16),
+            Self::Swarm => None,
         }
     }
-    /// The env force sensitivity: force = scale · action (SPEC §11).
+    /// Per-agent observation size (SPEC §11): 18 spread, 16 tag; 0 for [`Scenario::Swarm`]
+    /// (its length is the blob's `obs` layer size, see [`Scenario::fixed_obs_dim`]).
+    pub const fn obs_dim(self) -> usize {
+        match self.fixed_obs_dim() {
+            Some(n) => n,
+            None => 0,
+        }
+    }
+    /// The env force sensitivity of a paper scenario: force = scale · action (SPEC §11); for a
+    /// configured swarm the header's `action_scale` is the only source, and this returns 0.
     pub const fn action_scale(self) -> f32 {
         match self {
             Self::SimpleSpread => 5.0,
             Self::SimpleTagCoop => 3.0,
+            Self::Swarm => 0.0,
+        }
+    }
+    /// The scenario fingerprint a version-1 blob of this scenario implies (the preset world);
+    /// `None` for [`Scenario::Swarm`], which exists only in version 2.
+    pub const fn preset_fingerprint(self) -> Option<u64> {
+        match self {
+            Self::SimpleSpread => Some(SIMPLE_SPREAD_FINGERPRINT),
+            Self::SimpleTagCoop => Some(SIMPLE_TAG_COOP_FINGERPRINT),
+            Self::Swarm => None,
         }
     }
 }
@@ -157,6 +200,13 @@ pub struct BlobMeta {
     pub episodes_trained: u64,
     /// Opaque run identifier (e.g. 16 bytes of a hash or ASCII, zero-padded).
     pub run_id: [u8; 16],
+    /// N, the size of the team the actor was trained in (3 for both paper scenarios and for
+    /// every version-1 blob). `agent_index` < N.
+    pub n_robots: u16,
+    /// The 64-bit fingerprint of the world (scenario spec) the actor was trained in
+    /// (firmware-sim's `ScenarioSpec::fingerprint`); a version-1 blob implies its preset's
+    /// ([`Scenario::preset_fingerprint`]).
+    pub fingerprint: u64,
 }
 
 impl BlobMeta {
@@ -219,11 +269,29 @@ pub struct BlobInfo<const OBS: usize, const ACT: usize> {
     pub golden: heapless::Vec<GoldenPair<OBS, ACT>, MAX_GOLDEN>,
 }
 
-/// The header exactly as stored. Postcard writes `u8` as one byte, byte arrays without a length
-/// prefix and `f32` as 4 little-endian bytes, so this struct is always [`HEADER_LEN`] bytes; wider
-/// integers are kept as little-endian byte arrays to avoid postcard's varints.
+/// The version-2 header exactly as stored. Postcard writes `u8` as one byte, byte arrays without
+/// a length prefix and `f32` as 4 little-endian bytes, so this struct is always [`HEADER_LEN`]
+/// bytes; wider integers are kept as little-endian byte arrays to avoid postcard's varints.
 #[derive(Serialize, Deserialize)]
 struct RawHeader {
+    common: RawCommon,
+    n_robots: [u8; 2],
+    reserved2: [u8; 2],
+    fingerprint: [u8; 8],
+    counts: RawCounts,
+}
+
+/// The version-1 header ([`HEADER_LEN_V1`] bytes): the same fields without the team size and
+/// the scenario fingerprint.
+#[derive(Serialize, Deserialize)]
+struct RawHeaderV1 {
+    common: RawCommon,
+    counts: RawCounts,
+}
+
+/// Bytes 0..68, the same in both versions.
+#[derive(Serialize, Deserialize)]
+struct RawCommon {
     magic: [u8; 8],
     version: [u8; 2],
     scenario: u8,
@@ -242,8 +310,36 @@ struct RawHeader {
     seed: [u8; 8],
     episodes_trained: [u8; 8],
     run_id: [u8; 16],
+}
+
+/// The last 8 bytes of either header: how long the two variable sections are.
+#[derive(Serialize, Deserialize)]
+struct RawCounts {
     weight_count: [u8; 4],
     golden_count: [u8; 4],
+}
+
+/// A header of either version with its integers decoded; what the checks below work on.
+struct Header {
+    /// The header's length, which its version decides.
+    len: usize,
+    scenario: u8,
+    agent_index: u8,
+    algorithm: u8,
+    activation: u8,
+    head: u8,
+    reserved: u8,
+    sizes: LayerSizes,
+    log_std_min: f32,
+    log_std_max: f32,
+    action_scale: f32,
+    seed: u64,
+    episodes_trained: u64,
+    run_id: [u8; 16],
+    /// `None` in version 1 (implied: 3 robots, the preset's fingerprint, no reserved bytes).
+    team: Option<(u16, u16, u64)>,
+    weight_count: u32,
+    golden_count: u32,
 }
 
 /// Activation id 0: ReLU after both hidden layers.
@@ -254,41 +350,121 @@ const HEAD_TANH_GAUSSIAN: u8 = 0;
 impl RawHeader {
     fn from_meta(meta: &BlobMeta, weight_count: u32, golden_count: u32) -> Self {
         Self {
-            magic: MAGIC,
-            version: FORMAT_VERSION.to_le_bytes(),
-            scenario: meta.scenario.id(),
-            agent_index: meta.agent_index,
-            algorithm: meta.algorithm.id(),
-            activation: ACTIVATION_RELU,
-            head: HEAD_TANH_GAUSSIAN,
-            reserved: 0,
-            obs: meta.sizes.obs.to_le_bytes(),
-            h1: meta.sizes.h1.to_le_bytes(),
-            h2: meta.sizes.h2.to_le_bytes(),
-            act: meta.sizes.act.to_le_bytes(),
-            log_std_min: meta.log_std_min,
-            log_std_max: meta.log_std_max,
-            action_scale: meta.action_scale,
-            seed: meta.seed.to_le_bytes(),
-            episodes_trained: meta.episodes_trained.to_le_bytes(),
-            run_id: meta.run_id,
-            weight_count: weight_count.to_le_bytes(),
-            golden_count: golden_count.to_le_bytes(),
+            common: RawCommon {
+                magic: MAGIC,
+                version: FORMAT_VERSION.to_le_bytes(),
+                scenario: meta.scenario.id(),
+                agent_index: meta.agent_index,
+                algorithm: meta.algorithm.id(),
+                activation: ACTIVATION_RELU,
+                head: HEAD_TANH_GAUSSIAN,
+                reserved: 0,
+                obs: meta.sizes.obs.to_le_bytes(),
+                h1: meta.sizes.h1.to_le_bytes(),
+                h2: meta.sizes.h2.to_le_bytes(),
+                act: meta.sizes.act.to_le_bytes(),
+                log_std_min: meta.log_std_min,
+                log_std_max: meta.log_std_max,
+                action_scale: meta.action_scale,
+                seed: meta.seed.to_le_bytes(),
+                episodes_trained: meta.episodes_trained.to_le_bytes(),
+                run_id: meta.run_id,
+            },
+            n_robots: meta.n_robots.to_le_bytes(),
+            reserved2: [0; 2],
+            fingerprint: meta.fingerprint.to_le_bytes(),
+            counts: RawCounts {
+                weight_count: weight_count.to_le_bytes(),
+                golden_count: golden_count.to_le_bytes(),
+            },
+        }
+    }
+}
+
+impl Header {
+    fn new(c: RawCommon, team: Option<(u16, u16, u64)>, counts: RawCounts, len: usize) -> Self {
+        Header {
+            len,
+            scenario: c.scenario,
+            agent_index: c.agent_index,
+            algorithm: c.algorithm,
+            activation: c.activation,
+            head: c.head,
+            reserved: c.reserved,
+            sizes: LayerSizes {
+                obs: u16::from_le_bytes(c.obs),
+                h1: u16::from_le_bytes(c.h1),
+                h2: u16::from_le_bytes(c.h2),
+                act: u16::from_le_bytes(c.act),
+            },
+            log_std_min: c.log_std_min,
+            log_std_max: c.log_std_max,
+            action_scale: c.action_scale,
+            seed: u64::from_le_bytes(c.seed),
+            episodes_trained: u64::from_le_bytes(c.episodes_trained),
+            run_id: c.run_id,
+            team,
+            weight_count: u32::from_le_bytes(counts.weight_count),
+            golden_count: u32::from_le_bytes(counts.golden_count),
         }
     }
 
-    fn sizes(&self) -> LayerSizes {
-        LayerSizes {
-            obs: u16::from_le_bytes(self.obs),
-            h1: u16::from_le_bytes(self.h1),
-            h2: u16::from_le_bytes(self.h2),
-            act: u16::from_le_bytes(self.act),
+    /// Reads the fixed header of either version: magic, then version, then the header of that
+    /// version's length (checked-view style: every length is compared before it is sliced).
+    fn read(bytes: &[u8]) -> Result<Self, BlobError> {
+        // Magic and version sit at the same offsets in every version.
+        const PREFIX: usize = 10;
+        let prefix = bytes.get(..PREFIX).ok_or(BlobError::Truncated {
+            needed: HEADER_LEN_V1,
+            available: bytes.len(),
+        })?;
+        if prefix[..8] != MAGIC {
+            let mut found = [0u8; 8];
+            found.copy_from_slice(&prefix[..8]);
+            return Err(BlobError::BadMagic { found });
         }
+        let version = u16::from_le_bytes([prefix[8], prefix[9]]);
+        let len = match version {
+            FORMAT_VERSION_V1 => HEADER_LEN_V1,
+            FORMAT_VERSION => HEADER_LEN,
+            found => {
+                return Err(BlobError::UnsupportedVersion {
+                    found,
+                    supported: FORMAT_VERSION,
+                })
+            }
+        };
+        let header_bytes = bytes.get(..len).ok_or(BlobError::Truncated {
+            needed: len,
+            available: bytes.len(),
+        })?;
+        // Every field is fixed-width, so postcard cannot fail on `len` bytes; map it anyway.
+        let truncated = |_| BlobError::Truncated {
+            needed: len,
+            available: bytes.len(),
+        };
+        Ok(if version == FORMAT_VERSION_V1 {
+            let raw: RawHeaderV1 = postcard::from_bytes(header_bytes).map_err(truncated)?;
+            Header::new(raw.common, None, raw.counts, len)
+        } else {
+            let raw: RawHeader = postcard::from_bytes(header_bytes).map_err(truncated)?;
+            let team = (
+                u16::from_le_bytes(raw.n_robots),
+                u16::from_le_bytes(raw.reserved2),
+                u64::from_le_bytes(raw.fingerprint),
+            );
+            Header::new(raw.common, Some(team), raw.counts, len)
+        })
     }
 
     /// Checks every field that has a meaning of its own and returns the metadata.
     fn meta(&self) -> Result<BlobMeta, BlobError> {
         let scenario = Scenario::from_id(self.scenario)?;
+        // A configured swarm needs the version-2 team fields to say which world it is.
+        let preset_fingerprint = scenario.preset_fingerprint();
+        if self.team.is_none() && preset_fingerprint.is_none() {
+            return Err(BlobError::UnknownScenario(self.scenario));
+        }
         let algorithm = Algorithm::from_id(self.algorithm)?;
         if self.activation != ACTIVATION_RELU {
             return Err(BlobError::UnknownActivation(self.activation));
@@ -299,15 +475,38 @@ impl RawHeader {
         if self.reserved != 0 {
             return Err(BlobError::ReservedNotZero);
         }
-        let sizes = self.sizes();
+        let (n_robots, fingerprint) = match self.team {
+            Some((_, reserved2, _)) if reserved2 != 0 => return Err(BlobError::ReservedNotZero),
+            Some((n_robots, _, fingerprint)) => (n_robots, fingerprint),
+            // Version 1 knew only the paper's two scenarios, both with three robots.
+            None => (PRESET_N_ROBOTS, preset_fingerprint.unwrap_or(0)),
+        };
+        if n_robots == 0 {
+            return Err(BlobError::ZeroRobots);
+        }
+        if u16::from(self.agent_index) >= n_robots {
+            return Err(BlobError::AgentOutsideTeam {
+                agent_index: self.agent_index,
+                n_robots,
+            });
+        }
+        if preset_fingerprint.is_some() && n_robots != PRESET_N_ROBOTS {
+            return Err(BlobError::PresetTeamSize {
+                scenario: self.scenario,
+                n_robots,
+            });
+        }
+        let sizes = self.sizes;
         if sizes.obs == 0 || sizes.h1 == 0 || sizes.h2 == 0 || sizes.act == 0 {
             return Err(BlobError::ZeroLayerSize);
         }
-        if sizes.obs as usize != scenario.obs_dim() {
-            return Err(BlobError::ScenarioObsMismatch {
-                scenario: self.scenario,
-                obs: sizes.obs,
-            });
+        if let Some(obs_dim) = scenario.fixed_obs_dim() {
+            if sizes.obs as usize != obs_dim {
+                return Err(BlobError::ScenarioObsMismatch {
+                    scenario: self.scenario,
+                    obs: sizes.obs,
+                });
+            }
         }
         let bounds_ok = self.log_std_min.is_finite()
             && self.log_std_max.is_finite()
@@ -316,7 +515,7 @@ impl RawHeader {
         if !(bounds_ok && scale_ok) {
             return Err(BlobError::BadHeadConstants);
         }
-        let declared = u32::from_le_bytes(self.weight_count);
+        let declared = self.weight_count;
         let implied = sizes.param_count_u64();
         if implied != declared as u64 {
             return Err(BlobError::WeightCountMismatch {
@@ -332,9 +531,11 @@ impl RawHeader {
             log_std_min: self.log_std_min,
             log_std_max: self.log_std_max,
             action_scale: self.action_scale,
-            seed: u64::from_le_bytes(self.seed),
-            episodes_trained: u64::from_le_bytes(self.episodes_trained),
+            seed: self.seed,
+            episodes_trained: self.episodes_trained,
             run_id: self.run_id,
+            n_robots,
+            fingerprint,
         })
     }
 }
@@ -348,6 +549,7 @@ struct SectionLengths {
 }
 
 fn section_lengths(
+    header_len: usize,
     weight_count: u32,
     golden_count: u32,
     obs: u16,
@@ -361,7 +563,9 @@ fn section_lengths(
         .checked_mul(pair_floats)
         .and_then(|n| n.checked_mul(4))
         .ok_or(BlobError::LengthOverflow)?;
-    let total = (HEADER_LEN as u32 + CRC_LEN as u32)
+    // Both header lengths are small constants, so this conversion cannot fail.
+    let fixed = u32::try_from(header_len + CRC_LEN).map_err(|_| BlobError::LengthOverflow)?;
+    let total = fixed
         .checked_add(weights)
         .and_then(|n| n.checked_add(golden))
         .ok_or(BlobError::LengthOverflow)?;
@@ -374,14 +578,16 @@ fn section_lengths(
 }
 
 /// A fully validated blob: metadata plus the raw weight and golden sections.
-struct Parsed<'a> {
-    meta: BlobMeta,
-    weights: &'a [u8],
-    golden: &'a [u8],
+pub(crate) struct Parsed<'a> {
+    pub(crate) meta: BlobMeta,
+    /// Length of the header (76 in version 1, 88 in version 2): where the weights start.
+    pub(crate) header_len: usize,
+    pub(crate) weights: &'a [u8],
+    pub(crate) golden: &'a [u8],
 }
 
 #[inline]
-fn read_f32(chunk: &[u8]) -> f32 {
+pub(crate) fn read_f32(chunk: &[u8]) -> f32 {
     let mut b = [0u8; 4];
     b.copy_from_slice(chunk);
     f32::from_le_bytes(b)
@@ -392,39 +598,19 @@ fn le_f32s(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
 }
 
 /// Structure, CRC, field and finiteness checks, in that order.
-fn parse(bytes: &[u8]) -> Result<Parsed<'_>, BlobError> {
-    let header_bytes = bytes.get(..HEADER_LEN).ok_or(BlobError::Truncated {
-        needed: HEADER_LEN,
-        available: bytes.len(),
-    })?;
-    // Every field is fixed-width, so postcard cannot fail on HEADER_LEN bytes; map it anyway.
-    let header: RawHeader =
-        postcard::from_bytes(header_bytes).map_err(|_| BlobError::Truncated {
-            needed: HEADER_LEN,
-            available: bytes.len(),
-        })?;
-    if header.magic != MAGIC {
-        return Err(BlobError::BadMagic {
-            found: header.magic,
-        });
-    }
-    let version = u16::from_le_bytes(header.version);
-    if version != FORMAT_VERSION {
-        return Err(BlobError::UnsupportedVersion {
-            found: version,
-            supported: FORMAT_VERSION,
-        });
-    }
-    let golden_count = u32::from_le_bytes(header.golden_count);
+pub(crate) fn parse(bytes: &[u8]) -> Result<Parsed<'_>, BlobError> {
+    let header = Header::read(bytes)?;
+    let golden_count = header.golden_count;
     if golden_count as usize > MAX_GOLDEN {
         return Err(BlobError::TooManyGoldenPairs {
             count: golden_count,
             max: MAX_GOLDEN,
         });
     }
-    let sizes = header.sizes();
+    let sizes = header.sizes;
     let lengths = section_lengths(
-        u32::from_le_bytes(header.weight_count),
+        header.len,
+        header.weight_count,
         golden_count,
         sizes.obs,
         sizes.act,
@@ -450,7 +636,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed<'_>, BlobError> {
         return Err(BlobError::CrcMismatch { stored, computed });
     }
     let meta = header.meta()?;
-    let (weights, golden) = covered[HEADER_LEN..].split_at(lengths.weights);
+    let (weights, golden) = covered[header.len..].split_at(lengths.weights);
     debug_assert_eq!(golden.len(), lengths.golden);
     if let Some(index) = le_f32s(weights).position(|w| !w.is_finite()) {
         return Err(BlobError::NonFiniteWeight { index });
@@ -463,6 +649,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed<'_>, BlobError> {
     }
     Ok(Parsed {
         meta,
+        header_len: header.len,
         weights,
         golden,
     })
@@ -544,8 +731,8 @@ pub fn decode_into<const OBS: usize, const H1: usize, const H2: usize, const ACT
 pub fn view<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
     bytes: &[u8],
 ) -> Result<(ActorView<'_, OBS, H1, H2, ACT>, BlobInfo<OBS, ACT>), BlobError> {
-    let (_, info) = parse_typed::<OBS, H1, H2, ACT>(bytes)?;
-    let actor = ActorView::new(Store::Bytes(bytes), &info.meta);
+    let (parsed, info) = parse_typed::<OBS, H1, H2, ACT>(bytes)?;
+    let actor = ActorView::new(Store::Bytes(bytes), parsed.header_len, &info.meta);
     Ok((actor, info))
 }
 
@@ -567,8 +754,8 @@ pub struct Aligned<B: ?Sized>(pub B);
 pub fn view_aligned<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
     blob: &Aligned<[u8]>,
 ) -> Result<(ActorView<'_, OBS, H1, H2, ACT>, BlobInfo<OBS, ACT>), BlobError> {
-    let (_, info) = parse_typed::<OBS, H1, H2, ACT>(&blob.0)?;
-    let actor = ActorView::new(Store::Aligned(blob), &info.meta);
+    let (parsed, info) = parse_typed::<OBS, H1, H2, ACT>(&blob.0)?;
+    let actor = ActorView::new(Store::Aligned(blob), parsed.header_len, &info.meta);
     Ok((actor, info))
 }
 
@@ -608,6 +795,9 @@ impl Words for Aligned<[u8]> {
 #[derive(Clone, Copy)]
 pub struct ActorView<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> {
     store: Store<'a>,
+    /// Word offset of the weights from the start of the blob (the header length / 4: 19 in
+    /// version 1, 22 in version 2).
+    base: usize,
     log_std_min: f32,
     log_std_max: f32,
 }
@@ -771,29 +961,43 @@ fn relu_mask<const N: usize>(x: &mut [f32; N]) -> Active {
 impl<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
     ActorView<'a, OBS, H1, H2, ACT>
 {
-    /// Word offsets of (weights, biases) of each layer in the blob, in `FORMAT.md` order.
-    const L1: (usize, usize) = (HEADER_LEN / 4, HEADER_LEN / 4 + H1 * OBS);
+    /// Word offsets of (weights, biases) of each layer from the start of the weights, in
+    /// `FORMAT.md` order.
+    const L1: (usize, usize) = (0, H1 * OBS);
     const L2: (usize, usize) = (Self::L1.1 + H1, Self::L1.1 + H1 + H2 * H1);
     const MEAN: (usize, usize) = (Self::L2.1 + H2, Self::L2.1 + H2 + ACT * H2);
     const LOG_STD: (usize, usize) = (Self::MEAN.1 + ACT, Self::MEAN.1 + ACT + ACT * H2);
 
-    fn new(store: Store<'a>, meta: &BlobMeta) -> Self {
+    fn new(store: Store<'a>, header_len: usize, meta: &BlobMeta) -> Self {
         Self {
             store,
+            base: header_len / 4,
             log_std_min: meta.log_std_min,
             log_std_max: meta.log_std_max,
         }
     }
 
+    /// A layer's word offsets from the start of the blob.
+    #[inline(always)]
+    fn at(base: usize, (w, b): (usize, usize)) -> (usize, usize) {
+        (base + w, base + b)
+    }
+
     /// Post-ReLU layer-2 activation and its mask of nonzero values.
-    fn hidden<S: Words + ?Sized>(src: &S, obs: &[f32; OBS]) -> ([f32; H2], Active) {
+    fn hidden<S: Words + ?Sized>(src: &S, base: usize, obs: &[f32; OBS]) -> ([f32; H2], Active) {
         let mut h1 = [0.0f32; H1];
         // Observations are not tested for zeros: in a layer this narrow the tests would split
         // each lane's straight run of loads into branches, which costs more than it skips.
-        dense_le(src, Self::L1, obs, &[u32::MAX; LANES], &mut h1);
+        dense_le(
+            src,
+            Self::at(base, Self::L1),
+            obs,
+            &[u32::MAX; LANES],
+            &mut h1,
+        );
         let active = relu_mask(&mut h1);
         let mut h2 = [0.0f32; H2];
-        dense_le(src, Self::L2, &h1, &active, &mut h2);
+        dense_le(src, Self::at(base, Self::L2), &h1, &active, &mut h2);
         let active = relu_mask(&mut h2);
         (h2, active)
     }
@@ -801,20 +1005,27 @@ impl<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
     // Not inlined: the alignment of `src` is known to the compiler only from a parameter's type,
     // not from the reference loaded out of the `Store` enum.
     #[inline(never)]
-    fn mean_from<S: Words + ?Sized>(src: &S, obs: &[f32; OBS]) -> [f32; ACT] {
-        let (h2, active) = Self::hidden(src, obs);
+    fn mean_from<S: Words + ?Sized>(src: &S, base: usize, obs: &[f32; OBS]) -> [f32; ACT] {
+        let (h2, active) = Self::hidden(src, base, obs);
         let mut mean = [0.0; ACT];
-        dense_le(src, Self::MEAN, &h2, &active, &mut mean);
+        dense_le(src, Self::at(base, Self::MEAN), &h2, &active, &mut mean);
         mean
     }
 
     #[inline(never)]
     fn heads_from<S: Words + ?Sized>(&self, src: &S, obs: &[f32; OBS]) -> Heads<ACT> {
-        let (h2, active) = Self::hidden(src, obs);
+        let base = self.base;
+        let (h2, active) = Self::hidden(src, base, obs);
         let mut mean = [0.0; ACT];
-        dense_le(src, Self::MEAN, &h2, &active, &mut mean);
+        dense_le(src, Self::at(base, Self::MEAN), &h2, &active, &mut mean);
         let mut log_std = [0.0; ACT];
-        dense_le(src, Self::LOG_STD, &h2, &active, &mut log_std);
+        dense_le(
+            src,
+            Self::at(base, Self::LOG_STD),
+            &h2,
+            &active,
+            &mut log_std,
+        );
         log_std
             .iter_mut()
             .for_each(|v| *v = v.clamp(self.log_std_min, self.log_std_max));
@@ -827,8 +1038,8 @@ impl<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> Polic
 {
     fn mean(&self, obs: &[f32; OBS]) -> [f32; ACT] {
         match self.store {
-            Store::Bytes(bytes) => Self::mean_from(bytes, obs),
-            Store::Aligned(blob) => Self::mean_from(blob, obs),
+            Store::Bytes(bytes) => Self::mean_from(bytes, self.base, obs),
+            Store::Aligned(blob) => Self::mean_from(blob, self.base, obs),
         }
     }
 
@@ -890,7 +1101,7 @@ pub fn self_test<const OBS: usize, const ACT: usize, P: Policy<OBS, ACT>>(
 pub fn encoded_len(sizes: LayerSizes, golden_count: usize) -> Result<usize, BlobError> {
     let weight_count = u32::try_from(sizes.param_count()).map_err(|_| BlobError::LengthOverflow)?;
     let golden_count = u32::try_from(golden_count).map_err(|_| BlobError::LengthOverflow)?;
-    section_lengths(weight_count, golden_count, sizes.obs, sizes.act).map(|l| l.total)
+    section_lengths(HEADER_LEN, weight_count, golden_count, sizes.obs, sizes.act).map(|l| l.total)
 }
 
 /// Encodes a blob into `out` and returns the number of bytes written. `weights_flat` is in the
@@ -934,17 +1145,19 @@ pub fn encode_into(
             available: out.len(),
         });
     }
-    // Both counts fit in u32: encoded_len succeeded.
-    let header = RawHeader::from_meta(meta, expected as u32, golden.len() as u32);
-    header.meta()?;
-    let available = out.len();
-    let written = postcard::to_slice(&header, &mut out[..HEADER_LEN])
+    // Both counts fit in u32: encoded_len succeeded. The header is written to a buffer of its
+    // own and read back through the decoder's checks, so `out` is untouched on error.
+    let raw = RawHeader::from_meta(meta, expected as u32, golden.len() as u32);
+    let mut header = [0u8; HEADER_LEN];
+    let written = postcard::to_slice(&raw, &mut header)
         .map_err(|_| BlobError::BufferTooSmall {
             needed: HEADER_LEN,
-            available,
+            available: HEADER_LEN,
         })?
         .len();
     debug_assert_eq!(written, HEADER_LEN);
+    Header::read(&header)?.meta()?;
+    out[..HEADER_LEN].copy_from_slice(&header);
     // The f32 runs are written exactly as postcard writes a fixed-length f32 tuple: 4 LE bytes
     // each, no length prefix (the header carries the counts).
     let values = weights_flat

@@ -32,8 +32,35 @@ pub enum BlobError {
         /// Version this code reads and writes.
         supported: u16,
     },
-    /// Scenario id other than 0 (simple_spread) or 1 (simple_tag_coop).
+    /// Scenario id other than 0 (simple_spread), 1 (simple_tag_coop) or, from version 2 on,
+    /// 2 (a configured swarm).
     UnknownScenario(u8),
+    /// Version 2: the team size `n_robots` is zero.
+    ZeroRobots,
+    /// Version 2: the agent index is not a robot of the team (`agent_index ≥ n_robots`).
+    AgentOutsideTeam {
+        /// Agent index from the blob.
+        agent_index: u8,
+        /// Team size from the blob.
+        n_robots: u16,
+    },
+    /// Version 2: a paper scenario (id 0 or 1) with a team size other than 3 (a swarm of
+    /// another size is scenario 2).
+    PresetTeamSize {
+        /// Scenario id from the blob.
+        scenario: u8,
+        /// Team size from the blob.
+        n_robots: u16,
+    },
+    /// The runtime-sized actor was given a blob with a layer wider than its maxima.
+    LayerTooLarge {
+        /// Which size: "obs", "h1", "h2" or "act".
+        field: &'static str,
+        /// Size in the blob.
+        size: usize,
+        /// The actor's maximum for it.
+        max: usize,
+    },
     /// Algorithm id other than 0 (masac) or 1 (mambpo).
     UnknownAlgorithm(u8),
     /// Hidden activation id other than 0 (ReLU).
@@ -135,6 +162,24 @@ impl fmt::Display for BlobError {
                 "unsupported blob format version {found} (this loader reads version {supported})"
             ),
             Self::UnknownScenario(id) => write!(f, "unknown scenario id {id}"),
+            Self::ZeroRobots => write!(f, "team size n_robots is zero"),
+            Self::AgentOutsideTeam {
+                agent_index,
+                n_robots,
+            } => write!(
+                f,
+                "agent index {agent_index} is not a robot of a team of {n_robots}"
+            ),
+            Self::PresetTeamSize { scenario, n_robots } => write!(
+                f,
+                "scenario id {scenario} is a 3-robot paper scenario, but the blob says \
+                 n_robots = {n_robots}"
+            ),
+            Self::LayerTooLarge { field, size, max } => write!(
+                f,
+                "layer size {field} is {size} in the blob, larger than this firmware's maximum \
+                 {max}"
+            ),
             Self::UnknownAlgorithm(id) => write!(f, "unknown algorithm id {id}"),
             Self::UnknownActivation(id) => write!(f, "unknown activation id {id}"),
             Self::UnknownHead(id) => write!(f, "unknown head id {id}"),
@@ -213,3 +258,27 @@ impl fmt::Display for SelfTestError {
 }
 
 impl core::error::Error for SelfTestError {}
+
+/// A buffer handed to [`crate::runtime::RuntimeActor`] does not have the length its blob's
+/// layer sizes need.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ShapeError {
+    /// Which buffer ("observation", "mean", "log_std", "eps", "action", "flat weights").
+    pub what: &'static str,
+    /// The length the blob's sizes need.
+    pub expected: usize,
+    /// The length given.
+    pub found: usize,
+}
+
+impl fmt::Display for ShapeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} has {} values, the actor needs {}",
+            self.what, self.found, self.expected
+        )
+    }
+}
+
+impl core::error::Error for ShapeError {}

@@ -13,6 +13,9 @@
 //!   zero-copy [`blob::ActorView`] over the bytes ([`blob::view`], or [`blob::view_aligned`] for
 //!   a 4-aligned blob in flash, about as fast as the owned actor on a Cortex-M4F), plus the boot
 //!   [`blob::self_test`].
+//! * [`runtime`]: [`RuntimeActor`], the same actor with run-time layer sizes (any blob up to
+//!   const-generic maxima, 256 wide by default) read in place from the blob, bit-identical to
+//!   [`Actor`] or [`blob::ActorView`] ([`SumOrder`]).
 //! * small leaves: [`crc`], [`normal`], [`error`].
 //!
 //! # Memory budget (scenario sizes 18-128-128-2; tag's 16-128-128-2 is 1 KiB smaller)
@@ -36,6 +39,7 @@
 //!     sizes: LayerSizes { obs: 18, h1: 128, h2: 128, act: 2 },
 //!     log_std_min: -20.0, log_std_max: 2.0, action_scale: 5.0,
 //!     seed: 1, episodes_trained: 100, run_id: *b"example-run-0001",
+//!     n_robots: 3, fingerprint: blob::SIMPLE_SPREAD_FINGERPRINT,
 //! };
 //! let obs = [0.5f32; 18];
 //! let mut reference = SpreadActor::boxed_zeroed();
@@ -73,10 +77,12 @@ pub mod blob;
 pub mod crc;
 pub mod error;
 pub mod normal;
+pub mod runtime;
 
 pub use actor::{Actor, Heads, Policy, Sampled};
 pub use blob::{BlobInfo, BlobMeta, GoldenPair};
-pub use error::{BlobError, SelfTestError};
+pub use error::{BlobError, SelfTestError, ShapeError};
+pub use runtime::{RuntimeActor, SumOrder};
 
 /// Owned weights struct; the same type as [`Actor`] (the name the issue uses for it).
 pub type ActorWeights<const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> =

@@ -27,13 +27,15 @@ fn decode_small(bytes: &[u8]) -> Result<(), BlobError> {
 #[test]
 fn layout_offsets_match_format_md() {
     let (bytes, flat) = spread_blob(8, 6, 1, 2);
-    // FORMAT.md: 76-byte header, weights, golden pairs (obs then action), CRC-32 trailer.
+    // FORMAT.md: 88-byte version-2 header, weights, golden pairs (obs then action), CRC-32
+    // trailer. (Pinned the version-1 bytes until the encoder moved to version 2; version 1 is
+    // now pinned by tests/blob_v1.rs, which writes its blobs by hand.)
     assert_eq!(
         bytes.len(),
         HEADER_LEN + 4 * flat.len() + 2 * 4 * (18 + 2) + 4
     );
     assert_eq!(&bytes[0..8], b"MAMBPOpb");
-    assert_eq!(&bytes[8..10], &[1, 0]); // version 1, u16 LE
+    assert_eq!(&bytes[8..10], &[2, 0]); // version 2, u16 LE
     assert_eq!(bytes[10], 0); // scenario simple_spread
     assert_eq!(bytes[11], 2); // agent index
     assert_eq!(bytes[12], 1); // mambpo
@@ -45,9 +47,15 @@ fn layout_offsets_match_format_md() {
     assert_eq!(&bytes[36..44], &0x0123_4567_89AB_CDEFu64.to_le_bytes());
     assert_eq!(&bytes[44..52], &12_345u64.to_le_bytes());
     assert_eq!(&bytes[52..68], b"run-2026-12-13-a");
-    assert_eq!(&bytes[68..72], &(flat.len() as u32).to_le_bytes());
-    assert_eq!(&bytes[72..76], &2u32.to_le_bytes());
-    assert_eq!(&bytes[76..80], &flat[0].to_le_bytes());
+    assert_eq!(&bytes[68..70], &3u16.to_le_bytes()); // n_robots
+    assert_eq!(&bytes[70..72], &[0, 0]); // reserved
+    assert_eq!(
+        &bytes[72..80],
+        &blob::SIMPLE_SPREAD_FINGERPRINT.to_le_bytes()
+    );
+    assert_eq!(&bytes[80..84], &(flat.len() as u32).to_le_bytes());
+    assert_eq!(&bytes[84..88], &2u32.to_le_bytes());
+    assert_eq!(&bytes[88..92], &flat[0].to_le_bytes());
     let n = bytes.len();
     let crc = policy_core::crc::crc32(&bytes[..n - 4]);
     assert_eq!(&bytes[n - 4..], &crc.to_le_bytes());
@@ -144,7 +152,7 @@ fn crc_mismatch_on_any_single_bit_flip_of_the_body() {
             | Err(BlobError::TrailingBytes { .. })
             | Err(BlobError::TooManyGoldenPairs { .. })
             | Err(BlobError::LengthOverflow)
-                if (16..24).contains(&pos) || (68..76).contains(&pos) => {}
+                if (16..24).contains(&pos) || (80..88).contains(&pos) => {}
             other => panic!("flip of bit {bit} at {pos}: {other:?}"),
         }
     }
@@ -166,7 +174,7 @@ fn every_error_variant_is_reachable_and_described() {
         (
             decode_small(&good[..50]),
             BlobError::Truncated {
-                needed: 76,
+                needed: 88,
                 available: 50,
             },
         ),
@@ -191,10 +199,10 @@ fn every_error_variant_is_reachable_and_described() {
             },
         ),
         (
-            edited(|b| b[8] = 2),
+            edited(|b| b[8] = 3),
             BlobError::UnsupportedVersion {
-                found: 2,
-                supported: 1,
+                found: 3,
+                supported: 2,
             },
         ),
         (edited(|b| b[10] = 9), BlobError::UnknownScenario(9)),
@@ -218,15 +226,15 @@ fn every_error_variant_is_reachable_and_described() {
             BlobError::BadHeadConstants,
         ),
         (
-            edited(|b| b[72..76].copy_from_slice(&9u32.to_le_bytes())),
+            edited(|b| b[84..88].copy_from_slice(&9u32.to_le_bytes())),
             BlobError::TooManyGoldenPairs { count: 9, max: 8 },
         ),
         (
-            edited(|b| b[68..72].copy_from_slice(&u32::MAX.to_le_bytes())),
+            edited(|b| b[80..84].copy_from_slice(&u32::MAX.to_le_bytes())),
             BlobError::LengthOverflow,
         ),
         (
-            edited(|b| b[80..84].copy_from_slice(&f32::INFINITY.to_le_bytes())),
+            edited(|b| b[92..96].copy_from_slice(&f32::INFINITY.to_le_bytes())),
             BlobError::NonFiniteWeight { index: 1 },
         ),
         (
@@ -371,7 +379,7 @@ fn encoder_rejects_bad_input() {
             8
         )
         .unwrap(),
-        76 + 77_840 + 8 * 80 + 4
+        88 + 77_840 + 8 * 80 + 4 // the version-2 header is 88 bytes (version 1: 76)
     );
 }
 

@@ -140,7 +140,8 @@ fn check_view_bits<const H1: usize, const H2: usize, const N: usize>(seed: u64) 
 }
 
 const fn blob_len(h1: usize, h2: usize) -> usize {
-    76 + 4 * param_count(18, h1, h2, 2) + 4 * MAX_GOLDEN * (18 + 2) + 4
+    // The version-2 header is 88 bytes (it was 76 in version 1, which the encoder wrote then).
+    88 + 4 * param_count(18, h1, h2, 2) + 4 * MAX_GOLDEN * (18 + 2) + 4
 }
 
 #[test]
@@ -165,7 +166,7 @@ fn view_aligned_validates_like_view() {
     let (bytes, _) = spread_blob(8, 6, 3, MAX_GOLDEN);
     let mut blob = Box::new(Aligned([0u8; N]));
     blob.0.copy_from_slice(&bytes);
-    let at = 76 + 4 * 17;
+    let at = 88 + 4 * 17; // a weight byte: past the 88-byte version-2 header
     blob.0[at] ^= 0x10;
     let aligned = view_aligned::<18, 8, 6, 2>(&*blob).map(|_| ());
     let plain = view::<18, 8, 6, 2>(&blob.0).map(|_| ());

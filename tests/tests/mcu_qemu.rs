@@ -6,7 +6,10 @@
 //! actions it prints as f32 bits are compared with policy-core on the host (the same zero-copy
 //! code path: bit-identical), with the owned actor the simulated swarm uses, and with the
 //! trainer's own actions (tolerance). A second image with a wrong golden pair must refuse to
-//! start with a non-zero exit. Flash and RAM use are read from the ELF's section headers.
+//! start with a non-zero exit. Flash and RAM use are read from the ELF's section headers. A
+//! second test embeds one robot of a six-robot k-nearest navigation swarm (a 22-number
+//! observation, hidden 64/40: sizes the image learns from the blob at build time) and checks
+//! the same agreement.
 //!
 //! Needs `qemu-system-arm` (or `QEMU_SYSTEM_ARM=path`) and the `thumbv7em-none-eabihf` target;
 //! without them the test says SKIPPED and why (`.ci/run` installs both).
@@ -78,7 +81,10 @@ fn missing_tools() -> Option<String> {
 /// ELF path.
 fn build_image(blob: &Path, obs: &Path, memory: &str, features: &str) -> PathBuf {
     let mcu = workspace().join("firmware-sim/mcu");
-    let target_dir = workspace().join("target/mcu");
+    // Beside the outer build's own target directory when it has one of its own.
+    let target_dir = std::env::var_os("CARGO_TARGET_DIR")
+        .map_or_else(|| workspace().join("target"), PathBuf::from)
+        .join("mcu");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut cmd = Command::new(cargo);
     cmd.current_dir(&mcu)
@@ -355,5 +361,98 @@ fn mcu_image_under_qemu_matches_host_and_trainer() {
         parse_actions(&log).is_empty(),
         "no actions after a failed self-test"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Like the skip at the top of the first test: `true` (after saying SKIPPED) when the tools are
+/// missing outside CI.
+fn skip(name: &str) -> bool {
+    let Some(why) = missing_tools() else {
+        return false;
+    };
+    assert!(
+        std::env::var_os("CI").is_none_or(|v| v.is_empty() || v == "false"),
+        "{name}: {why}, and CI is set: .ci/run must install it"
+    );
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr(), "SKIPPED: {name}: {why}");
+    true
+}
+
+#[test]
+fn mcu_image_runs_one_robot_of_a_six_robot_k_nearest_swarm() {
+    use firmware_sim::firmware::WorldIdentity;
+    use firmware_sim::testkit::{random_swarm_team, swarm_blobs, swarm_trajectories};
+    use firmware_sim::world::swarm::{ObservationMode, ScenarioSpec};
+    use policy_core::runtime::{RuntimeActor, SumOrder};
+    if skip("mcu_qemu (six-robot swarm)") {
+        return;
+    }
+    let mut spec = ScenarioSpec::simple_spread();
+    spec.robots.count = 6;
+    spec.landmarks.count = 6;
+    spec.observation = ObservationMode::KNearest {
+        robots: 3,
+        landmarks: 3,
+        obstacles: 0,
+    };
+    let world = WorldIdentity::of(&spec).unwrap();
+    // [v, p] + 3 landmark slots + 3 robot slots of [dx, dy, valid].
+    assert_eq!(world.obs_dim, 4 + 3 * 3 + 3 * 3);
+    let team = random_swarm_team(&world, (64, 40), 606);
+    let blobs = swarm_blobs(&team, 4);
+    let agent = 4;
+    let file = swarm_trajectories(&team, 5, 1);
+    let records = &file.robots[agent].records;
+    let rows: Vec<Vec<f32>> = records.iter().take(ROWS).map(|r| r.obs.clone()).collect();
+
+    let dir = scratch_dir("mcu_qemu_swarm");
+    let obs_path = dir.join("observations.bin");
+    std::fs::write(&obs_path, le_bytes(&rows)).unwrap();
+    let blob_file = dir.join("robot_4.blob");
+    std::fs::write(&blob_file, &blobs[agent]).unwrap();
+    let elf = build_image(&blob_file, &obs_path, "mps2-an386", "");
+    let (code, log) = run_image(&elf, "mps2-an386");
+    println!("{log}");
+    assert_eq!(code, 0, "image failed:\n{log}");
+    assert!(log.contains("selftest pass pairs=4"), "{log}");
+    let boot = log
+        .lines()
+        .find(|l| l.starts_with("policy-mcu "))
+        .unwrap_or_else(|| panic!("no boot line:\n{log}"));
+    for field in [
+        "scenario=2".to_string(),
+        format!("agent={agent}"),
+        "n_robots=6".to_string(),
+        format!("fingerprint={:016x}", spec.fingerprint()),
+        "sizes=22-64-40-2".to_string(),
+    ] {
+        assert!(
+            boot.split(' ').any(|f| f == field),
+            "{field} not in the boot line {boot:?}"
+        );
+    }
+    let mcu = parse_actions(&log);
+    assert_eq!(mcu.len(), ROWS);
+    // The host's view-order runtime actor is the MCU's arithmetic: bit-identical.
+    let host = RuntimeActor::<&[u8]>::new(&blobs[agent], SumOrder::View).unwrap();
+    // The simulated swarm's robot (owned order) and the f64 reference: within 1e-5.
+    let robot = Robot::boot_in(&blobs[agent], agent, &world).unwrap();
+    for (k, row) in rows.iter().enumerate() {
+        let mut want = [0.0f32; 2];
+        host.act(row, &mut want).unwrap();
+        assert_eq!(
+            mcu[k],
+            want.map(f32::to_bits),
+            "row {k}: MCU and host differ"
+        );
+        let onboard = robot.actor().act_f32(row).unwrap();
+        let reference = team[agent].act_f64(row);
+        for d in 0..2 {
+            let m = f32::from_bits(mcu[k][d]);
+            assert!((m - onboard[d]).abs() < 1e-5, "row {k}");
+            assert!((f64::from(m) - reference[d]).abs() < 1e-5, "row {k}");
+        }
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -1,12 +1,13 @@
 //! Example robot firmware for a Cortex-M4F (`thumbv7em-none-eabihf`).
 //!
-//! The policy blob is embedded in flash at build time (`POLICY_BLOB`, see `build.rs`) and used
-//! in place through `policy-core`'s zero-copy `ActorView`, so the weights need no RAM. At boot
+//! The policy blob is embedded in flash at build time (`POLICY_BLOB`, see `build.rs`, which also
+//! reads its layer sizes so that the actor type fits any exported blob) and used in place
+//! through `policy-core`'s zero-copy `ActorView`, so the weights need no RAM. At boot
 //! the image validates the blob, runs the golden self-test, then computes the deterministic
 //! action for each observation of a fixed list and reports it over semihosting:
 //!
 //! ```text
-//! policy-mcu scenario=<0|1> agent=<i> run_id=<text> checkpoint=<episodes> seed=<n> crc32=<hex> blob_bytes=<n> observations=<k>
+//! policy-mcu scenario=<0|1|2> agent=<i> run_id=<text> checkpoint=<episodes> seed=<n> crc32=<hex> blob_bytes=<n> observations=<k> n_robots=<N> fingerprint=<16 hex> sizes=<obs>-<h1>-<h2>-2
 //! selftest pass pairs=<n> max_abs_error=<f32 bits, hex>
 //! action <row> <a0 bits hex> <a1 bits hex>
 //! stack control_step_bytes=<n>
@@ -26,12 +27,15 @@ use cortex_m::peripheral::SYST;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use panic_semihosting as _;
-use policy_core::blob::{self, Aligned, GoldenPair, Scenario, SELF_TEST_TOLERANCE};
+use policy_core::blob::{self, Aligned, GoldenPair, SELF_TEST_TOLERANCE};
 use policy_core::Policy;
 
 /// The robot's blob, copied from `POLICY_BLOB` by `build.rs`, 4-byte aligned so that the view
 /// can load each weight from flash straight into an FPU register.
 static BLOB: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/policy.blob")));
+// The embedded blob's layer sizes `OBS`, `H1`, `H2` (build.rs).
+include!(concat!(env!("OUT_DIR"), "/sizes.rs"));
+
 /// Little-endian f32 observations (`POLICY_OBS`), possibly empty.
 static OBSERVATIONS: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/observations.bin"));
 
@@ -67,14 +71,14 @@ fn run() -> bool {
             return false;
         }
     };
-    let obs_dim = meta.scenario.obs_dim();
+    let obs_dim = usize::from(meta.sizes.obs).max(1);
     // Which swarm this robot belongs to, in the form of the export's swarm.json, so that a
     // flashed fleet can be checked against its manifest from the boot logs (FORMAT.md).
     let crc = BLOB.0.len().checked_sub(4).map_or(0, |at| {
         u32::from_le_bytes([BLOB.0[at], BLOB.0[at + 1], BLOB.0[at + 2], BLOB.0[at + 3]])
     });
     hprintln!(
-        "policy-mcu scenario={} agent={} run_id={} checkpoint={} seed={} crc32={:08x} blob_bytes={} observations={}",
+        "policy-mcu scenario={} agent={} run_id={} checkpoint={} seed={} crc32={:08x} blob_bytes={} observations={} n_robots={} fingerprint={:016x} sizes={}-{}-{}-{}",
         meta.scenario.id(),
         meta.agent_index,
         meta.run_id_text(),
@@ -82,16 +86,20 @@ fn run() -> bool {
         meta.seed,
         crc,
         BLOB.0.len(),
-        OBSERVATIONS.len() / 4 / obs_dim
+        OBSERVATIONS.len() / 4 / obs_dim,
+        meta.n_robots,
+        meta.fingerprint,
+        meta.sizes.obs,
+        meta.sizes.h1,
+        meta.sizes.h2,
+        meta.sizes.act
     );
-    match meta.scenario {
-        Scenario::SimpleSpread => run_actor::<18>(),
-        Scenario::SimpleTagCoop => run_actor::<16>(),
-    }
+    run_actor()
 }
 
-fn run_actor<const OBS: usize>() -> bool {
-    let (view, info) = match blob::view_aligned::<OBS, 128, 128, 2>(BLOB) {
+/// The actor at the sizes build.rs read from the blob (the view checks them again).
+fn run_actor() -> bool {
+    let (view, info) = match blob::view_aligned::<OBS, H1, H2, 2>(BLOB) {
         Ok(v) => v,
         Err(e) => {
             hprintln!("error: invalid policy blob: {}", e);
@@ -99,7 +107,7 @@ fn run_actor<const OBS: usize>() -> bool {
         }
     };
     #[cfg(feature = "ram-weights")]
-    if OBS == 18 {
+    if (OBS, H1, H2) == (18, 128, 128) {
         if let Some(actor) = ram_weights::spread_actor() {
             return match blob::decode_into(&BLOB.0, actor) {
                 Ok(info) => {
@@ -176,7 +184,7 @@ fn evaluate<const OBS: usize, P: Policy<OBS, 2>>(actor: &P, golden: &[GoldenPair
 
 /// With the `ram-weights` feature the spread actor's weights are copied from the blob into RAM
 /// (77,848 B, the owned `policy_core::Actor`) instead of being read in place from flash. It
-/// exists to measure that trade-off; tag blobs still use the view.
+/// exists to measure that trade-off; blobs of other sizes still use the view.
 #[cfg(feature = "ram-weights")]
 mod ram_weights {
     use core::mem::MaybeUninit;

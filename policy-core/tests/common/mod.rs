@@ -97,6 +97,8 @@ pub fn spread_meta(h1: u16, h2: u16) -> BlobMeta {
         seed: 0x0123_4567_89AB_CDEF,
         episodes_trained: 12_345,
         run_id: *b"run-2026-12-13-a",
+        n_robots: 3,
+        fingerprint: policy_core::blob::SIMPLE_SPREAD_FINGERPRINT,
     }
 }
 

@@ -417,6 +417,74 @@ impl ScenarioSpec {
             .unwrap_or(self.robots.size + self.prey.size)
     }
 
+    /// A stable 64-bit fingerprint of the world this spec describes: FNV-1a-64 of
+    /// [`Self::canonical_bytes`]. Blobs (format version 2) carry it, so firmware can refuse a
+    /// policy trained in another world before anything runs. The paper's presets hash to
+    /// `policy_core::blob::SIMPLE_SPREAD_FINGERPRINT` / `SIMPLE_TAG_COOP_FINGERPRINT`.
+    pub fn fingerprint(&self) -> u64 {
+        fnv1a64(&self.canonical_bytes())
+    }
+
+    /// The canonical little-endian encoding [`Self::fingerprint`] hashes (`firmware-sim/WORLD.md`,
+    /// "Scenario fingerprint"): a tag, then every field in declaration order; counts as u64,
+    /// reals as the f64's IEEE-754 bits, enums as a u8 id. `auto` distances are resolved to the
+    /// distance the world uses, so two specs that run the same world hash the same.
+    pub fn canonical_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(256);
+        out.extend_from_slice(FINGERPRINT_TAG);
+        let n = |out: &mut Vec<u8>, v: usize| out.extend_from_slice(&(v as u64).to_le_bytes());
+        let x = |out: &mut Vec<u8>, v: f64| out.extend_from_slice(&v.to_bits().to_le_bytes());
+        out.push(match self.task {
+            TaskFamily::Navigation => 0,
+            TaskFamily::Pursuit => 1,
+        });
+        n(&mut out, self.episode_len);
+        let r = &self.robots;
+        n(&mut out, r.count);
+        [r.size, r.accel, r.max_speed, r.arena]
+            .into_iter()
+            .for_each(|v| x(&mut out, v));
+        let p = &self.prey;
+        n(&mut out, p.count);
+        [p.size, p.accel, p.max_speed, p.arena]
+            .into_iter()
+            .for_each(|v| x(&mut out, v));
+        out.push(match p.policy {
+            PreyPolicy::RandomForce => 0,
+            PreyPolicy::Flee => 1,
+        });
+        for f in [&self.landmarks, &self.obstacles] {
+            n(&mut out, f.count);
+            x(&mut out, f.size);
+            x(&mut out, f.arena);
+        }
+        let w = &self.reward;
+        [w.distance_weight, w.collision_penalty, w.catch_reward]
+            .into_iter()
+            .for_each(|v| x(&mut out, v));
+        [
+            self.success.occupied_dist,
+            self.catch_dist(),
+            self.collision_dist(),
+        ]
+        .into_iter()
+        .for_each(|v| x(&mut out, v));
+        match self.observation {
+            ObservationMode::Full => out.push(0),
+            ObservationMode::KNearest {
+                robots,
+                landmarks,
+                obstacles,
+            } => {
+                out.push(1);
+                [robots, landmarks, obstacles]
+                    .into_iter()
+                    .for_each(|v| n(&mut out, v));
+            }
+        }
+        out
+    }
+
     /// `self` if [`Self::validate_world`] passes. Deserializing calls it (a file cannot produce
     /// an invalid world); the family's own needs are checked when a world runs the built-in task
     /// ([`SwarmWorld::new`](super::SwarmWorld::new)), so a file may describe a world for a user's
@@ -424,6 +492,17 @@ impl ScenarioSpec {
     pub fn checked(self) -> Result<Self, SpecError> {
         self.validate_world().map(|()| self)
     }
+}
+
+/// The first bytes of every canonical encoding: names the encoding, so that a later encoding
+/// (a new field) is a new tag and never collides with this one by accident.
+const FINGERPRINT_TAG: &[u8] = b"mambpo-scenario-spec/1";
+
+/// FNV-1a, 64 bit (offset basis 0xcbf29ce484222325, prime 0x100000001b3).
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 fn count(
