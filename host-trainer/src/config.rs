@@ -620,8 +620,26 @@ impl TrainConfig {
             ),
             _ => {}
         }
-        if let Err(e) = firmware_sim::world::swarm::SwarmWorld::new(self.world_spec()) {
-            problems.push(format!("scenario: {e}"));
+        // Every actor the trainer accepts must run onboard: the firmware's runtime-sized actor
+        // takes widths up to policy-core's maxima, so a larger one is refused here, not after
+        // hours of training at export.
+        use policy_core::runtime::{MAX_HIDDEN, MAX_OBS};
+        if self.actor_hidden > MAX_HIDDEN {
+            problems.push(format!(
+                "actor_hidden = {} is wider than the onboard runtime runs (at most {MAX_HIDDEN}, \
+                 policy_core::runtime::MAX_HIDDEN)",
+                self.actor_hidden
+            ));
+        }
+        match firmware_sim::world::swarm::SwarmWorld::new(self.world_spec()) {
+            Err(e) => problems.push(format!("scenario: {e}")),
+            Ok(world) if world.obs_dim() > MAX_OBS => problems.push(format!(
+                "scenario: each robot observes {} values, more than the onboard runtime takes \
+                 (at most {MAX_OBS}, policy_core::runtime::MAX_OBS); the k_nearest observation \
+                 keeps it fixed as the swarm grows",
+                world.obs_dim()
+            )),
+            Ok(_) => {}
         }
         if problems.is_empty() {
             Ok(())

@@ -33,6 +33,74 @@ pub fn build_world(cfg: &TrainConfig) -> Result<SwarmWorld, TrainError> {
     SwarmWorld::new(cfg.world_spec()).map_err(|e| TrainError::World(e.to_string()))
 }
 
+/// What a run holds in memory at its largest, estimated from its configuration, in bytes. The
+/// replay buffer dominates for large swarms: each row holds the joint observation twice, so it
+/// grows with N² under the paper's full observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MemoryEstimate {
+    /// B_env at capacity.
+    pub replay_buffer: u64,
+    /// Every agent's actor and twin critics with their targets, Adam moments and gradients.
+    pub networks: u64,
+    /// The gradient step's batches and per-row scratch.
+    pub batches: u64,
+    /// MAMBPO's B_model and ensemble (0 for MASAC).
+    pub model: u64,
+}
+
+impl MemoryEstimate {
+    /// The peak: a resume point serialises a copy of the whole state next to the live one, so
+    /// the buffer is counted three times (live, copied, encoded) and the networks twice.
+    pub fn peak(&self) -> u64 {
+        3 * self.replay_buffer + 2 * self.networks + self.batches + self.model
+    }
+}
+
+/// The memory a run of `cfg` needs ([`MemoryEstimate`]).
+pub fn memory_estimate(cfg: &TrainConfig) -> Result<MemoryEstimate, TrainError> {
+    use crate::nn::Net;
+    let world = build_world(cfg)?;
+    let (n, o) = (world.n_robots() as u64, world.obs_dim() as u64);
+    let dims = RowDims::joint(n as usize, o as usize, ACT_DIM);
+    let (joint_obs, joint_act) = (dims.obs as u64, dims.act as u64);
+    let row = (2 * joint_obs + joint_act + 2) * 4;
+    let params = |shapes: Vec<(usize, usize)>| -> u64 {
+        shapes.iter().map(|&(i, o)| (i * o + o) as u64).sum()
+    };
+    let actor = params(Net::actor_shapes(o as usize, cfg.actor_hidden));
+    let critic = params(Net::critic_shapes(
+        (joint_obs + joint_act) as usize,
+        cfg.critic_hidden,
+    ));
+    let batch = cfg.batch_size as u64;
+    // Online, target, two Adam moments, gradient and a spare copy of each network.
+    let networks = n * (actor + 2 * critic) * 4 * 6;
+    // A critic and an actor batch per agent, and about four critic-input-wide temporaries.
+    let batches = n * (2 * batch * row + 4 * batch * (joint_obs + joint_act) * 4);
+    let model = match cfg.algo {
+        crate::config::Algo::Masac => 0,
+        crate::config::Algo::Mambpo => {
+            let rows = cfg.model_rollouts_per_grad_step as u64 * u64::from(cfg.grad_steps);
+            let (x, y, h) = (
+                joint_obs + joint_act,
+                joint_obs + 1,
+                cfg.model_hidden as u64,
+            );
+            let member = x * h + 3 * h * h + h * 2 * y + 5 * h + 2 * y;
+            let ensemble = cfg.model_ensemble as u64 * member * 4 * 5;
+            let activations =
+                cfg.model_ensemble as u64 * cfg.model_batch_size as u64 * (4 * h + 2 * y) * 4 * 3;
+            rows * row + ensemble + activations
+        }
+    };
+    Ok(MemoryEstimate {
+        replay_buffer: cfg.buffer_capacity as u64 * row,
+        networks,
+        batches,
+        model,
+    })
+}
+
 /// Why training stopped early.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {

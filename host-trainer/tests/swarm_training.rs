@@ -163,6 +163,10 @@ fn bad_swarm_descriptions_are_refused_by_name() {
             vec!["--set".into(), "seed.x=1".into()],
             "seed is not a table",
         ),
+        (
+            vec!["--set".into(), "actor_hidden=300".into()],
+            "actor_hidden = 300 is wider than the onboard runtime runs",
+        ),
     ];
     for (i, (args, needle)) in cases.iter().enumerate() {
         let run = dir.join(format!("bad-{i}"));
@@ -330,5 +334,52 @@ fn a_checkpoint_with_the_wrong_number_of_robots_is_refused() {
         toml::from_str::<ScenarioSpec>(SIX).unwrap().observation,
         ObservationMode::KNearest { robots: 2, .. }
     ));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The replay buffer of the paper's navigation run: 100,000 rows of `[o | a | r | o' | done]`
+/// with the joint observation of 3 × 18 values and 3 × 2 actions, in f32.
+#[test]
+fn memory_estimate_counts_the_replay_rows() {
+    let est = host_trainer::trainer::memory_estimate(&TrainConfig::default()).unwrap();
+    assert_eq!(est.replay_buffer, 100_000 * (2 * 54 + 6 + 2) * 4);
+    // Twelve robots under the full observation: 4 + 2·3 + 2·11 + 2·11 = 54 values each.
+    let mut spec = ScenarioSpec::simple_spread();
+    spec.robots.count = 12;
+    let big = TrainConfig {
+        scenario: ScenarioName::Swarm(spec),
+        ..TrainConfig::default()
+    };
+    let est12 = host_trainer::trainer::memory_estimate(&big).unwrap();
+    assert_eq!(est12.replay_buffer, 100_000 * (2 * 12 * 54 + 24 + 2) * 4);
+    assert!(est12.peak() > 3 * est12.replay_buffer);
+}
+
+/// A run that cannot fit in memory is refused before anything is written, naming the setting
+/// to lower (Linux, where the available memory is known).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_run_larger_than_memory_is_refused_up_front() {
+    let dir = scratch("swarm-memory");
+    let run = dir.join("huge");
+    let o = bin()
+        .args([
+            "train",
+            "--episodes",
+            "1",
+            "--set",
+            "buffer_capacity=10000000000",
+        ])
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("buffer_capacity = 10000000000") && err.contains("GiB"),
+        "{err}"
+    );
+    assert!(!run.exists(), "nothing is written");
     std::fs::remove_dir_all(&dir).unwrap();
 }

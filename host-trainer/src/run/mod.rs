@@ -162,6 +162,7 @@ pub fn write_plot(run: &Path) -> Result<PathBuf, RunError> {
 /// Runs (or resumes) training as configured, writing everything under `opts.out`.
 pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunError> {
     cfg.validate().map_err(|e| RunError::Input(e.to_string()))?;
+    check_memory(&cfg)?;
     let run = opts.out.as_path();
     let cx = opts.compute.clone();
     let mut trainer = if opts.resume {
@@ -292,4 +293,39 @@ fn alpha_summary(alpha: &[f32]) -> String {
     let lo = alpha.iter().copied().fold(f32::INFINITY, f32::min);
     let hi = alpha.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     format!("{lo:.3}..{hi:.3} ({} agents)", alpha.len())
+}
+
+/// Refuses a run that cannot fit in this machine's available memory before anything is
+/// allocated or written, instead of letting the kernel kill it (a large swarm's replay buffer
+/// under the full observation reaches tens of GiB).
+fn check_memory(cfg: &TrainConfig) -> Result<(), RunError> {
+    let est = crate::trainer::memory_estimate(cfg).map_err(|e| RunError::Input(e.to_string()))?;
+    let Some(available) = available_memory() else {
+        return Ok(());
+    };
+    if est.peak() <= available {
+        return Ok(());
+    }
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    Err(RunError::Input(format!(
+        "this run needs about {:.1} GiB at its peak (replay buffer {:.1} GiB at buffer_capacity \
+         = {}, counted three times for a resume point's copy; networks {:.1} GiB; batches {:.1} \
+         GiB; world model {:.1} GiB), more than the {:.1} GiB this machine has available; lower \
+         buffer_capacity or critic_hidden, or give the swarm the k_nearest observation",
+        gib(est.peak()),
+        gib(est.replay_buffer),
+        cfg.buffer_capacity,
+        gib(est.networks),
+        gib(est.batches),
+        gib(est.model),
+        gib(available)
+    )))
+}
+
+/// `MemAvailable` of `/proc/meminfo` in bytes; `None` where there is no such file.
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
