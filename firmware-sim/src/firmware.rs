@@ -126,12 +126,19 @@ pub enum FirmwareError {
         blob: usize,
     },
     /// There are not as many blobs as the world has robots.
-    #[error("the world has {world} robots, but there are {blobs} blobs")]
+    #[error(
+        "the world has {world} robots, but there are {blobs} blobs{}",
+        .missing.as_ref().map_or(String::new(), |p| format!(
+            " (robot {blobs}: cannot read blob {}: there is no such file)", p.display()
+        ))
+    )]
     WrongRobotCount {
         /// Blobs given (or `robot_<i>.blob` files found).
         blobs: usize,
         /// The world's N.
         world: usize,
+        /// With fewer files than robots, the first missing one.
+        missing: Option<PathBuf>,
     },
     /// The boot self-test did not reproduce the trainer's golden actions.
     #[error("robot {robot}: boot self-test failed, refusing to start: {cause}")]
@@ -551,6 +558,22 @@ pub fn read_blobs(dir: &Path, n_robots: usize) -> Result<Vec<Vec<u8>>, FirmwareE
         .collect()
 }
 
+/// Refuses a directory whose `robot_<k>.blob` files are `0..k` for some k ≠ N: a whole swarm of
+/// another size (a gap in the numbering is left to [`read_blobs`], which names the missing
+/// robot).
+pub fn check_robot_count(dir: &Path, n_robots: usize) -> Result<(), FirmwareError> {
+    let found = blob_indices(dir)?;
+    let contiguous = found.iter().enumerate().all(|(i, &k)| i == k);
+    if contiguous && found.len() != n_robots {
+        return Err(FirmwareError::WrongRobotCount {
+            blobs: found.len(),
+            world: n_robots,
+            missing: (found.len() < n_robots).then(|| blob_path(dir, found.len())),
+        });
+    }
+    Ok(())
+}
+
 /// [`read_blobs`] for a paper scenario's three robots.
 pub fn read_blob_dir(dir: &Path) -> Result<[Vec<u8>; N_AGENTS], FirmwareError> {
     let blobs = read_blobs(dir, N_AGENTS)?;
@@ -656,6 +679,7 @@ impl Swarm {
             return Err(FirmwareError::WrongRobotCount {
                 blobs: blobs.len(),
                 world: world.n_robots,
+                missing: None,
             });
         }
         let mut robots = Vec::with_capacity(blobs.len());
@@ -704,7 +728,8 @@ impl Swarm {
     }
 
     /// Loads an export directory in its own world ([`export_world`]: the manifest's scenario
-    /// spec, or the preset of the blobs' scenario): exactly N blobs, each for this world,
+    /// spec, or the preset of the blobs' scenario): exactly N blobs ([`check_robot_count`]),
+    /// each for this world,
     /// forming one swarm (or, under [`Mixing::Allow`], reporting how they do not).
     pub fn load_export(
         dir: &Path,
@@ -712,6 +737,7 @@ impl Swarm {
         mixing: Mixing,
     ) -> Result<(Self, SwarmCheck), FirmwareError> {
         let (world, manifest) = export_world(dir)?;
+        check_robot_count(dir, world.n_robots)?;
         Swarm::load_checked(dir, &world, manifest, noise_seed, mixing)
     }
 

@@ -315,6 +315,9 @@ fn load_swarm(
         Mixing::Refuse
     };
     let (world, manifest) = export_world(dir, scenario)?;
+    firmware_sim::firmware::check_robot_count(dir, world.n_robots)
+        .with_context(|| format!("cannot start the swarm from {}", dir.display()))
+        .map_err(input_error)?;
     let (swarm, check) = Swarm::load_checked(dir, &world, manifest, noise_seed, mixing)
         .map_err(|e| match e {
             FirmwareError::MixedSwarm { .. } => {
@@ -486,7 +489,7 @@ fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
 }
 
 fn run_footprint(args: &FootprintArgs) -> anyhow::Result<()> {
-    use firmware_sim::firmware::{read_blobs, Robot};
+    use firmware_sim::firmware::read_blobs;
     use firmware_sim::footprint::{memory, time_actions, FootprintReport, McuFigures};
     if args.actions == 0 || args.runs == 0 {
         return Err(input_error(anyhow::anyhow!(
@@ -494,8 +497,15 @@ fn run_footprint(args: &FootprintArgs) -> anyhow::Result<()> {
         )));
     }
     let (world, _) = export_world(&args.blobs, args.scenario)?;
+    firmware_sim::firmware::check_robot_count(&args.blobs, world.n_robots)
+        .with_context(|| format!("cannot measure the swarm in {}", args.blobs.display()))
+        .map_err(input_error)?;
     let blobs = read_blobs(&args.blobs, world.n_robots).map_err(input_error)?;
-    let robot = Robot::boot_in(&blobs[0], 0, &world).map_err(input_error)?;
+    // Every robot is booted, so a blob of another world is refused here too; robot 0 is
+    // measured.
+    let swarm =
+        firmware_sim::firmware::Swarm::boot_in(&blobs, &world, None).map_err(input_error)?;
+    let robot = swarm.robots()[0].clone();
     let mcu = match &args.mcu_log {
         Some(path) => Some(McuFigures::parse(
             &std::fs::read_to_string(path)

@@ -275,7 +275,16 @@ impl SwarmManifest {
             ("scenario", self.scenario.clone()),
             ("algorithm", self.algorithm.clone()),
             ("seed", self.seed.to_string()),
-            ("team size", self.robots.len().to_string()),
+            // The world's N (format 1: the presets' 3); whether the list has N entries is
+            // the separate `Robots` difference.
+            (
+                "team size",
+                self.spec
+                    .map_or(usize::from(policy_core::blob::PRESET_N_ROBOTS), |s| {
+                        s.robots.count
+                    })
+                    .to_string(),
+            ),
             (
                 "world fingerprint",
                 fingerprint.map_or_else(|| "unknown".into(), |f| format!("{f:016x}")),

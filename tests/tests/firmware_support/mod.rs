@@ -19,6 +19,7 @@ pub fn scratch_dir(name: &str) -> PathBuf {
 
 /// A few episodes of MASAC with the real actor size (18/16 → 128 → 128 → 2) and a small
 /// critic, warm-up shortened so that gradient steps do happen: seconds, not hours.
+#[allow(dead_code)] // swarm_firmware.rs trains with its own sizes
 pub fn short_training(scenario: ScenarioName, seed: u64) -> PolicyCheckpoint {
     let cfg = TrainConfig {
         scenario,
