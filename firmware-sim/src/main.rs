@@ -51,9 +51,10 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
-    /// Run the swarm: one firmware instance per robot, each booted from its own blob (checked,
-    /// self-tested) and acting on its own observation only; prints (and with --out writes) the
-    /// evaluation summary as JSON.
+    /// Run the swarm: one firmware instance per robot (N of them, the export's world), each
+    /// booted from its own blob (checked against the world's team size and scenario
+    /// fingerprint, self-tested) and acting on its own observation only; prints (and with --out
+    /// writes) the evaluation summary as JSON.
     Run(RunArgs),
     /// Validate the onboard actors against the trainer's actions and closed-loop episodes in a
     /// trajectory file from `host-trainer export`. Exit status 1 if a check fails.
@@ -85,7 +86,8 @@ struct RunArgs {
     #[arg(long)]
     stochastic: bool,
     /// Run blobs that do not form one swarm (other runs or checkpoints, blobs that are not the
-    /// ones `swarm.json` lists), reporting each difference, instead of refusing them.
+    /// ones `swarm.json` lists), reporting each difference, instead of refusing them. Blobs
+    /// trained for another world (team size, scenario fingerprint) are refused regardless.
     #[arg(long)]
     allow_mixed_swarm: bool,
     /// Write one SVG picture per episode into this directory.
@@ -115,7 +117,8 @@ struct ValidateArgs {
     #[arg(long, default_value_t = firmware_sim::validate::DEFAULT_POSITION_TOLERANCE)]
     position_tolerance: f64,
     /// Run blobs that do not form one swarm (other runs or checkpoints, blobs that are not the
-    /// ones `swarm.json` lists), reporting each difference, instead of refusing them.
+    /// ones `swarm.json` lists), reporting each difference, instead of refusing them. Blobs
+    /// trained for another world (team size, scenario fingerprint) are refused regardless.
     #[arg(long)]
     allow_mixed_swarm: bool,
     /// Also write the report JSON to this file (atomically).

@@ -3,7 +3,7 @@
 //! were trained in (its scenario spec), and a trajectory file for `firmware-sim validate`.
 //!
 //! The team size N is the checkpoint's number of actors, and the world is the run's scenario
-//! spec ([`world_spec`]); every blob carries N and the spec's fingerprint, so firmware refuses a
+//! spec (`world_spec`); every blob carries N and the spec's fingerprint, so firmware refuses a
 //! blob trained in another world. The closed-loop episodes (and so every open-loop record and
 //! golden pair) are recorded in `firmware_sim::world::swarm::SwarmWorld`, which for the paper's
 //! presets is the 3-robot `Env` bit for bit.
