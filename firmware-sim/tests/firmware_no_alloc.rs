@@ -52,3 +52,44 @@ fn control_steps_and_firmware_episodes_do_not_allocate() {
         );
     }
 }
+
+/// The same for a six-robot k-nearest swarm in the swarm world, with 40-wide runtime actors:
+/// `act_world` and whole `run_world_episode`s allocate nothing after boot.
+#[test]
+fn n_robot_swarm_steps_in_the_swarm_world_do_not_allocate() {
+    use firmware_sim::firmware::WorldIdentity;
+    use firmware_sim::testkit::{random_swarm_team, swarm_blobs};
+    use firmware_sim::world::swarm::{ObservationMode, ScenarioSpec};
+    let mut spec = ScenarioSpec::simple_spread();
+    spec.robots.count = 6;
+    spec.landmarks.count = 6;
+    spec.observation = ObservationMode::KNearest {
+        robots: 3,
+        landmarks: 3,
+        obstacles: 0,
+    };
+    let world = WorldIdentity::of(&spec).unwrap();
+    let blobs = swarm_blobs(&random_swarm_team(&world, (40, 24), 9), 1);
+    for noise in [None, Some(5)] {
+        let mut swarm = Swarm::boot_in(&blobs, &world, noise).unwrap();
+        let mut sw = swarm.new_world().unwrap();
+        sw.reset(&mut episode_rng(1, 1));
+        let before = allocations();
+        let mut checksum = 0.0;
+        for _ in 0..50 {
+            checksum += swarm.act_world(&sw).unwrap()[5][1];
+        }
+        for episode in 0..3 {
+            checksum += swarm
+                .run_world_episode(&mut sw, 2, episode, |_, _| {})
+                .unwrap()
+                .ret;
+        }
+        let during = allocations() - before;
+        std::hint::black_box(checksum);
+        assert_eq!(
+            during, 0,
+            "{during} allocations in the N-robot control path"
+        );
+    }
+}

@@ -44,7 +44,8 @@ pub(crate) fn export(
         summary.episodes
     );
     println!(
-        "wrote {} (the swarm manifest: run id, checkpoint and each robot's blob CRC)",
+        "wrote {} (the swarm manifest: run id, checkpoint, the world's scenario spec and each \
+         robot's blob CRC)",
         summary.manifest.display()
     );
     Ok(())

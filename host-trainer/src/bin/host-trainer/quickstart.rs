@@ -30,14 +30,15 @@ pub(crate) fn quickstart(
 /// blobs (checks + golden self-test) and compare their actions and closed-loop episodes with
 /// the trainer's, exactly as `firmware-sim validate` does. Writes `DIR/validation.json`.
 pub(crate) fn validate_in_firmware(export_dir: &std::path::Path) -> Result<(), Failure> {
-    use firmware_sim::firmware::Swarm;
+    use firmware_sim::firmware::{Mixing, Swarm};
     use firmware_sim::validate::{
         validate, TrajectoryFile, DEFAULT_ACTION_TOLERANCE, DEFAULT_POSITION_TOLERANCE,
     };
     let runtime = |error: anyhow::Error| Failure { status: 1, error };
     let file = TrajectoryFile::read(&export_dir.join("trajectories.json"))
         .map_err(|e| runtime(e.into()))?;
-    let swarm = Swarm::load_dir(export_dir, file.scenario, None)
+    // The world is the export's own (swarm.json's spec), whatever its team size.
+    let (swarm, _) = Swarm::load_export(export_dir, None, Mixing::Refuse)
         .with_context(|| format!("firmware refused the blobs in {}", export_dir.display()))
         .map_err(runtime)?;
     let report = validate(
