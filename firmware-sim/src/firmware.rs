@@ -35,8 +35,9 @@ use crate::world::{
 };
 
 /// The widest layer (h1, h2) the onboard actor runs; a wider blob is refused at boot with
-/// [`BlobError::LayerTooLarge`]. 256 keeps the stack per action near 2.6 KiB, within a
-/// Cortex-M4's budget; the observation may be up to [`MAX_OBS_LEN`] numbers.
+/// [`BlobError::LayerTooLarge`]. 256 keeps the stack per action near 3 KiB (see
+/// `policy_core::runtime`), within a Cortex-M4's budget, and an 18-256-256-2 blob at 280 KiB of
+/// flash; the observation may be up to [`MAX_OBS_LEN`] numbers.
 pub const MAX_LAYER_WIDTH: usize = MAX_HIDDEN;
 /// The longest observation the onboard actor takes.
 pub const MAX_OBS_LEN: usize = MAX_OBS;

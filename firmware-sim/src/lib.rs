@@ -6,10 +6,13 @@
 //!   interface shared by the trainer, the firmware runner, replay and the benchmark;
 //! - [`replay`]: the conformance/debugging replay of a JSON trace (`firmware-sim replay`);
 //! - [`bench`](mod@bench): the environment-throughput benchmark (`firmware-sim bench`);
-//! - [`firmware`]: one `policy-core` firmware instance per robot, booted from its own blob and
-//!   acting on its own observation only, and the swarm that runs them (`firmware-sim run`);
-//! - [`manifest`]: `swarm.json`, written beside the blobs at export, and the check that a set of
-//!   blobs is one co-trained swarm (same run and checkpoint, the exported blobs);
+//! - [`firmware`]: one `policy-core` firmware instance per robot (a runtime-sized actor, any
+//!   layer sizes up to 256 wide), booted from its own blob and acting on its own observation
+//!   only, and the swarm of N of them that runs in a [`world::swarm::SwarmWorld`] (or the
+//!   3-robot [`world::Env`]) (`firmware-sim run`);
+//! - [`manifest`]: `swarm.json`, written beside the blobs at export with the world's scenario
+//!   spec, and the check that a set of blobs is one co-trained swarm (same run and checkpoint,
+//!   team size and world, the exported blobs);
 //! - [`validate`] with the [`trajectory`] file type: onboard actions and closed-loop episodes
 //!   against the trainer's (`firmware-sim validate`);
 //! - [`footprint`]: blob size, RAM per robot instance and time per action (`firmware-sim

@@ -3,8 +3,10 @@
 //!
 //! Layers of this module, top to bottom:
 //! * metadata types ([`BlobMeta`], [`Scenario`], [`Algorithm`], [`LayerSizes`], golden pairs);
-//! * the fixed 76-byte header, a serde struct whose fields are all fixed-width under postcard
-//!   (`u8`, byte arrays, `f32`), so the header is postcard-encoded yet has constant offsets;
+//! * the fixed header (88 bytes in version 2, which adds the team size and the scenario
+//!   fingerprint; 76 in version 1, still read), serde structs whose fields are all fixed-width
+//!   under postcard (`u8`, byte arrays, `f32`), so the header is postcard-encoded yet has
+//!   constant offsets; magic and version are read first, and they pick the header's length;
 //! * [`inspect`]: full validation without knowing the actor type (tools, firmware dispatch);
 //! * [`decode_into`] (fills an owned [`Actor`] in place) and [`view`] / [`view_aligned`]
 //!   (zero-copy [`ActorView`] over the bytes, for blobs kept in flash);

@@ -16,9 +16,12 @@
 //! of several sizes.
 //!
 //! # Memory
-//! Stack per action: `4·2·MAX_HIDDEN` bytes of activations, `2·MAX_HIDDEN` of nonzero-input
-//! indices and `4·2·MAX_ACT` of heads: with the defaults (256, 8) about 2.6 KiB. Weights: none
-//! beyond the blob itself (a 18-256-256-2 network is 72,194 weights, 289 KB of flash).
+//! Stack per action: `4·2·MAX_HIDDEN` bytes of activations, `2·(MAX_IN + MAX_HIDDEN)` of
+//! nonzero-input indices (the owned order's; reserved in either order) and `4·2·MAX_ACT` of
+//! heads: with the defaults (256, 256, 8) about 3.1 KiB, which a Cortex-M4 with 128 KiB of SRAM
+//! affords. Weights: none beyond the blob itself (an 18-256-256-2 network is 71,684 weights,
+//! 280 KiB of flash; the paper's 18-128-128-2 is 19,460, 76 KiB). Smaller maxima
+//! (`RuntimeActor<&[u8], 32, 128, 2>`) shrink the stack for a smaller part.
 
 use rand_core::RngCore;
 
