@@ -135,6 +135,16 @@ impl TrajectoryFile {
             }
         }
         let spec = self.world();
+        let family = match spec.task {
+            crate::world::swarm::TaskFamily::Navigation => Scenario::SimpleSpread,
+            crate::world::swarm::TaskFamily::Pursuit => Scenario::SimpleTagCoop,
+        };
+        if family != self.scenario {
+            return Err(format!(
+                "scenario {} is not the spec's task family ({:?} is {family})",
+                self.scenario, spec.task
+            ));
+        }
         let world = crate::world::swarm::SwarmWorld::new(spec)
             .map_err(|e| format!("the file's world: {e}"))?;
         let (n_robots, obs_dim, steps) = (world.n_robots(), world.obs_dim(), world.episode_len());
@@ -335,6 +345,41 @@ mod tests {
         tag_rows.scenario = Scenario::SimpleTagCoop;
         tag_rows.robots.clear();
         assert!(tag_rows.check().unwrap_err().contains("expected 4"));
+    }
+
+    #[test]
+    fn version_2_files_carry_a_spec_of_their_scenario_and_n_actions_per_step() {
+        let mut v2 = sample();
+        v2.format_version = TRAJECTORY_FORMAT_VERSION_SPEC;
+        assert!(v2.check().unwrap_err().contains("needs the spec"));
+        v2.spec = Some(ScenarioSpec::simple_spread());
+        assert_eq!(v2.check(), Ok(()));
+        let mut v1_with_spec = v2.clone();
+        v1_with_spec.format_version = TRAJECTORY_FORMAT_VERSION;
+        assert!(v1_with_spec.check().unwrap_err().contains("has no spec"));
+        let mut wrong_family = v2.clone();
+        wrong_family.spec = Some(ScenarioSpec::simple_tag_coop());
+        assert!(wrong_family.check().unwrap_err().contains("task family"));
+        // Six robots: robot 5 exists, and every step needs six actions.
+        let mut six = v2.clone();
+        let spec = six.spec.as_mut().unwrap();
+        spec.robots.count = 6;
+        spec.observation = crate::world::swarm::ObservationMode::KNearest {
+            robots: 5,
+            landmarks: 3,
+            obstacles: 0,
+        };
+        six.robots[0].agent = 5;
+        six.robots[0].records[0].obs = vec![0.5; 4 + 3 * (5 + 3)];
+        six.episodes[0].positions = vec![vec![[0.1, 0.2]; 6]; STEPS_PER_EPISODE + 1];
+        assert!(six
+            .check()
+            .unwrap_err()
+            .contains("has 3 actions, expected 6"));
+        six.episodes[0].actions = vec![vec![[0.5, -0.25]; 6]; STEPS_PER_EPISODE];
+        assert_eq!(six.check(), Ok(()));
+        six.robots[0].agent = 6;
+        assert!(six.check().unwrap_err().contains("not in 0..6"));
     }
 
     #[test]
