@@ -51,9 +51,10 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
-    /// Run the swarm: one firmware instance per robot, each booted from its own blob (checked,
-    /// self-tested) and acting on its own observation only; prints (and with --out writes) the
-    /// evaluation summary as JSON.
+    /// Run the swarm: one firmware instance per robot (N of them, the export's world), each
+    /// booted from its own blob (checked against the world's team size and scenario
+    /// fingerprint, self-tested) and acting on its own observation only; prints (and with --out
+    /// writes) the evaluation summary as JSON.
     Run(RunArgs),
     /// Validate the onboard actors against the trainer's actions and closed-loop episodes in a
     /// trajectory file from `host-trainer export`. Exit status 1 if a check fails.
@@ -85,7 +86,8 @@ struct RunArgs {
     #[arg(long)]
     stochastic: bool,
     /// Run blobs that do not form one swarm (other runs or checkpoints, blobs that are not the
-    /// ones `swarm.json` lists), reporting each difference, instead of refusing them.
+    /// ones `swarm.json` lists), reporting each difference, instead of refusing them. Blobs
+    /// trained for another world (team size, scenario fingerprint) are refused regardless.
     #[arg(long)]
     allow_mixed_swarm: bool,
     /// Write one SVG picture per episode into this directory.
@@ -115,7 +117,8 @@ struct ValidateArgs {
     #[arg(long, default_value_t = firmware_sim::validate::DEFAULT_POSITION_TOLERANCE)]
     position_tolerance: f64,
     /// Run blobs that do not form one swarm (other runs or checkpoints, blobs that are not the
-    /// ones `swarm.json` lists), reporting each difference, instead of refusing them.
+    /// ones `swarm.json` lists), reporting each difference, instead of refusing them. Blobs
+    /// trained for another world (team size, scenario fingerprint) are refused regardless.
     #[arg(long)]
     allow_mixed_swarm: bool,
     /// Also write the report JSON to this file (atomically).
@@ -315,6 +318,9 @@ fn load_swarm(
         Mixing::Refuse
     };
     let (world, manifest) = export_world(dir, scenario)?;
+    firmware_sim::firmware::check_robot_count(dir, world.n_robots)
+        .with_context(|| format!("cannot start the swarm from {}", dir.display()))
+        .map_err(input_error)?;
     let (swarm, check) = Swarm::load_checked(dir, &world, manifest, noise_seed, mixing)
         .map_err(|e| match e {
             FirmwareError::MixedSwarm { .. } => {
@@ -486,7 +492,7 @@ fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
 }
 
 fn run_footprint(args: &FootprintArgs) -> anyhow::Result<()> {
-    use firmware_sim::firmware::{read_blobs, Robot};
+    use firmware_sim::firmware::read_blobs;
     use firmware_sim::footprint::{memory, time_actions, FootprintReport, McuFigures};
     if args.actions == 0 || args.runs == 0 {
         return Err(input_error(anyhow::anyhow!(
@@ -494,8 +500,15 @@ fn run_footprint(args: &FootprintArgs) -> anyhow::Result<()> {
         )));
     }
     let (world, _) = export_world(&args.blobs, args.scenario)?;
+    firmware_sim::firmware::check_robot_count(&args.blobs, world.n_robots)
+        .with_context(|| format!("cannot measure the swarm in {}", args.blobs.display()))
+        .map_err(input_error)?;
     let blobs = read_blobs(&args.blobs, world.n_robots).map_err(input_error)?;
-    let robot = Robot::boot_in(&blobs[0], 0, &world).map_err(input_error)?;
+    // Every robot is booted, so a blob of another world is refused here too; robot 0 is
+    // measured.
+    let swarm =
+        firmware_sim::firmware::Swarm::boot_in(&blobs, &world, None).map_err(input_error)?;
+    let robot = swarm.robots()[0].clone();
     let mcu = match &args.mcu_log {
         Some(path) => Some(McuFigures::parse(
             &std::fs::read_to_string(path)
