@@ -35,7 +35,7 @@ fn train(scenario: ScenarioName, actor_hidden: usize, prey: PreyPolicyName) -> P
         grad_steps: 1,
         ..TrainConfig::default()
     };
-    let mut t = Trainer::new(cfg.clone(), Compute::flex());
+    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
     for _ in 0..cfg.episodes {
         t.run_episode().unwrap();
     }
@@ -115,5 +115,72 @@ fn a_tag_run_with_the_fleeing_prey_validates_in_its_own_world() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("scenario fingerprint"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A trained swarm of six robots with the k-nearest observation, through export, the firmware
+/// runner's checks, validation open and closed loop, and `firmware-sim run` as a user runs it:
+/// the onboard evaluation equals the trainer's on the same episodes.
+#[test]
+fn a_trained_six_robot_swarm_runs_onboard_as_in_the_trainer() {
+    let spec: ScenarioSpec = toml::from_str(
+        r#"
+        task = "navigation"
+        [robots]
+        count = 6
+        size = 0.1
+        arena = 1.5
+        [landmarks]
+        count = 6
+        arena = 1.5
+        [observation]
+        mode = "k_nearest"
+        robots = 3
+        landmarks = 3
+        "#,
+    )
+    .unwrap();
+    let ckpt = train(ScenarioName::Swarm(spec), 32, PreyPolicyName::Random);
+    assert_eq!(ckpt.actors.len(), 6);
+    let dir = scratch_dir("swarm_firmware_six");
+    let summary = export_to(&ckpt, &dir, 2, 7);
+    assert_eq!(summary.blobs.len(), 6);
+    for path in &summary.blobs {
+        let meta = blob::inspect(&std::fs::read(path).unwrap()).unwrap();
+        assert_eq!(meta.scenario, blob::Scenario::Swarm);
+        assert_eq!((meta.n_robots, meta.sizes.obs), (6, 4 + 3 * 3 + 3 * 3));
+        assert_eq!(meta.fingerprint, spec.fingerprint());
+    }
+    let (swarm, check) = Swarm::load_export(&dir, None, Mixing::Refuse).unwrap();
+    assert!(check.manifest && check.differences.is_empty());
+    let file = TrajectoryFile::read(&summary.trajectories).unwrap();
+    let report = validate(&swarm, &file, 1e-5, 1e-4).unwrap();
+    assert!(report.pass, "{report:#?}");
+
+    let out_json = dir.join("onboard.json");
+    let out = std::process::Command::new(firmware_sim_binary())
+        .args(["run", "--blobs", dir.to_str().unwrap(), "--episodes", "12"])
+        .args(["--seed", "99", "--out", out_json.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let onboard: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_json).unwrap()).unwrap();
+    let trainer = host_trainer::eval::evaluate(&Compute::flex(), &ckpt, 12, 99).unwrap();
+    assert_eq!(onboard["n_robots"], 6);
+    let onboard_return = onboard["mean_return"].as_f64().unwrap();
+    assert!(
+        (onboard_return - trainer.mean_return).abs() < 1e-3,
+        "onboard {onboard_return}, trainer {}",
+        trainer.mean_return
+    );
+    assert_eq!(
+        onboard["success_rate"].as_f64().unwrap(),
+        trainer.success_rate
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
