@@ -47,8 +47,12 @@ pub struct BenchResult {
     pub gflop_per_grad_step: f64,
     /// Achieved GFLOP/s over the learning phases.
     pub achieved_gflops: f64,
-    /// The FLOP floor: ms per env step at `threads × 44.6` GFLOP/s.
+    /// The FLOP floor: ms per env step at `threads × 44.6` GFLOP/s (the reference machine's
+    /// figure, kept so reports of different machines compare; `measured_peaks` is this one's).
     pub floor_ms_per_env_step: f64,
+    /// This machine's FMA peak on the bench's threads, one per vector width it has, measured
+    /// right after each repeat (median), with the achieved rate as a fraction of it.
+    pub measured_peaks: Vec<MeasuredPeak>,
     /// Every repeat's ms per env step.
     pub repeats_ms: Vec<f64>,
     /// Median process CPU time (user + system, all threads) per env step, ms. On a shared
@@ -56,6 +60,19 @@ pub struct BenchResult {
     pub cpu_ms_per_env_step: f64,
     /// Median CPU time / wall time: the cores the run actually got.
     pub cores_used: f64,
+}
+
+/// An FMA peak measured beside the bench ([`crate::kernels::peak`]).
+#[derive(Serialize, Debug, Clone)]
+pub struct MeasuredPeak {
+    /// Vector width, bits (256: AVX2 + FMA, 512: AVX-512).
+    pub bits: u32,
+    /// Threads the FMA loop ran on: the bench's threads, at most the cores.
+    pub threads: usize,
+    /// Median over repeats, GFLOP/s over those threads.
+    pub peak_gflops: f64,
+    /// `achieved_gflops / peak_gflops`.
+    pub fraction_achieved: f64,
 }
 
 /// User + system CPU time of this process in seconds (Linux `/proc/self/stat`, USER_HZ = 100),
@@ -104,6 +121,9 @@ pub fn bench(
     let mut runs: Vec<(f64, PhaseTimes)> = Vec::new();
     let mut cpu: Vec<f64> = Vec::new();
     let mut flops = 0.0;
+    let peak_threads = threads.clamp(1, crate::kernels::parallel::cores());
+    let widths = crate::kernels::peak::available_widths();
+    let mut peaks: Vec<Vec<f64>> = vec![Vec::new(); widths.len()];
     for _ in 0..repeats {
         let mut t = Trainer::new(cfg.clone(), Compute::flex())?;
         for _ in 0..warm_episodes {
@@ -117,6 +137,12 @@ pub fn bench(
         }
         runs.push((start.elapsed().as_secs_f64(), t.masac.times));
         cpu.push(process_cpu_seconds().unwrap_or(f64::NAN) - cpu0);
+        // Right after the repeat, so the peak sees the machine the repeat saw.
+        for (bits, rates) in widths.iter().zip(&mut peaks) {
+            if let Some(p) = crate::kernels::peak::measure(*bits, peak_threads, 40_000_000) {
+                rates.push(p.gflops);
+            }
+        }
         flops = flops_per_grad_step(&t);
     }
     let steps = (episodes * 25) as f64;
@@ -138,6 +164,21 @@ pub fn bench(
     repeats_ms
         .iter_mut()
         .for_each(|x| *x = (*x * 1000.0).round() / 1000.0);
+    let achieved_gflops = flops * g / 1e9 / (learn_ms / 1e3);
+    let measured_peaks = widths
+        .iter()
+        .zip(&peaks)
+        .filter(|(_, rates)| !rates.is_empty())
+        .map(|(&bits, rates)| {
+            let peak_gflops = median(rates);
+            MeasuredPeak {
+                bits,
+                threads: peak_threads,
+                peak_gflops,
+                fraction_achieved: achieved_gflops / peak_gflops,
+            }
+        })
+        .collect();
     Ok(BenchResult {
         threads,
         grad_steps: cfg.grad_steps,
@@ -148,8 +189,9 @@ pub fn bench(
         ms_alpha,
         ms_other: ms_total - ms_sampling - learn_ms,
         gflop_per_grad_step: flops / 1e9,
-        achieved_gflops: flops * g / 1e9 / (learn_ms / 1e3),
+        achieved_gflops,
         floor_ms_per_env_step: flops * g / 1e9 / (threads as f64 * CORE_PEAK_GFLOPS) * 1e3,
+        measured_peaks,
         repeats_ms,
         cpu_ms_per_env_step,
         cores_used,

@@ -139,6 +139,12 @@ pub(crate) fn bench(
             r.ms_other, r.gflop_per_grad_step, r.achieved_gflops, r.floor_ms_per_env_step,
             r.ms_per_env_step / r.floor_ms_per_env_step
         );
+        for p in &r.measured_peaks {
+            println!(
+                "  {}-bit FMA peak measured {:.1} GFLOP/s on {} thread(s): the learning phases ran at {:.0} % of it",
+                p.bits, p.peak_gflops, p.threads, 100.0 * p.fraction_achieved
+            );
+        }
         println!(
             "  CPU time {:.2} ms/env step over {:.2} cores actually obtained",
             r.cpu_ms_per_env_step, r.cores_used
