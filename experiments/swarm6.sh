@@ -7,8 +7,9 @@
 #   experiments/swarm6.sh HOST_TRAINER_BINARY RUNS_DIR      # resumable: rerun to continue
 #
 # One thread each; the two runs go side by side on a 2-core machine, where MASAC's 1500 episodes
-# take about 1.5 hours and MAMBPO's (G = 10 model rollouts per step) about 40 s per episode, so
-# MAMBPO runs 150 episodes: its claim is sample efficiency, read against MASAC at the same episode.
+# take about 40 minutes and MAMBPO's (G = 10 gradient steps per env step) about 25 s each, so
+# MAMBPO runs 250 episodes (as many gradient steps as MASAC's 1500: 150 learning episodes of 250
+# steps against 1400 of 25): its claim is sample efficiency, read against MASAC at the same episode.
 # MASAC_EPISODES and MAMBPO_EPISODES override the lengths.
 set -euo pipefail
 bin=${1:?usage: experiments/swarm6.sh HOST_TRAINER_BINARY RUNS_DIR}
@@ -31,5 +32,5 @@ train() { # NAME EPISODES FLAGS...
   "$bin" eval "$runs/$name" --checkpoint "$last" --fresh >> "$runs/$name.log"
 }
 train swarm6-masac-g1 "${MASAC_EPISODES:-1500}" --algo masac &
-train swarm6-mambpo-g10 "${MAMBPO_EPISODES:-150}" --algo mambpo &
+train swarm6-mambpo-g10 "${MAMBPO_EPISODES:-250}" --algo mambpo &
 wait

@@ -9,6 +9,7 @@
 use std::time::Instant;
 
 use anyhow::Context;
+use firmware_sim::bench::median;
 use firmware_sim::world::swarm::{ObservationMode, ScenarioSpec, SwarmWorld};
 use firmware_sim::world::{episode_rng, Env, EnvConfig, ObsBuf, Scenario, MAX_OBS_DIM, N_AGENTS};
 use rand_core::RngCore;
@@ -16,11 +17,6 @@ use rand_core::RngCore;
 fn action(rng: &mut dyn RngCore) -> [f64; 2] {
     let mut u = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
     [u(), u()]
-}
-
-fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(|a, b| a.total_cmp(b));
-    xs[xs.len() / 2]
 }
 
 /// Agent-steps per second of one run of `steps` world steps.
@@ -92,7 +88,11 @@ fn main() -> anyhow::Result<()> {
         "STEPS_PER_RUN and RUNS must be positive"
     );
     println!("world                         N  obs_dim  agent-steps/s (median of {runs} runs of {steps} steps)");
-    let env = median((0..runs).map(|r| time_env(steps, r as u64)).collect());
+    let env = median(
+        &(0..runs)
+            .map(|r| time_env(steps, r as u64))
+            .collect::<Vec<_>>(),
+    );
     println!("Env simple_spread             3  {:>7}  {env:>12.0}", 18);
     for n in [3, 6, 12] {
         for (name, observation) in [
@@ -112,9 +112,9 @@ fn main() -> anyhow::Result<()> {
             spec.observation = observation;
             let dim = SwarmWorld::new(spec)?.obs_dim();
             let rate = median(
-                (0..runs)
+                &(0..runs)
                     .map(|r| time_swarm(spec, steps, r as u64))
-                    .collect(),
+                    .collect::<Vec<_>>(),
             );
             println!("SwarmWorld {name:<16} {n:>3}  {dim:>7}  {rate:>12.0}");
         }

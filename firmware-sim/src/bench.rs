@@ -74,11 +74,15 @@ pub fn run(cfg: &BenchConfig, scenarios: &[Scenario]) -> Vec<ScenarioResult> {
         .collect()
 }
 
-/// Median of a non-empty list.
+/// Median of a list (the mean of the middle two for an even length); NaN for an empty one. The
+/// workspace's one median: the benches, footprint and the trainer's lab all report it.
 pub fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
     if n % 2 == 1 {
         v[n / 2]
     } else {

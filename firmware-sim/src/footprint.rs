@@ -18,6 +18,7 @@ use std::time::Instant;
 use policy_core::blob;
 use policy_core::{Policy, RuntimeActor, SumOrder};
 
+use crate::bench::median;
 use crate::firmware::{OnboardActor, Robot};
 use crate::world::swarm::SwarmWorld;
 use crate::world::{episode_rng, Scenario};
@@ -236,19 +237,6 @@ fn env_step_loop(world: &mut SwarmWorld, steps: usize, seed: u64) -> f64 {
     sum
 }
 
-fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    let n = xs.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 {
-        xs[n / 2]
-    } else {
-        (xs[n / 2 - 1] + xs[n / 2]) / 2.0
-    }
-}
-
 fn ns_per(count: usize, f: impl FnOnce()) -> f64 {
     let start = Instant::now();
     f();
@@ -286,7 +274,7 @@ pub fn time_actions(robot: &Robot, blob_bytes: &[u8], actions: usize, runs: usiz
             black_box(env_step_loop(&mut env, obs.len(), 1));
         }));
     }
-    let (owned, view, step) = (median(owned), median(view), median(step));
+    let (owned, view, step) = (median(&owned), median(&view), median(&step));
     ActionTiming {
         actions_per_run: obs.len(),
         runs: runs.max(1),

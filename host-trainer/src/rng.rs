@@ -29,13 +29,9 @@ pub enum Stream {
 }
 
 /// SplitMix64 finaliser: a bijective mixer, so distinct (seed, stream) pairs give distinct seeds
-/// (and every derived seed of the trainer is spread over the whole 64-bit range).
-pub fn splitmix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+/// (and every derived seed of the trainer is spread over the whole 64-bit range). The world's
+/// evaluation seeding uses the same function; there is one copy, in firmware-sim.
+pub use firmware_sim::world::episode::splitmix64;
 
 /// The generator of `stream` for the run seeded with `seed`.
 pub fn stream_rng(seed: u64, stream: Stream) -> Rng {

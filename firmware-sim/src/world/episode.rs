@@ -98,8 +98,9 @@ impl EpisodeOutcome {
     }
 }
 
-/// SplitMix64 finaliser: spreads nearby integers over the whole 64-bit range.
-fn splitmix64(mut z: u64) -> u64 {
+/// SplitMix64 finaliser: a bijective mixer that spreads nearby integers over the whole 64-bit
+/// range. The workspace's one copy: the trainer derives its per-stream seeds with it too.
+pub fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);

@@ -99,6 +99,10 @@ pub struct Mambpo {
     profile: MambpoProfile,
     /// The profile at the last `take_metrics`, for per-episode metrics.
     reported: MambpoProfile,
+    /// (Σ mean loss, trainings) since the last `take_metrics`. Kept apart from the profile's
+    /// run-long `loss_sum`: the difference of two large running sums would lose the low bits of
+    /// each loss as the run goes on.
+    unreported_loss: (f64, u64),
     /// The R² measured at this episode's checkpoint, until `take_metrics` reports it.
     quality: Option<ModelQualityReport>,
     /// The rollout's draws' noise and start observations, kept for the next rollout.
@@ -131,6 +135,7 @@ impl Mambpo {
             train_batch,
             profile: MambpoProfile::default(),
             reported: MambpoProfile::default(),
+            unreported_loss: (0.0, 0),
             quality: None,
             rollout_scratch: (Vec::new(), Vec::new()),
         })
@@ -197,6 +202,8 @@ impl Mambpo {
         self.profile.model_train += t0.elapsed();
         self.profile.trainings += 1;
         self.profile.loss_sum += mean;
+        self.unreported_loss.0 += mean;
+        self.unreported_loss.1 += 1;
         self.profile.model_train_flops += 3.0
             * self.settings.train_steps as f64
             * rows as f64
@@ -569,12 +576,9 @@ impl ModelHook for Mambpo {
                 (now.rows_generated - before.rows_generated) as f64,
             ),
         ];
-        let trainings = now.trainings - before.trainings;
+        let (loss_sum, trainings) = std::mem::take(&mut self.unreported_loss);
         if trainings > 0 {
-            out.push((
-                "losses/model_loss".to_string(),
-                (now.loss_sum - before.loss_sum) / trainings as f64,
-            ));
+            out.push(("losses/model_loss".to_string(), loss_sum / trainings as f64));
         }
         if let Some(q) = self.quality.take() {
             out.extend(q.metrics());
@@ -1115,6 +1119,32 @@ mod tests {
             .iter()
             .all(|r| [0.0, 10.0, 20.0, 30.0].contains(r)));
         assert_eq!(samples.reward_pred.len(), 6);
+    }
+
+    /// `losses/model_loss` is the mean of the losses of the trainings since the last report,
+    /// exactly, however long the run: a run-long sum keeps growing, and the difference of two
+    /// such sums rounds (it did in the last bit within these 30 trainings).
+    #[test]
+    fn model_loss_metric_is_the_mean_of_this_episodes_trainings() {
+        let cfg = small_config();
+        let (mut hook, _, _) = setup(&cfg);
+        let real = real_buffer(50);
+        let mut rng = stream_rng(7, Stream::Model);
+        let loss_of = |m: &[(String, f64)]| {
+            m.iter()
+                .find(|(k, _)| k == "losses/model_loss")
+                .map(|(_, v)| *v)
+        };
+        for _ in 0..30 {
+            let mean = hook.train_model(&real, &mut rng).unwrap();
+            assert_eq!(loss_of(&hook.take_metrics()), Some(mean));
+        }
+        let (a, b) = (
+            hook.train_model(&real, &mut rng).unwrap(),
+            hook.train_model(&real, &mut rng).unwrap(),
+        );
+        assert_eq!(loss_of(&hook.take_metrics()), Some((a + b) / 2.0));
+        assert_eq!(loss_of(&hook.take_metrics()), None, "no training, no loss");
     }
 
     #[test]
