@@ -1,11 +1,14 @@
-//! Heap allocations per gradient step of MASAC on navigation swarms of N = 3, 6 and 12 robots
-//! (N landmarks, the paper's full observation), counted by a global allocator over one episode
-//! after learning has started, and split into those made inside the `gemm` crate (its
-//! per-call packing bookkeeping) and the trainer's own.
+//! Heap allocations on the training hot path, on navigation swarms of N = 3, 6 and 12 robots (N
+//! landmarks, the paper's full observation), counted by a global allocator over whole episodes
+//! after learning has started and every buffer has reached its size: per gradient step of MASAC
+//! (G = 1, paper sizes, on 1 and 2 threads), and per env step of MAMBPO (G = 10 on model
+//! rollouts, smaller networks and model so that it runs in seconds, over episodes that include
+//! a model training). The share made inside the `gemm` crate is attributed by backtrace.
+//! `host-trainer/tests/hot_path_allocations.rs` holds the trainer to zero.
 //!
 //! `cargo run --release -p host-trainer --example hot_path_allocs`
 
-use host_trainer::config::{ScenarioName, TrainConfig};
+use host_trainer::config::{Algo, ScenarioName, TrainConfig};
 use host_trainer::nn::Compute;
 use host_trainer::trainer::Trainer;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -61,38 +64,92 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// Allocations counted while `f` runs, and the sampled share inside gemm.
+fn counted(f: impl FnOnce() -> anyhow::Result<()>) -> anyhow::Result<(u64, f64)> {
+    TOTAL.store(0, Ordering::Relaxed);
+    IN_GEMM.store(0, Ordering::Relaxed);
+    SAMPLED.store(0, Ordering::Relaxed);
+    COUNTING.store(true, Ordering::Relaxed);
+    let result = f();
+    COUNTING.store(false, Ordering::Relaxed);
+    result?;
+    let share =
+        IN_GEMM.load(Ordering::Relaxed) as f64 / SAMPLED.load(Ordering::Relaxed).max(1) as f64;
+    Ok((TOTAL.load(Ordering::Relaxed), share))
+}
+
+fn swarm(n: usize) -> ScenarioName {
+    let mut spec = firmware_sim::world::swarm::ScenarioSpec::simple_spread();
+    spec.robots.count = n;
+    spec.landmarks.count = n;
+    ScenarioName::Swarm(spec)
+}
+
 fn main() -> anyhow::Result<()> {
-    println!("N   allocations per gradient step   of them inside gemm (sampled 1 in {SAMPLE})");
+    println!("MASAC G=1, paper sizes: allocations per gradient step (share inside gemm, sampled 1 in {SAMPLE})");
+    println!("N    1 thread           2 threads");
     for n in [3usize, 6, 12] {
-        let mut spec = firmware_sim::world::swarm::ScenarioSpec::simple_spread();
-        spec.robots.count = n;
-        spec.landmarks.count = n;
-        let cfg = TrainConfig {
-            scenario: ScenarioName::Swarm(spec),
-            warmup_calls: 60,
-            threads: 1,
-            ..TrainConfig::default()
-        };
-        let mut t = Trainer::new(cfg, Compute::flex())?;
-        // Past the warm-up and the first batches, so every buffer has reached its size.
-        for _ in 0..12 {
-            t.run_episode()?;
+        let mut row = format!("{n:<4}");
+        for threads in [1, 2] {
+            let cfg = TrainConfig {
+                scenario: swarm(n),
+                warmup_calls: 60,
+                threads,
+                ..TrainConfig::default()
+            };
+            let mut t = Trainer::new(cfg, Compute::flex())?;
+            for _ in 0..12 {
+                t.run_episode()?;
+            }
+            let before = t.masac.grad_steps;
+            let (total, gemm) = counted(|| Ok(t.run_episode().map(|_| ())?))?;
+            let steps = (t.masac.grad_steps - before) as f64;
+            row += &format!(" {:>8.2} ({:>5.1} %)", total as f64 / steps, 100.0 * gemm);
         }
-        let steps_before = t.masac.grad_steps;
-        TOTAL.store(0, Ordering::Relaxed);
-        IN_GEMM.store(0, Ordering::Relaxed);
-        SAMPLED.store(0, Ordering::Relaxed);
-        COUNTING.store(true, Ordering::Relaxed);
-        t.run_episode()?;
-        COUNTING.store(false, Ordering::Relaxed);
-        let steps = (t.masac.grad_steps - steps_before) as f64;
-        let per_step = TOTAL.load(Ordering::Relaxed) as f64 / steps;
-        let gemm_share =
-            IN_GEMM.load(Ordering::Relaxed) as f64 / SAMPLED.load(Ordering::Relaxed).max(1) as f64;
-        println!(
-            "{n:<3} {per_step:>10.1}                      {:>5.1} %",
-            100.0 * gemm_share
-        );
+        println!("{row}");
+    }
+    println!();
+    println!("MAMBPO G=10, 32-wide networks, 4-member model trained every 50 calls: allocations per env step");
+    println!("N    1 thread           2 threads");
+    for n in [3usize, 6, 12] {
+        let mut row = format!("{n:<4}");
+        for threads in [1, 2] {
+            let cfg = TrainConfig {
+                scenario: swarm(n),
+                algo: Algo::Mambpo,
+                grad_steps: 10,
+                warmup_calls: 60,
+                batch_size: 64,
+                actor_hidden: 32,
+                critic_hidden: 32,
+                model_hidden: 32,
+                model_ensemble: 4,
+                model_train_every: 50,
+                model_train_steps: 5,
+                model_batch_size: 64,
+                model_rollouts_per_grad_step: 50,
+                threads,
+                ..TrainConfig::default()
+            };
+            let mut t = Trainer::new(cfg, Compute::flex())?;
+            for _ in 0..8 {
+                t.run_episode()?;
+            }
+            let episodes = 4;
+            let (total, gemm) = counted(|| {
+                for _ in 0..episodes {
+                    t.run_episode()?;
+                }
+                Ok(())
+            })?;
+            let env_steps = (episodes * 25) as f64;
+            row += &format!(
+                " {:>8.2} ({:>5.1} %)",
+                total as f64 / env_steps,
+                100.0 * gemm
+            );
+        }
+        println!("{row}");
     }
     Ok(())
 }

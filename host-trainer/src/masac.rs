@@ -12,7 +12,7 @@ use crate::buffer::{
     draw_batch_rows, fill_batch, Batch, Needs, ReplayBuffer, RowDims, TransitionSource,
 };
 use crate::config::TrainConfig;
-use crate::kernels::parallel::for_each_parallel;
+use crate::kernels::parallel::{for_each_parallel, Tasks};
 use crate::nn::{
     actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, Compute,
     LogStdClamp, Net,
@@ -427,7 +427,7 @@ impl Masac {
         {
             // In the order of the draws: every critic batch, then every actor batch (which the
             // actor and α updates read (o, a) of only).
-            let (critic, actor): (Vec<_>, Vec<_>) = self
+            let (critic, actor): (Tasks<_>, Tasks<_>) = self
                 .scratch
                 .iter_mut()
                 .map(|s| {
@@ -437,7 +437,7 @@ impl Masac {
                     )
                 })
                 .unzip();
-            let mut tasks: Vec<_> = critic.into_iter().chain(actor).collect();
+            let mut tasks: Tasks<_> = critic.into_iter().chain(actor).collect();
             for_each_parallel(&mut tasks, h.threads, |(idx, batch, needs)| {
                 fill_batch(ac, real, h.real_rows, idx, batch, *needs);
             });
@@ -454,8 +454,8 @@ impl Masac {
         // 1a. Critic targets y_i (target actors and target critics only), two row halves per
         // agent.
         {
-            let targets: Vec<&Net> = self.agents.iter().map(|a| &a.actor_target).collect();
-            let mut tasks = Vec::with_capacity(2 * h.n_agents);
+            let targets: Tasks<&Net> = self.agents.iter().map(|a| &a.actor_target).collect();
+            let mut tasks = Tasks::new();
             for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
                 let Scratch {
                     critic_batch,
@@ -485,7 +485,7 @@ impl Masac {
         // in this gradient step, so updating them here gives the same values as after the α
         // step, while the online weights are still in cache and inside a balanced phase.
         {
-            let mut tasks = Vec::with_capacity(2 * h.n_agents);
+            let mut tasks = Tasks::new();
             for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
                 let AgentState {
                     critics,
@@ -558,7 +558,7 @@ impl Masac {
         // 2. Actors, each on its own batch through its own updated critics: the two halves'
         // gradients in parallel, then the combination and the Adam step per agent.
         {
-            let mut tasks = Vec::with_capacity(2 * h.n_agents);
+            let mut tasks = Tasks::new();
             for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
                 let Scratch {
                     actor_batch,
@@ -576,23 +576,25 @@ impl Masac {
             });
         }
         // Each agent's combination, Adam step and target update, one task per agent.
-        let mut tasks: Vec<_> = self
-            .agents
-            .iter_mut()
-            .zip(self.scratch.iter_mut())
-            .collect();
-        for_each_parallel(&mut tasks, h.threads, |(agent, s)| {
-            combine_actor_parts(s, rows);
-            apply_actor_step(&h, agent, s);
-            // Step 4 for the target actor: it was last read in 1a, and the α step reads the
-            // online actor only, so this is the value the spec's step 4 gives.
-            if s.failure.is_none() {
-                agent.actor_target.soft_update_from(&agent.actor, h.tau);
-                if !agent.actor.is_finite() {
-                    s.failure = Some("weights");
+        {
+            let mut tasks: Tasks<_> = self
+                .agents
+                .iter_mut()
+                .zip(self.scratch.iter_mut())
+                .collect();
+            for_each_parallel(&mut tasks, h.threads, |(agent, s)| {
+                combine_actor_parts(s, rows);
+                apply_actor_step(&h, agent, s);
+                // Step 4 for the target actor: it was last read in 1a, and the α step reads the
+                // online actor only, so this is the value the spec's step 4 gives.
+                if s.failure.is_none() {
+                    agent.actor_target.soft_update_from(&agent.actor, h.tau);
+                    if !agent.actor.is_finite() {
+                        s.failure = Some("weights");
+                    }
                 }
-            }
-        });
+            });
+        }
         for (i, s) in self.scratch.iter_mut().enumerate() {
             if let Some(what) = s.failure.take() {
                 return Err(diverged(step, format!("actor of agent {i}"), what));
@@ -614,7 +616,7 @@ impl Masac {
             // log π on the two row halves of every agent in parallel (2·N tasks), then each
             // agent's one-parameter Adam step.
             let alpha_obs = &self.alpha_obs;
-            let mut tasks = Vec::with_capacity(2 * h.n_agents);
+            let mut tasks = Tasks::new();
             for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
                 let eps = &s.alpha_eps;
                 let [p0, p1] = &mut s.parts;

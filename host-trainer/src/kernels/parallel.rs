@@ -40,6 +40,17 @@ use std::sync::{Arc, Mutex, TryLockError};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
 
+/// Tasks a [`Tasks`] list holds without allocating: the two row halves of 32 agents.
+pub const INLINE_TASKS: usize = 64;
+
+/// A phase's list of tasks (or of the references they share), on the stack up to
+/// [`INLINE_TASKS`] items, so that building one allocates nothing on the hot path; a longer
+/// list moves to the heap.
+pub type Tasks<T> = smallvec::SmallVec<[T; INLINE_TASKS]>;
+
+/// Threads whose chunk bookkeeping stays on the stack; more cores than this allocate it.
+const INLINE_THREADS: usize = 16;
+
 /// How long a helper waits for its next chunk awake before it parks.
 const SPIN: Duration = Duration::from_micros(200);
 
@@ -75,7 +86,8 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
     let chunk = items.len().div_ceil(threads);
     let fp = crate::kernels::fpenv::current();
     // Each chunk behind its own lock: a helper takes its chunk through a shared `Fn`.
-    let chunks: Vec<Mutex<&mut [T]>> = items.chunks_mut(chunk).map(Mutex::new).collect();
+    let chunks: smallvec::SmallVec<[Mutex<&mut [T]>; INLINE_THREADS]> =
+        items.chunks_mut(chunk).map(Mutex::new).collect();
     let run = |i: usize| {
         let mut c = chunks[i].lock().unwrap_or_else(|p| p.into_inner());
         let own = crate::kernels::fpenv::current();
@@ -87,7 +99,7 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
         let n = helpers.len();
         helpers.push(Slot::spawn(n));
     }
-    let jobs: Vec<Job<'_>> = (1..chunks.len())
+    let jobs: smallvec::SmallVec<[Job<'_>; INLINE_THREADS]> = (1..chunks.len())
         .map(|index| Job { run: &run, index })
         .collect();
     for (slot, job) in helpers.iter().zip(&jobs) {
@@ -112,8 +124,8 @@ pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads
 
 /// Runs `f` on every item, one thread per item (as many as [`for_each_parallel`] allows), and
 /// returns the results in item order.
-pub fn map_parallel<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Vec<R> {
-    let mut slots: Vec<(&mut T, Option<R>)> = items.iter_mut().map(|item| (item, None)).collect();
+pub fn map_parallel<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync) -> Tasks<R> {
+    let mut slots: Tasks<(&mut T, Option<R>)> = items.iter_mut().map(|item| (item, None)).collect();
     let threads = slots.len();
     for_each_parallel(&mut slots, threads, |(item, out)| *out = Some(f(item)));
     slots

@@ -22,6 +22,57 @@ pub const POOL_CAP: usize = 32;
 
 thread_local! {
     static POOL: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+    /// The thread's one reused list of row indices ([`RowList`]).
+    static ROW_LIST: std::cell::Cell<Vec<usize>> = const { std::cell::Cell::new(Vec::new()) };
+}
+
+/// An empty list of row indices, taken from its thread's one reused list and handed back when
+/// dropped: a kernel that selects rows (the actor loss's rows of each critic) allocates only
+/// the first time. A second list alive at once on the same thread is a fresh one.
+#[derive(Debug)]
+pub struct RowList(Vec<usize>);
+
+impl RowList {
+    /// An empty list.
+    pub fn new() -> Self {
+        let mut rows = ROW_LIST.try_with(std::cell::Cell::take).unwrap_or_default();
+        rows.clear();
+        Self(rows)
+    }
+}
+
+impl Default for RowList {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for RowList {
+    fn drop(&mut self) {
+        let rows = std::mem::take(&mut self.0);
+        let _ = ROW_LIST.try_with(|kept| {
+            // Keep the longer of the two, so a nested list does not shrink the kept one.
+            let other = kept.take();
+            kept.set(if rows.capacity() >= other.capacity() {
+                rows
+            } else {
+                other
+            });
+        });
+    }
+}
+
+impl Deref for RowList {
+    type Target = Vec<usize>;
+    fn deref(&self) -> &Vec<usize> {
+        &self.0
+    }
+}
+
+impl DerefMut for RowList {
+    fn deref_mut(&mut self) -> &mut Vec<usize> {
+        &mut self.0
+    }
 }
 
 /// A temporary of `len` values, back in its thread's pool when dropped.
@@ -110,6 +161,21 @@ mod tests {
             l.sort_unstable();
             l
         })
+    }
+
+    #[test]
+    fn row_lists_reuse_their_threads_storage_and_a_nested_one_is_fresh() {
+        {
+            let mut rows = RowList::new();
+            rows.extend(0..100);
+        }
+        let rows = RowList::new();
+        assert!(rows.is_empty() && rows.capacity() >= 100);
+        let nested = RowList::new();
+        assert_eq!(nested.capacity(), 0);
+        drop((nested, rows));
+        // The longer list is the one kept, whatever order the two are dropped in.
+        assert!(RowList::new().capacity() >= 100);
     }
 
     #[test]

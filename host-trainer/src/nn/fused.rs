@@ -22,7 +22,7 @@ use crate::kernels::dense::{
     linear, linear_heads, linear_input_grad, linear_param_grads, matmul, scale_by_activation_slope,
     Stored,
 };
-use crate::kernels::scratch::Buf;
+use crate::kernels::scratch::{Buf, RowList};
 use crate::nn::actor::{squash_terms, ActorLossInputs, ActorLossOut, LogStdClamp};
 use crate::nn::mlp::Net;
 
@@ -254,7 +254,7 @@ pub fn actor_loss_grad(
     // it), so each critic runs its backward pass on its own rows alone: one critic backward per
     // row instead of two, the same values.
     let mut d_act = Buf::zeroed(rows * 2);
-    let mut own = Vec::with_capacity(rows);
+    let mut own = RowList::new();
     for (which, (c, t)) in [c1, c2].iter().zip(&trunks).enumerate() {
         own.clear();
         own.extend((0..rows).filter(|&r| d_q[which][r] != 0.0));
@@ -265,7 +265,7 @@ pub fn actor_loss_grad(
         let gather = |h: &[f32]| -> Buf {
             let w = h.len() / rows;
             let mut out = Buf::uninit(n * w);
-            for (dst, &r) in out.chunks_exact_mut(w).zip(&own) {
+            for (dst, &r) in out.chunks_exact_mut(w).zip(own.iter()) {
                 dst.copy_from_slice(&h[r * w..(r + 1) * w]);
             }
             out
@@ -275,7 +275,7 @@ pub fn actor_loss_grad(
             h2: gather(&t.h2),
         };
         let mut d_q_own = Buf::uninit(n);
-        for (d, &r) in d_q_own.iter_mut().zip(&own) {
+        for (d, &r) in d_q_own.iter_mut().zip(own.iter()) {
             *d = d_q[which][r];
         }
         let s2 = c.shapes[2];
