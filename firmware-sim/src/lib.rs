@@ -17,7 +17,8 @@
 //!   against the trainer's (`firmware-sim validate`);
 //! - [`footprint`]: blob size, RAM per robot instance and time per action (`firmware-sim
 //!   footprint`);
-//! - [`render`]: SVG pictures of episodes like the paper's Fig. 4 (`firmware-sim run --render`);
+//! - [`render`]: SVG pictures of episodes like the paper's Fig. 4 (`firmware-sim run --render`),
+//!   written with [`svg`], the workspace's one SVG writer (the trainer's charts use it too);
 //! - [`testkit`]: seeded random policies with an independent f64 forward pass, for tests.
 
 pub mod atomic_file;
@@ -28,6 +29,7 @@ pub mod manifest;
 pub mod provenance;
 pub mod render;
 pub mod replay;
+pub mod svg;
 pub mod testkit;
 pub mod trajectory;
 pub mod validate;

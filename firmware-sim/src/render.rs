@@ -7,10 +7,10 @@
 //! than 0.3 (a collision, SPEC §2), in tag a red cross where a predator touches the prey
 //! (within 0.125, SPEC §3). Hand-written SVG; any browser shows it.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::firmware::EpisodeTrace;
+use crate::svg::{escape, points, Document};
 use crate::world::{Scenario, Vec2, N_AGENTS};
 
 /// Width and height of the picture in pixels.
@@ -76,19 +76,10 @@ fn distance(a: Vec2, b: Vec2) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
-/// Escapes text for XML content and attribute values.
-fn escape(text: &str) -> String {
-    text.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
 /// A red cross of half-size `r` pixels at world point `p`.
-fn cross(svg: &mut String, f: &Frame, p: Vec2, r: f64, title: &str) {
+fn cross(svg: &mut Document, f: &Frame, p: Vec2, r: f64, title: &str) {
     let (x, y) = (f.x(p), f.y(p));
-    let _ = writeln!(
-        svg,
+    svg.line(format_args!(
         r#"<g class="contact"><title>{}</title><line x1="{:.2}" y1="{:.2}" x2="{:.2}" y2="{:.2}" stroke="red" stroke-width="2"/><line x1="{:.2}" y1="{:.2}" x2="{:.2}" y2="{:.2}" stroke="red" stroke-width="2"/></g>"#,
         escape(title),
         x - r,
@@ -99,19 +90,14 @@ fn cross(svg: &mut String, f: &Frame, p: Vec2, r: f64, title: &str) {
         y + r,
         x + r,
         y - r
-    );
+    ));
 }
 
-fn polyline(svg: &mut String, f: &Frame, path: &[Vec2], class: &str, colour: &str, dash: &str) {
-    let points: Vec<String> = path
-        .iter()
-        .map(|&p| format!("{:.2},{:.2}", f.x(p), f.y(p)))
-        .collect();
-    let _ = writeln!(
-        svg,
+fn polyline(svg: &mut Document, f: &Frame, path: &[Vec2], class: &str, colour: &str, dash: &str) {
+    svg.line(format_args!(
         r#"<polyline class="{class}" points="{}" fill="none" stroke="{colour}" stroke-width="2"{dash}/>"#,
-        points.join(" ")
-    );
+        points(path.iter().map(|&p| (f.x(p), f.y(p))))
+    ));
 }
 
 /// The two caption lines of an episode picture: what it shows, and how it went.
@@ -155,23 +141,16 @@ pub fn episode_svg(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
             OBSTACLE_SIZE
         },
     );
-    let mut svg = String::new();
-    let _ = writeln!(svg, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        svg,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{CANVAS}" height="{CANVAS}" viewBox="0 0 {CANVAS} {CANVAS}">"#
-    );
-    let _ = writeln!(
-        svg,
+    let mut svg = Document::new(CANVAS, CANVAS, "", true);
+    svg.line(format_args!(
         r#"<rect width="{CANVAS}" height="{CANVAS}" fill="white"/>"#
-    );
+    ));
     for (line, text) in caption(trace, seed, episode).iter().enumerate() {
-        let _ = writeln!(
-            svg,
+        svg.line(format_args!(
             r#"<text x="10" y="{}" font-family="sans-serif" font-size="13">{}</text>"#,
             18 + 16 * line,
             escape(text)
-        );
+        ));
     }
     // Legend: one swatch per robot (and the prey), bottom left.
     let mut legend: Vec<(String, &str)> = (0..N_AGENTS)
@@ -182,36 +161,32 @@ pub fn episode_svg(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
     }
     for (k, (name, colour)) in legend.iter().enumerate() {
         let x = 10.0 + 80.0 * k as f64;
-        let _ = writeln!(
-            svg,
+        svg.line(format_args!(
             r#"<line x1="{x}" y1="{y}" x2="{}" y2="{y}" stroke="{colour}" stroke-width="3"/><text x="{}" y="{}" font-family="sans-serif" font-size="12">{name}</text>"#,
             x + 18.0,
             x + 22.0,
             CANVAS - 10.0 + 4.0,
             y = CANVAS - 10.0
-        );
+        ));
     }
 
     // Static entities first, so paths are drawn over them.
     for (l, &p) in trace.landmarks.iter().enumerate() {
         let (x, y) = (frame.x(p), frame.y(p));
         if spread {
-            let _ = writeln!(
-                svg,
+            svg.line(format_args!(
                 r##"<circle class="landmark" cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="#444"><title>landmark {l}</title></circle>"##,
                 frame.len(LANDMARK_SIZE)
-            );
-            let _ = writeln!(
-                svg,
+            ));
+            svg.line(format_args!(
                 r##"<circle cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="none" stroke="#444" stroke-dasharray="3,3"/>"##,
                 frame.len(OCCUPIED_RADIUS)
-            );
+            ));
         } else {
-            let _ = writeln!(
-                svg,
+            svg.line(format_args!(
                 r##"<circle class="obstacle" cx="{x:.2}" cy="{y:.2}" r="{:.2}" fill="#bbb" stroke="#666"><title>obstacle {l}</title></circle>"##,
                 frame.len(OBSTACLE_SIZE)
-            );
+            ));
         }
     }
 
@@ -244,20 +219,18 @@ pub fn episode_svg(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
             format!("robot {k}")
         };
         if let (Some(&start), Some(&end)) = (path.first(), path.last()) {
-            let _ = writeln!(
-                svg,
+            svg.line(format_args!(
                 r#"<circle class="start" cx="{:.2}" cy="{:.2}" r="{:.2}" fill="none" stroke="{colour}" stroke-width="1.5"><title>{name} start</title></circle>"#,
                 frame.x(start),
                 frame.y(start),
                 frame.len(size)
-            );
-            let _ = writeln!(
-                svg,
+            ));
+            svg.line(format_args!(
                 r#"<circle class="end" cx="{:.2}" cy="{:.2}" r="{:.2}" fill="{colour}" fill-opacity="0.5" stroke="{colour}"><title>{name} end</title></circle>"#,
                 frame.x(end),
                 frame.y(end),
                 frame.len(size)
-            );
+            ));
         }
     }
 
@@ -292,8 +265,7 @@ pub fn episode_svg(trace: &EpisodeTrace, seed: u64, episode: u64) -> String {
             }
         }
     }
-    let _ = writeln!(svg, "</svg>");
-    svg
+    svg.finish()
 }
 
 /// File name of an episode picture.
@@ -320,75 +292,8 @@ mod tests {
     use crate::testkit::{random_team, team_blobs};
     use crate::world::{Env, EnvConfig};
 
-    /// A small well-formedness checker: every `<name …>` is closed by `</name>` in nesting order
-    /// or self-closed, attribute quotes are balanced, and there is exactly one root element.
-    /// Returns the element names in document order.
     fn check_well_formed(doc: &str) -> Vec<String> {
-        let mut stack: Vec<String> = Vec::new();
-        let mut names = Vec::new();
-        let mut roots = 0;
-        let mut rest = doc;
-        while let Some(open) = rest.find('<') {
-            let text = &rest[..open];
-            assert!(!text.contains('>'), "stray '>' in text {text:?}");
-            if !stack.is_empty() {
-                for (k, _) in text.match_indices('&') {
-                    let entity = &text[k..];
-                    assert!(
-                        ["&amp;", "&lt;", "&gt;", "&quot;"]
-                            .iter()
-                            .any(|e| entity.starts_with(e)),
-                        "bare & in {text:?}"
-                    );
-                }
-            }
-            let close = rest[open..].find('>').expect("unterminated tag") + open;
-            let tag = &rest[open + 1..close];
-            assert_eq!(
-                tag.matches('"').count() % 2,
-                0,
-                "unbalanced quotes in <{tag}>"
-            );
-            assert!(!tag.contains('<'), "'<' inside tag <{tag}>");
-            if tag.starts_with('?') {
-                assert!(tag.ends_with('?'), "processing instruction <{tag}>");
-            } else if let Some(name) = tag.strip_prefix('/') {
-                let top = stack.pop().expect("closing tag without opening");
-                assert_eq!(top, name.trim(), "mis-nested </{name}>");
-            } else {
-                let name: String = tag
-                    .chars()
-                    .take_while(|c| !c.is_whitespace() && *c != '/')
-                    .collect();
-                assert!(!name.is_empty(), "empty tag name");
-                if stack.is_empty() {
-                    roots += 1;
-                }
-                names.push(name.clone());
-                if !tag.ends_with('/') {
-                    stack.push(name);
-                }
-            }
-            rest = &rest[close + 1..];
-        }
-        assert!(stack.is_empty(), "unclosed {stack:?}");
-        assert_eq!(roots, 1, "one root element");
-        names
-    }
-
-    #[test]
-    fn the_checker_rejects_broken_documents() {
-        for bad in [
-            "<svg><g></svg></g>",
-            "<svg>",
-            "<svg a=\"1></svg>",
-            "<a/><b/>",
-        ] {
-            assert!(
-                std::panic::catch_unwind(|| check_well_formed(bad)).is_err(),
-                "{bad}"
-            );
-        }
+        crate::svg::element_names(doc).unwrap_or_else(|e| panic!("{e}:\n{doc}"))
     }
 
     fn trace(scenario: Scenario, episode: u64) -> EpisodeTrace {

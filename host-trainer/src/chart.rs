@@ -11,6 +11,7 @@
 //!
 //! No plotting dependency: the output is a few hundred lines of plain SVG that any browser shows.
 
+use firmware_sim::svg::{points, Document};
 use std::fmt::Write as _;
 
 /// One line, optionally with a shaded band around it.
@@ -108,78 +109,73 @@ impl Chart {
         let sy = |y: f64| TOP + (1.0 - (y - y_min) / (y_max - y_min)) * plot_h;
         let sy2 = |y: f64| TOP + (1.0 - (y - y2_min) / (y2_max - y2_min)) * plot_h;
 
-        let mut s = String::new();
-        let _ = writeln!(
-            s,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height}" viewBox="0 0 {WIDTH} {height}" font-family="sans-serif" font-size="12">"#
+        let mut s = Document::new(
+            WIDTH,
+            height,
+            r#"font-family="sans-serif" font-size="12""#,
+            false,
         );
-        let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
-        let _ = writeln!(
-            s,
+        s.line(format_args!(
+            r#"<rect width="100%" height="100%" fill="white"/>"#
+        ));
+        s.line(format_args!(
             r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#,
             WIDTH / 2.0,
             escape(&self.title)
-        );
+        ));
         // Grid and ticks.
         for t in ticks(x_min, x_max) {
             let x = sx(t);
-            let _ = writeln!(
-                s,
+            s.line(format_args!(
                 r##"<line x1="{x:.1}" y1="{TOP}" x2="{x:.1}" y2="{:.1}" stroke="#e4e4e4"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
                 TOP + plot_h,
                 TOP + plot_h + 16.0,
                 fmt_tick(t)
-            );
+            ));
         }
         for t in ticks(y_min, y_max) {
             let y = sy(t);
-            let _ = writeln!(
-                s,
+            s.line(format_args!(
                 r##"<line x1="{LEFT}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#e4e4e4"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
                 LEFT + plot_w,
                 LEFT - 6.0,
                 y + 4.0,
                 fmt_tick(t)
-            );
+            ));
         }
         let has_right = self.series.iter().any(|s| s.right_axis);
         if has_right {
             for t in ticks(y2_min, y2_max) {
-                let _ = writeln!(
-                    s,
+                s.line(format_args!(
                     r#"<text x="{:.1}" y="{:.1}" text-anchor="start">{}</text>"#,
                     LEFT + plot_w + 6.0,
                     sy2(t) + 4.0,
                     fmt_tick(t)
-                );
+                ));
             }
         }
-        let _ = writeln!(
-            s,
+        s.line(format_args!(
             r#"<rect x="{LEFT}" y="{TOP}" width="{plot_w}" height="{plot_h}" fill="none" stroke="black"/>"#
-        );
+        ));
         // Axis labels.
-        let _ = writeln!(
-            s,
+        s.line(format_args!(
             r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
             LEFT + plot_w / 2.0,
             TOP + plot_h + 40.0,
             escape(&self.x_label)
-        );
-        let _ = writeln!(
-            s,
+        ));
+        s.line(format_args!(
             r#"<text transform="translate(18 {:.1}) rotate(-90)" text-anchor="middle">{}</text>"#,
             TOP + plot_h / 2.0,
             escape(&self.y_label)
-        );
+        ));
         if let (true, Some(label)) = (has_right, &self.y2_label) {
-            let _ = writeln!(
-                s,
+            s.line(format_args!(
                 r#"<text transform="translate({:.1} {:.1}) rotate(90)" text-anchor="middle">{}</text>"#,
                 WIDTH - 18.0,
                 TOP + plot_h / 2.0,
                 escape(label)
-            );
+            ));
         }
         // On a fixed range a value is drawn on the edge it lies beyond.
         let (y_lo, y_hi) = (y_min, y_max);
@@ -222,11 +218,10 @@ impl Chart {
                     for (x, _, lower, _) in run.iter().rev() {
                         let _ = write!(d, "L{:.2},{:.2} ", sx(*x), scale_y(lower.clamp(lo, hi)));
                     }
-                    let _ = writeln!(
-                        s,
+                    s.line(format_args!(
                         r#"<path d="{}Z" fill="{}" fill-opacity="0.2" stroke="none"/>"#,
                         d, series.color
-                    );
+                    ));
                 }
             }
         }
@@ -245,25 +240,19 @@ impl Chart {
                 .filter(|run| !run.is_empty())
             {
                 if let [(x, y)] = run {
-                    let _ = writeln!(
-                        s,
+                    s.line(format_args!(
                         r#"<circle cx="{:.2}" cy="{:.2}" r="3" fill="{}"/>"#,
                         sx(*x),
                         scale_y(y.clamp(lo, hi)),
                         series.color
-                    );
+                    ));
                     continue;
                 }
-                let pts: Vec<String> = run
-                    .iter()
-                    .map(|(x, y)| format!("{:.2},{:.2}", sx(*x), scale_y(y.clamp(lo, hi))))
-                    .collect();
-                let _ = writeln!(
-                    s,
+                let pts = points(run.iter().map(|(x, y)| (sx(*x), scale_y(y.clamp(lo, hi)))));
+                s.line(format_args!(
                     r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="1.6"{dash}/>"#,
-                    pts.join(" "),
-                    series.color
-                );
+                    pts, series.color
+                ));
             }
             // Values beyond the range: a triangle on the edge, pointing the way they lie.
             for &(x, y) in series
@@ -274,13 +263,12 @@ impl Chart {
                 if y < lo || y > hi {
                     let (cx, cy) = (sx(x), scale_y(y.clamp(lo, hi)));
                     let tip = if y < lo { cy + 6.0 } else { cy - 6.0 };
-                    let _ = writeln!(
-                        s,
+                    s.line(format_args!(
                         r#"<path d="M{:.2},{cy:.2} L{:.2},{cy:.2} L{cx:.2},{tip:.2} Z" fill="{}"/>"#,
                         cx - 5.0,
                         cx + 5.0,
                         series.color
-                    );
+                    ));
                 }
             }
         }
@@ -291,8 +279,7 @@ impl Chart {
             } else {
                 ""
             };
-            let _ = writeln!(
-                s,
+            s.line(format_args!(
                 r#"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{}" stroke-width="3"{dash}/><text x="{:.1}" y="{:.1}">{}</text>"#,
                 LEFT,
                 LEFT + 24.0,
@@ -300,18 +287,16 @@ impl Chart {
                 LEFT + 30.0,
                 y + 4.0,
                 escape(&series.label)
-            );
+            ));
         }
         for (i, note) in notes.iter().enumerate() {
-            let _ = writeln!(
-                s,
+            s.line(format_args!(
                 r#"<text x="{LEFT}" y="{:.1}" font-size="11" fill="gray">{}</text>"#,
                 notes_top + 4.0 + NOTE_LINE * i as f64,
                 escape(note)
-            );
+            ));
         }
-        s.push_str("</svg>\n");
-        s
+        s.finish()
     }
 }
 
@@ -390,10 +375,5 @@ fn fmt_tick(v: f64) -> String {
     }
 }
 
-/// Escapes text for use inside SVG/XML.
-pub fn escape(text: &str) -> String {
-    text.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
+/// Escapes text for use inside SVG/XML (the workspace's one escape, in [`firmware_sim::svg`]).
+pub use firmware_sim::svg::escape;

@@ -371,9 +371,12 @@ mod tests {
         );
         let written = write_model_report(&dir).unwrap();
         assert_eq!(written.len(), 3);
-        assert!(std::fs::read_to_string(&written[0])
-            .unwrap()
-            .starts_with("<svg"));
+        let figure = std::fs::read_to_string(&written[0]).unwrap();
+        assert_eq!(
+            firmware_sim::svg::element_names(&figure).unwrap()[0],
+            "svg",
+            "{figure}"
+        );
         // A corrupt line in the middle is an error naming the line.
         std::fs::write(
             dir.join("metrics.jsonl"),

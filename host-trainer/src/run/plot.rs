@@ -79,8 +79,11 @@ mod tests {
     #[test]
     fn svg_is_well_formed_and_has_both_series() {
         let svg = learning_curve_svg("a <b>", &[1.0, 3.0, 2.0]);
-        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-        assert_eq!(svg.matches("<polyline").count(), 2);
+        let names = firmware_sim::svg::element_names(&svg).unwrap();
+        assert_eq!(
+            (names[0].as_str(), svg.matches("<polyline").count()),
+            ("svg", 2)
+        );
         assert!(svg.contains("a &lt;b&gt;"));
     }
 
