@@ -35,7 +35,7 @@ fn main() -> anyhow::Result<()> {
     // The action stream: fixed, and apart from every stream of the world and the trainer.
     let mut policy = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5241_4e44_4f4d);
     let mut actions = vec![[0.0f64; 2]; n];
-    let (mut ret_sum, mut successes) = (0.0f64, 0u64);
+    let (mut returns, mut successes) = (Vec::new(), 0u64);
     for e in 0..episodes {
         let mut rng = episode_rng(seed, e);
         world.reset(&mut rng);
@@ -52,13 +52,17 @@ fn main() -> anyhow::Result<()> {
                 .context("stepping the world")?;
             tracker.record(&info);
         }
-        ret_sum += tracker.ret;
+        returns.push(tracker.ret);
         successes += tracker.success() as u64;
     }
+    let count = returns.len().max(1) as f64;
+    let mean = returns.iter().sum::<f64>() / count;
+    let var = returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (count - 1.0).max(1.0);
     println!(
-        "uniform random policy, {n} robots: success {:.1}% over {episodes} episodes (seed {seed}), mean return {:.2}",
-        100.0 * successes as f64 / episodes.max(1) as f64,
-        ret_sum / episodes.max(1) as f64
+        "uniform random policy, {n} robots: success {:.1}% over {episodes} episodes (seed {seed}), mean return {mean:.2} (episode std {:.2}, standard error {:.2})",
+        100.0 * successes as f64 / count,
+        var.sqrt(),
+        (var / count).sqrt()
     );
     Ok(())
 }
