@@ -9,7 +9,6 @@
 //! `cargo run --release -p host-trainer --example hot_path_allocs`
 
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
-use host_trainer::nn::Compute;
 use host_trainer::trainer::Trainer;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -97,7 +96,7 @@ fn main() -> anyhow::Result<()> {
                 threads,
                 ..TrainConfig::default()
             };
-            let mut t = Trainer::new(cfg, Compute::flex())?;
+            let mut t = Trainer::new(cfg)?;
             for _ in 0..12 {
                 t.run_episode()?;
             }
@@ -131,7 +130,7 @@ fn main() -> anyhow::Result<()> {
                 threads,
                 ..TrainConfig::default()
             };
-            let mut t = Trainer::new(cfg, Compute::flex())?;
+            let mut t = Trainer::new(cfg)?;
             for _ in 0..8 {
                 t.run_episode()?;
             }

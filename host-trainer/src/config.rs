@@ -271,12 +271,12 @@ pub struct TrainConfig {
     pub model_batch_size: usize,
     /// Model rollouts per gradient step; M = this · G rows per env step. Default 2000.
     pub model_rollouts_per_grad_step: usize,
-    /// Exact rollout shortcut 1 (MAMBPO): evaluate only the member chosen for each row instead of
-    /// all E members (the reference runs all and keeps one). Same draws, same rows. Default true.
-    pub model_chosen_member_only: bool,
-    /// Exact rollout shortcut 2 (MAMBPO): generate only the B_model rows that this env step's G
-    /// gradient steps will draw, not all M. Same batches. Default true.
-    pub model_drawn_rows_only: bool,
+    /// Retired ([`AlwaysOn`]): MAMBPO always evaluates only the ensemble member chosen for each
+    /// rollout row (exact shortcut 1 of `crate::mambpo`).
+    pub model_chosen_member_only: AlwaysOn,
+    /// Retired ([`AlwaysOn`]): MAMBPO always generates only the B_model rows that the env step's
+    /// G gradient steps will draw (exact shortcut 2 of `crate::mambpo`).
+    pub model_drawn_rows_only: AlwaysOn,
     /// Deterministic evaluation episodes of the one-step R² measured at every checkpoint
     /// (MAMBPO, SPEC §8; 0 turns the measurement off). Default 250.
     pub model_r2_episodes: u64,
@@ -302,6 +302,41 @@ fn shortest_f32<S: serde::Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> 
         s.serialize_f32(*v)
     }
 }
+
+/// A retired switch: always on, no longer a setting.
+///
+/// `model_chosen_member_only` and `model_drawn_rows_only` once turned MAMBPO's exact rollout
+/// shortcuts off, to compare them with the reference path. The shortcuts give the same rows and
+/// batches as that path (tested), so training now always takes them, and the reference paths are
+/// reached only from tests and `bench --algo mambpo`, through
+/// [`crate::mambpo::MambpoSettings`]. The two fields stay, fixed at `true`, because checkpoint
+/// format 1 and the run id ([`TrainConfig::identity_toml`]) hold them: checkpoints and exported
+/// blobs keep their bytes, and old `config.toml` files (which list them as `true`) still read.
+/// `false` is refused, naming the reason; the TOML that users see ([`TrainConfig::to_toml`],
+/// `default-config`) leaves them out ([`TrainConfig::RETIRED_FIELDS`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AlwaysOn;
+
+impl Serialize for AlwaysOn {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bool(true)
+    }
+}
+
+impl<'de> Deserialize<'de> for AlwaysOn {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        if bool::deserialize(d)? {
+            Ok(AlwaysOn)
+        } else {
+            Err(serde::de::Error::custom(RETIRED_MESSAGE))
+        }
+    }
+}
+
+/// Why a retired switch cannot be turned off.
+pub const RETIRED_MESSAGE: &str = "this switch is retired and always on: MAMBPO's exact rollout \
+     shortcuts give the reference path's rows and batches (tested), and that path now runs only \
+     in the tests and in `bench --algo mambpo`";
 
 fn default_resume_every_minutes() -> f64 {
     10.0
@@ -344,8 +379,8 @@ impl Default for TrainConfig {
             model_train_steps: 500,
             model_batch_size: 512,
             model_rollouts_per_grad_step: 2000,
-            model_chosen_member_only: true,
-            model_drawn_rows_only: true,
+            model_chosen_member_only: AlwaysOn,
+            model_drawn_rows_only: AlwaysOn,
             model_r2_episodes: 250,
             resume_every_minutes: default_resume_every_minutes(),
         }
@@ -445,6 +480,12 @@ impl TrainConfig {
     /// depend on them) and out of [`TrainConfig::identity_toml`].
     pub const OPERATIONAL_FIELDS: [&'static str; 1] = ["resume_every_minutes"];
 
+    /// Fields kept only for the checkpoint format and the run id, always `true` ([`AlwaysOn`]):
+    /// left out of [`TrainConfig::to_toml`], accepted as `true` in config files, refused as
+    /// `false`.
+    pub const RETIRED_FIELDS: [&'static str; 2] =
+        ["model_chosen_member_only", "model_drawn_rows_only"];
+
     /// This configuration with the fields of `table` replaced (TOML values, checked by the
     /// same deserialiser as a config file; an unknown field is an error).
     pub fn with_fields(&self, fields: toml::Table) -> Result<Self, toml::de::Error> {
@@ -468,10 +509,18 @@ impl TrainConfig {
         Ok(cfg)
     }
 
-    /// The configuration as TOML text (what is saved beside the results): every field, the
-    /// operational ones last.
+    /// The configuration as TOML text (what is saved beside the results): every setting, the
+    /// operational ones last, without the [`TrainConfig::RETIRED_FIELDS`].
     pub fn to_toml(&self) -> String {
-        let text = self.identity_toml();
+        let text: String = self
+            .identity_toml()
+            .split_inclusive('\n')
+            .filter(|line| {
+                !Self::RETIRED_FIELDS
+                    .iter()
+                    .any(|f| line.strip_prefix(f).is_some_and(|r| r.starts_with(" = ")))
+            })
+            .collect();
         let operational = format!("resume_every_minutes = {:?}\n", self.resume_every_minutes);
         // After the plain keys and before the first table (a swarm's `[scenario]`), where a
         // top-level key still belongs to the top level.
@@ -489,7 +538,9 @@ impl TrainConfig {
     }
 
     /// The fields that decide what a run computes, as TOML text: [`TrainConfig::to_toml`]
-    /// without the [`TrainConfig::OPERATIONAL_FIELDS`]. The run id of exported blobs hashes it.
+    /// without the [`TrainConfig::OPERATIONAL_FIELDS`], and with the
+    /// [`TrainConfig::RETIRED_FIELDS`] (`true`) where format 1 had them. The run id of exported
+    /// blobs hashes it.
     pub fn identity_toml(&self) -> String {
         toml::to_string(self).expect("a flat struct of numbers and enums always serialises")
     }
@@ -709,6 +760,40 @@ mod tests {
         assert_eq!(a.len(), b.len());
         let back: TrainConfig = postcard::from_bytes(&b).unwrap();
         assert_eq!(back, odd);
+    }
+
+    /// The retired shortcut switches: format 1's bytes (`true` is postcard's `01`, at the
+    /// place the fields always had) and identity lines stay, users' TOML no longer shows them,
+    /// old files that list them read, and turning one off is refused with the reason.
+    #[test]
+    fn retired_switches_keep_their_bytes_and_cannot_be_turned_off() {
+        assert_eq!(postcard::to_allocvec(&AlwaysOn).unwrap(), [1u8]);
+        assert_eq!(postcard::to_allocvec(&true).unwrap(), [1u8]);
+        let c = TrainConfig::default();
+        let identity = c.identity_toml();
+        assert!(
+            identity.contains(
+                "model_rollouts_per_grad_step = 2000\nmodel_chosen_member_only = true\n\
+                 model_drawn_rows_only = true\n"
+            ),
+            "{identity}"
+        );
+        let user = c.to_toml();
+        for f in TrainConfig::RETIRED_FIELDS {
+            assert!(!user.contains(f), "{f} in\n{user}");
+        }
+        // An old run's config.toml (the retired lines as `true`) reads as today's.
+        let old: TrainConfig = toml::from_str(&identity).unwrap();
+        assert_eq!(old, c);
+        let back = c.with_fields(toml::from_str(&identity).unwrap()).unwrap();
+        assert_eq!(back, c);
+        for f in TrainConfig::RETIRED_FIELDS {
+            let err = toml::from_str::<TrainConfig>(&format!("{f} = false\n")).unwrap_err();
+            assert!(err.to_string().contains("retired"), "{err}");
+            assert!(c
+                .with_fields(toml::from_str(&format!("{f} = false")).unwrap())
+                .is_err());
+        }
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! checkpoint, so that the luck of the one fixed set does not repeat through a whole table.
 
 use crate::masac::ACT_DIM;
-use crate::nn::{actor_deterministic, Compute, LogStdClamp, Net};
+use crate::nn::{actor_deterministic, LogStdClamp, Net};
 use crate::run::checkpoint::PolicyCheckpoint;
 use crate::trainer::{build_world, TrainError};
 use firmware_sim::world::episode_rng;
@@ -95,7 +95,6 @@ pub fn nav_failure(episode: &SwarmTracker) -> Option<NavFailure> {
 /// Drives one deterministic episode of `world` with one actor per robot, calling
 /// `on_step(t, obs, actions, world)` before each step.
 pub fn deterministic_episode(
-    cx: &Compute,
     actors: &[Net],
     clamp: LogStdClamp,
     world: &mut SwarmWorld,
@@ -119,7 +118,7 @@ pub fn deterministic_episode(
             for (dst, &src) in obs32[i].iter_mut().zip(&obs[i * d..(i + 1) * d]) {
                 *dst = src as f32;
             }
-            actor_deterministic(cx, &actors[i], clamp, &obs32[i], 1, &mut act[i]);
+            actor_deterministic(&actors[i], clamp, &obs32[i], 1, &mut act[i]);
         }
         on_step(t, &obs32, &act, world);
         for (f, a) in actions.iter_mut().zip(&act) {
@@ -135,17 +134,15 @@ pub fn deterministic_episode(
 
 /// Evaluates `ckpt` for `episodes` deterministic episodes seeded `seed`.
 pub fn evaluate(
-    cx: &Compute,
     ckpt: &PolicyCheckpoint,
     episodes: u64,
     seed: u64,
 ) -> Result<EvalReport, TrainError> {
-    evaluate_with_progress(cx, ckpt, episodes, seed, |_| {})
+    evaluate_with_progress(ckpt, episodes, seed, |_| {})
 }
 
 /// [`evaluate`], calling `done(n)` after each of the `n` episodes finished so far.
 pub fn evaluate_with_progress(
-    cx: &Compute,
     ckpt: &PolicyCheckpoint,
     episodes: u64,
     seed: u64,
@@ -167,15 +164,7 @@ pub fn evaluate_with_progress(
     let (mut successes, mut ret_sum) = (0u64, 0.0f64);
     let (mut col, mut cov, mut both) = (0u64, 0u64, 0u64);
     for e in 0..episodes {
-        let out = deterministic_episode(
-            cx,
-            &ckpt.actors,
-            clamp,
-            &mut world,
-            seed,
-            e,
-            |_, _, _, _| {},
-        );
+        let out = deterministic_episode(&ckpt.actors, clamp, &mut world, seed, e, |_, _, _, _| {});
         successes += out.success() as u64;
         ret_sum += out.ret;
         match nav_failure(&out) {

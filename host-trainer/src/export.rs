@@ -16,7 +16,7 @@
 //! last-to-first never partially.
 
 use crate::config::Algo;
-use crate::nn::{actor_deterministic, actor_sample, Compute, LogStdClamp, Net};
+use crate::nn::{actor_deterministic, actor_sample, LogStdClamp, Net};
 use crate::rng::{fill_normal, stream_rng, Stream};
 use crate::run::checkpoint::{write_atomic, PolicyCheckpoint};
 use firmware_sim::firmware::blob_scenario;
@@ -108,7 +108,6 @@ fn family_scenario(spec: &ScenarioSpec) -> WorldScenario {
 /// Exports `ckpt` into `dir`: `robot_<i>.blob` for each of its N actors, `trajectories.json`
 /// with `episodes` closed-loop evaluation episodes seeded `seed`, and `swarm.json`.
 pub fn export(
-    cx: &Compute,
     ckpt: &PolicyCheckpoint,
     dir: &Path,
     episodes: u64,
@@ -181,13 +180,12 @@ pub fn export(
                     .iter()
                     .map(|&v| v as f32)
                     .collect();
-                actor_deterministic(cx, &ckpt.actors[i], clamp, &obs, 1, &mut act[i]);
+                actor_deterministic(&ckpt.actors[i], clamp, &obs, 1, &mut act[i]);
                 let mut eps = [0.0f32; 2];
                 fill_normal(&mut noise, &mut eps);
                 let mut sampled = [0.0f32; 2];
                 let mut logp = [0.0f32];
                 actor_sample(
-                    cx,
                     &ckpt.actors[i],
                     clamp,
                     &obs,
@@ -280,7 +278,7 @@ pub fn export(
             .iter()
             .map(|o| {
                 let mut a = [0.0f32; 2];
-                actor_deterministic(cx, actor, clamp, o, 1, &mut a);
+                actor_deterministic(actor, clamp, o, 1, &mut a);
                 a
             })
             .collect();

@@ -14,8 +14,8 @@ use crate::buffer::{
 use crate::config::TrainConfig;
 use crate::kernels::parallel::{for_each_parallel, Tasks};
 use crate::nn::{
-    actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, Compute,
-    LogStdClamp, Net,
+    actor_loss_grad, actor_sample, critic_loss_grad, critic_value, ActorLossInputs, LogStdClamp,
+    Net,
 };
 use crate::optim::{AdamConfig, AdamState};
 use crate::rng::{Draws, Rng};
@@ -98,6 +98,8 @@ pub struct Masac {
     pub grad_steps: u64,
     hyper: Hyper,
     scratch: Vec<Scratch>,
+    /// Each agent's batch in two row halves, each its own task (see [`Part`]).
+    halves: Vec<[Part; 2]>,
     /// Per-agent statistics since the last [`Masac::take_stats`].
     stats: Vec<AgentStats>,
     /// Accumulated phase times.
@@ -142,8 +144,6 @@ struct Scratch {
     q1_mean: f32,
     critic_grads: [Vec<f32>; 2],
     actor_grads: Vec<f32>,
-    /// The two row ranges of the batch, each its own task (see [`Part`]).
-    parts: [Part; 2],
     /// Results of the tasks, read back on the calling thread.
     critic_loss: [f32; 2],
     /// Whether each critic's weights are finite after its step (checked in its task, where
@@ -302,14 +302,19 @@ impl Masac {
                 q1_mean: 0.0,
                 critic_grads: [vec![0.0; a.critics[0].len()], vec![0.0; a.critics[1].len()]],
                 actor_grads: vec![0.0; a.actor.len()],
-                parts: [
-                    Part::new(0, half, &hyper, a.actor.len()),
-                    Part::new(half, rows - half, &hyper, a.actor.len()),
-                ],
                 critic_loss: [0.0; 2],
                 critic_finite: [true; 2],
                 actor_out: (0.0, 0.0),
                 failure: None,
+            })
+            .collect();
+        let halves = agents
+            .iter()
+            .map(|a| {
+                [
+                    Part::new(0, half, &hyper, a.actor.len()),
+                    Part::new(half, rows - half, &hyper, a.actor.len()),
+                ]
             })
             .collect();
         Self {
@@ -317,6 +322,7 @@ impl Masac {
             grad_steps,
             hyper,
             scratch,
+            halves,
             stats: vec![AgentStats::default(); n_agents],
             times: PhaseTimes::default(),
             alpha_obs: vec![0.0; rows * dims.obs],
@@ -355,11 +361,11 @@ impl Masac {
     /// is `real`). Batch rows come from `replay_rng`, every reparameterisation noise from
     /// `learner_rng` (the run's streams, or recorded draws).
     ///
-    /// Each phase runs its independent per-agent (or per-network, or per-row-half) tasks through
-    /// [`for_each_parallel`] on `threads` threads; the phases follow each other on this thread.
+    /// Each phase runs its independent tasks (per batch, per row half, per critic or per agent:
+    /// the four shapes of the "parallel phases" section below) on `threads` threads; the phases
+    /// follow each other on this thread.
     pub fn gradient_step(
         &mut self,
-        cx: &Compute,
         ac: &dyn TransitionSource,
         real: &ReplayBuffer,
         replay_rng: &mut dyn Draws,
@@ -368,11 +374,11 @@ impl Masac {
         let t0 = Instant::now();
         self.sample_batches(ac, real, replay_rng, learner_rng);
         let t1 = Instant::now();
-        self.update_critics(cx)?;
+        self.update_critics()?;
         let t2 = Instant::now();
-        self.update_actors(cx)?;
+        self.update_actors()?;
         let t3 = Instant::now();
-        self.update_alphas(cx)?;
+        self.update_alphas()?;
         let t4 = Instant::now();
         // 4. Soft target updates: each target network moves right after its online network's
         // Adam step (in `update_critics` and `update_actors`). The targets are read only by the
@@ -424,56 +430,34 @@ impl Masac {
         for s in self.scratch.iter_mut() {
             learner_rng.normals(&mut s.alpha_eps);
         }
-        {
-            // In the order of the draws: every critic batch, then every actor batch (which the
-            // actor and α updates read (o, a) of only).
-            let (critic, actor): (Tasks<_>, Tasks<_>) = self
-                .scratch
-                .iter_mut()
-                .map(|s| {
-                    (
-                        (&s.critic_idx, &mut s.critic_batch, Needs::Transition),
-                        (&s.actor_idx, &mut s.actor_batch, Needs::ObsAct),
-                    )
-                })
-                .unzip();
-            let mut tasks: Tasks<_> = critic.into_iter().chain(actor).collect();
-            for_each_parallel(&mut tasks, h.threads, |(idx, batch, needs)| {
-                fill_batch(ac, real, h.real_rows, idx, batch, *needs);
-            });
-        }
+        on_batches(h.threads, &mut self.scratch, |idx, batch, needs| {
+            fill_batch(ac, real, h.real_rows, idx, batch, needs);
+        });
     }
 
     /// Step 1, the critics: the targets `y` from the target actors and critics, then the six
     /// regressions on `mean((Q − y)²)`, each followed by its Adam step and its target's soft
     /// update.
-    fn update_critics(&mut self, cx: &Compute) -> Result<(), Divergence> {
+    fn update_critics(&mut self) -> Result<(), Divergence> {
         let h = self.hyper;
         let rows = h.batch;
         let step = self.grad_steps;
-        // 1a. Critic targets y_i (target actors and target critics only), two row halves per
-        // agent.
+        // 1a. Critic targets y_i (target actors and target critics only), on each row half.
         {
-            let targets: Tasks<&Net> = self.agents.iter().map(|a| &a.actor_target).collect();
-            let mut tasks = Tasks::new();
-            for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
-                let Scratch {
-                    critic_batch,
-                    target_eps,
-                    parts,
-                    ..
-                } = s;
-                let [p0, p1] = parts;
-                let (batch, eps) = (&*critic_batch, &*target_eps);
-                tasks.push((i, agent, batch, eps, p0));
-                tasks.push((i, agent, batch, eps, p1));
-            }
-            for_each_parallel(&mut tasks, h.threads, |(i, agent, batch, eps, part)| {
-                critic_target_part(cx, &h, *i, &targets, agent, batch, eps, part);
-            });
+            let target_actors: Tasks<&Net> = self.agents.iter().map(|a| &a.actor_target).collect();
+            on_row_halves(
+                h.threads,
+                &self.agents,
+                &self.scratch,
+                &mut self.halves,
+                |i, agent, s, part| {
+                    let (batch, eps) = (&s.critic_batch, &s.target_eps);
+                    critic_target_part(&h, i, &target_actors, agent, batch, eps, part);
+                },
+            );
         }
-        for s in self.scratch.iter_mut() {
-            for p in &s.parts {
+        for (s, halves) in self.scratch.iter_mut().zip(&self.halves) {
+            for p in halves {
                 s.y[p.start..p.start + p.rows].copy_from_slice(&p.y);
             }
             s.q1_mean = s.y.iter().sum::<f32>() / rows as f32;
@@ -484,49 +468,17 @@ impl Masac {
         // spec for the critics): the target critics were last read in 1a and are not read again
         // in this gradient step, so updating them here gives the same values as after the α
         // step, while the online weights are still in cache and inside a balanced phase.
-        {
-            let mut tasks = Tasks::new();
-            for (agent, s) in self.agents.iter_mut().zip(self.scratch.iter_mut()) {
-                let AgentState {
-                    critics,
-                    critic_opts,
-                    critic_targets,
-                    ..
-                } = agent;
-                let Scratch {
-                    x,
-                    y,
-                    critic_grads,
-                    critic_loss,
-                    critic_finite,
-                    ..
-                } = s;
-                let [c1, c2] = critics;
-                let [t1, t2] = critic_targets;
-                let [o1, o2] = critic_opts;
-                let [g1, g2] = critic_grads;
-                let [l1, l2] = critic_loss;
-                let [f1, f2] = critic_finite;
-                let (x, y) = (&*x, &*y);
-                tasks.push((c1, t1, o1, g1, (l1, f1), x, y));
-                tasks.push((c2, t2, o2, g2, (l2, f2), x, y));
+        on_critics(h.threads, &mut self.agents, &mut self.scratch, |c| {
+            *c.loss = critic_loss_grad(c.net, c.x, c.y, rows, c.grads);
+            if c.loss.is_finite() {
+                if c.opt.step(&h.critic_opt, &mut c.net.params, c.grads).finite {
+                    c.target.soft_update_from(c.net, h.tau);
+                } else {
+                    *c.loss = f32::NAN;
+                }
             }
-            for_each_parallel(
-                &mut tasks,
-                h.threads,
-                |(net, target, opt, grads, (loss, finite), x, y)| {
-                    **loss = critic_loss_grad(cx, net, x, y, rows, grads);
-                    if loss.is_finite() {
-                        if opt.step(&h.critic_opt, &mut net.params, grads).finite {
-                            target.soft_update_from(net, h.tau);
-                        } else {
-                            **loss = f32::NAN;
-                        }
-                    }
-                    **finite = net.is_finite();
-                },
-            );
-        }
+            *c.finite = c.net.is_finite();
+        });
         for (i, s) in self.scratch.iter().enumerate() {
             for c in 0..2 {
                 if !s.critic_loss[c].is_finite() {
@@ -551,39 +503,26 @@ impl Masac {
     /// Step 2, the actors, each on its own batch through its own updated critics: the loss
     /// `mean(α log π − min(Q₁, Q₂))` and its gradient on two row halves, then the Adam step and
     /// the target actor's soft update.
-    fn update_actors(&mut self, cx: &Compute) -> Result<(), Divergence> {
+    fn update_actors(&mut self) -> Result<(), Divergence> {
         let h = self.hyper;
         let rows = h.batch;
         let step = self.grad_steps;
-        // 2. Actors, each on its own batch through its own updated critics: the two halves'
-        // gradients in parallel, then the combination and the Adam step per agent.
-        {
-            let mut tasks = Tasks::new();
-            for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
-                let Scratch {
-                    actor_batch,
-                    actor_eps,
-                    parts,
-                    ..
-                } = s;
-                let [p0, p1] = parts;
-                let (batch, eps) = (&*actor_batch, &*actor_eps);
-                tasks.push((i, agent, batch, eps, p0));
-                tasks.push((i, agent, batch, eps, p1));
-            }
-            for_each_parallel(&mut tasks, h.threads, |(i, agent, batch, eps, part)| {
-                actor_loss_part(cx, &h, *i, agent, batch, eps, part);
-            });
-        }
-        // Each agent's combination, Adam step and target update, one task per agent.
-        {
-            let mut tasks: Tasks<_> = self
-                .agents
-                .iter_mut()
-                .zip(self.scratch.iter_mut())
-                .collect();
-            for_each_parallel(&mut tasks, h.threads, |(agent, s)| {
-                combine_actor_parts(s, rows);
+        on_row_halves(
+            h.threads,
+            &self.agents,
+            &self.scratch,
+            &mut self.halves,
+            |i, agent, s, part| {
+                actor_loss_part(&h, i, agent, &s.actor_batch, &s.actor_eps, part);
+            },
+        );
+        on_agents(
+            h.threads,
+            &mut self.agents,
+            &mut self.scratch,
+            &self.halves,
+            |agent, s, halves| {
+                combine_actor_parts(s, halves, rows);
                 apply_actor_step(&h, agent, s);
                 // Step 4 for the target actor: it was last read in 1a, and the α step reads the
                 // online actor only, so this is the value the spec's step 4 gives.
@@ -593,8 +532,8 @@ impl Masac {
                         s.failure = Some("weights");
                     }
                 }
-            });
-        }
+            },
+        );
         for (i, s) in self.scratch.iter_mut().enumerate() {
             if let Some(what) = s.failure.take() {
                 return Err(diverged(step, format!("actor of agent {i}"), what));
@@ -605,35 +544,30 @@ impl Masac {
 
     /// Step 3, the temperatures: one Adam step per agent on `−log α·(mean log π + H̄)`, with log π of
     /// fresh actions of its updated actor.
-    fn update_alphas(&mut self, cx: &Compute) -> Result<(), Divergence> {
+    fn update_alphas(&mut self) -> Result<(), Divergence> {
         let h = self.hyper;
         let rows = h.batch;
         let step = self.grad_steps;
-        // 3. α: every agent uses the batch of the last agent's actor update, with its own obs.
+        // Every agent uses the batch of the last agent's actor update, with its own obs.
         self.alpha_obs
             .copy_from_slice(&self.scratch[h.n_agents - 1].actor_batch.obs);
-        {
-            // log π on the two row halves of every agent in parallel (2·N tasks), then each
-            // agent's one-parameter Adam step.
-            let alpha_obs = &self.alpha_obs;
-            let mut tasks = Tasks::new();
-            for (i, (agent, s)) in self.agents.iter().zip(self.scratch.iter_mut()).enumerate() {
-                let eps = &s.alpha_eps;
-                let [p0, p1] = &mut s.parts;
-                tasks.push((i, agent, eps, p0));
-                tasks.push((i, agent, eps, p1));
-            }
-            for_each_parallel(&mut tasks, h.threads, |(i, agent, eps, part)| {
-                alpha_logp_part(cx, &h, *i, alpha_obs, agent, eps, part);
-            });
-        }
-        for ((agent, s), st) in self
+        let alpha_obs = &self.alpha_obs;
+        on_row_halves(
+            h.threads,
+            &self.agents,
+            &self.scratch,
+            &mut self.halves,
+            |i, agent, s, part| {
+                alpha_logp_part(&h, i, alpha_obs, agent, &s.alpha_eps, part);
+            },
+        );
+        for ((agent, halves), st) in self
             .agents
             .iter_mut()
-            .zip(self.scratch.iter())
+            .zip(&self.halves)
             .zip(self.stats.iter_mut())
         {
-            let sum: f64 = s.parts.iter().map(|p| p.alpha_logp_sum).sum();
+            let sum: f64 = halves.iter().map(|p| p.alpha_logp_sum).sum();
             alpha_step(&h, sum / rows as f64, agent, st);
         }
         for (i, agent) in self.agents.iter().enumerate() {
@@ -657,10 +591,125 @@ impl Masac {
     }
 }
 
+// The parallel phases. Each phase of a gradient step is a list of independent tasks for
+// `for_each_parallel`, in one of four shapes; the functions below build those lists, so the
+// threading is written once and the steps above say only what one task computes. The lists are
+// agent-major and fixed, and no task draws random numbers, so the results do not depend on the
+// thread count (`crate::kernels::parallel`'s contract).
+
+/// One task per batch to fill (2·N): every agent's critic batch, then every actor batch (which
+/// the actor and α updates read `(o, a)` of only), the order of the draws.
+fn on_batches(
+    threads: usize,
+    scratch: &mut [Scratch],
+    task: impl Fn(&[usize], &mut Batch, Needs) + Sync,
+) {
+    let (critic, actor): (Tasks<_>, Tasks<_>) = scratch
+        .iter_mut()
+        .map(|s| {
+            (
+                (&s.critic_idx, &mut s.critic_batch, Needs::Transition),
+                (&s.actor_idx, &mut s.actor_batch, Needs::ObsAct),
+            )
+        })
+        .unzip();
+    let mut tasks: Tasks<_> = critic.into_iter().chain(actor).collect();
+    for_each_parallel(&mut tasks, threads, |(idx, batch, needs)| {
+        task(idx, batch, *needs)
+    });
+}
+
+/// One task per row half of every agent's batch (2·N): agent i, its state and buffers (read
+/// only), and the half's own scratch.
+fn on_row_halves(
+    threads: usize,
+    agents: &[AgentState],
+    scratch: &[Scratch],
+    halves: &mut [[Part; 2]],
+    task: impl Fn(usize, &AgentState, &Scratch, &mut Part) + Sync,
+) {
+    let mut tasks = Tasks::new();
+    for (i, ((agent, s), [p0, p1])) in agents.iter().zip(scratch).zip(halves).enumerate() {
+        tasks.push((i, agent, s, p0));
+        tasks.push((i, agent, s, p1));
+    }
+    for_each_parallel(&mut tasks, threads, |(i, agent, s, part)| {
+        task(*i, agent, s, part)
+    });
+}
+
+/// One twin critic's regression: its networks and optimiser, its gradient buffer and result
+/// slots, and its agent's critic input and targets.
+struct CriticTask<'a> {
+    net: &'a mut Net,
+    target: &'a mut Net,
+    opt: &'a mut AdamState,
+    grads: &'a mut [f32],
+    loss: &'a mut f32,
+    finite: &'a mut bool,
+    x: &'a [f32],
+    y: &'a [f32],
+}
+
+/// One task per twin critic of every agent (2·N).
+fn on_critics(
+    threads: usize,
+    agents: &mut [AgentState],
+    scratch: &mut [Scratch],
+    task: impl Fn(&mut CriticTask<'_>) + Sync,
+) {
+    let mut tasks = Tasks::new();
+    for (agent, s) in agents.iter_mut().zip(scratch) {
+        let AgentState {
+            critics: [c1, c2],
+            critic_opts: [o1, o2],
+            critic_targets: [t1, t2],
+            ..
+        } = agent;
+        let Scratch {
+            x,
+            y,
+            critic_grads: [g1, g2],
+            critic_loss: [l1, l2],
+            critic_finite: [f1, f2],
+            ..
+        } = s;
+        let (x, y) = (&x[..], &y[..]);
+        for (net, target, opt, grads, loss, finite) in
+            [(c1, t1, o1, g1, l1, f1), (c2, t2, o2, g2, l2, f2)]
+        {
+            tasks.push(CriticTask {
+                net,
+                target,
+                opt,
+                grads,
+                loss,
+                finite,
+                x,
+                y,
+            });
+        }
+    }
+    for_each_parallel(&mut tasks, threads, task);
+}
+
+/// One task per agent (N): its state, its buffers, and its two row halves' results.
+fn on_agents(
+    threads: usize,
+    agents: &mut [AgentState],
+    scratch: &mut [Scratch],
+    halves: &[[Part; 2]],
+    task: impl Fn(&mut AgentState, &mut Scratch, &[Part; 2]) + Sync,
+) {
+    let mut tasks: Tasks<_> = agents.iter_mut().zip(scratch).zip(halves).collect();
+    for_each_parallel(&mut tasks, threads, |((agent, s), halves)| {
+        task(agent, s, halves)
+    });
+}
+
 /// Agent i's log π of fresh actions (noise `eps`, whole batch) on the rows of `part` of its
 /// own observations in `alpha_obs`, summed into `part.alpha_logp_sum`.
 fn alpha_logp_part(
-    cx: &Compute,
     h: &Hyper,
     i: usize,
     alpha_obs: &[f32],
@@ -676,7 +725,6 @@ fn alpha_logp_part(
     let obs = &alpha_obs[start * h.dims.obs..(start + rows) * h.dims.obs];
     agent_obs(obs, h.obs_dim, i, rows, &mut p.obs_slice);
     actor_sample(
-        cx,
         &agent.actor,
         h.clamp,
         &p.obs_slice,
@@ -709,9 +757,7 @@ fn diverged(grad_step: u64, network: String, what: &'static str) -> Divergence {
 
 /// y_i = r + γ(1−d)(min(Q'^1_i, Q'^2_i)(o', a') − α_i·log π'_i(a'_i|o'_i)) for the rows of
 /// `part`, with a'_j from the target actors and noise `eps` (agent-major, whole batch).
-#[allow(clippy::too_many_arguments)]
 fn critic_target_part(
-    cx: &Compute,
     h: &Hyper,
     i: usize,
     target_actors: &[&Net],
@@ -729,7 +775,6 @@ fn critic_target_part(
         agent_obs(next_obs, h.obs_dim, j, rows, &mut p.obs_slice);
         let e = &eps[(j * full + start) * ACT_DIM..(j * full + start + rows) * ACT_DIM];
         actor_sample(
-            cx,
             actor,
             h.clamp,
             &p.obs_slice,
@@ -745,7 +790,7 @@ fn critic_target_part(
     }
     joint_input(next_obs, &p.next_act, h.dims, rows, &mut p.x);
     for c in 0..2 {
-        critic_value(cx, &agent.critic_targets[c], &p.x, rows, &mut p.q[c]);
+        critic_value(&agent.critic_targets[c], &p.x, rows, &mut p.q[c]);
     }
     let alpha = agent.log_alpha.exp();
     let own_logp = &p.next_logp_all[i * rows..(i + 1) * rows];
@@ -760,7 +805,6 @@ fn critic_target_part(
 /// The actor loss of agent i and its gradient on the rows of `part`: its own action resampled,
 /// the other agents' actions from the batch.
 fn actor_loss_part(
-    cx: &Compute,
     h: &Hyper,
     i: usize,
     agent: &AgentState,
@@ -796,7 +840,6 @@ fn actor_loss_part(
         alpha: agent.log_alpha.exp(),
     };
     let out = actor_loss_grad(
-        cx,
         &agent.actor,
         h.clamp,
         [&agent.critics[0], &agent.critics[1]],
@@ -809,8 +852,8 @@ fn actor_loss_part(
 
 /// Whole-batch actor loss, mean log π and gradient (into `s.actor_grads`) as the row-weighted
 /// means of the two parts.
-fn combine_actor_parts(s: &mut Scratch, rows: usize) {
-    let [p0, p1] = &s.parts;
+fn combine_actor_parts(s: &mut Scratch, halves: &[Part; 2], rows: usize) {
+    let [p0, p1] = halves;
     let (w0, w1) = (p0.rows as f32 / rows as f32, p1.rows as f32 / rows as f32);
     for ((g, &a), &b) in s.actor_grads.iter_mut().zip(&p0.grads).zip(&p1.grads) {
         *g = w0 * a + w1 * b;
@@ -946,16 +989,14 @@ mod tests {
 
     fn critic_target_matches_plain_computation_for(n: usize) {
         let (mut m, cfg) = filled_learner(n);
-        let cx = Compute::flex();
         let rows = cfg.batch_size;
         for i in 0..n {
             let targets: Vec<&Net> = m.agents.iter().map(|a| &a.actor_target).collect();
             let h = m.hyper;
             let agent = m.agents[i].clone();
             let s = &mut m.scratch[i];
-            for part in s.parts.iter_mut() {
+            for part in m.halves[i].iter_mut() {
                 critic_target_part(
-                    &cx,
                     &h,
                     i,
                     &targets,
@@ -1057,7 +1098,6 @@ mod tests {
 
     fn alpha_step_matches_plain_computation_for(n: usize) {
         let (mut m, _) = filled_learner(n);
-        let cx = Compute::flex();
         let h = m.hyper;
         let mut data = stream_rng(13, Stream::Learner);
         let w = n * OBS;
@@ -1079,11 +1119,11 @@ mod tests {
                 .sum::<f64>()
                 / h.batch as f64;
             let agent = m.agents[i].clone();
-            let s = &mut m.scratch[i];
-            for part in s.parts.iter_mut() {
-                alpha_logp_part(&cx, &h, i, &alpha_obs, &agent, &eps, part);
+            let halves = &mut m.halves[i];
+            for part in halves.iter_mut() {
+                alpha_logp_part(&h, i, &alpha_obs, &agent, &eps, part);
             }
-            let mean: f64 = s.parts.iter().map(|p| p.alpha_logp_sum).sum::<f64>() / h.batch as f64;
+            let mean: f64 = halves.iter().map(|p| p.alpha_logp_sum).sum::<f64>() / h.batch as f64;
             assert!(
                 (mean - want_mean).abs() < 1e-4,
                 "agent {i}: {mean} vs {want_mean}"
@@ -1133,7 +1173,6 @@ mod tests {
 
     fn actor_loss_and_gradient_match_plain_computation_for(n: usize) {
         let (mut m, _) = filled_learner(n);
-        let cx = Compute::flex();
         let h = m.hyper;
         for i in 0..n {
             // Each critic's backward pass runs on the rows where it is the minimum: both kinds
@@ -1151,10 +1190,10 @@ mod tests {
             let want = plain_actor_loss(&m, i, &before);
             let agent = m.agents[i].clone();
             let s = &mut m.scratch[i];
-            for part in s.parts.iter_mut() {
-                actor_loss_part(&cx, &h, i, &agent, &s.actor_batch, &s.actor_eps, part);
+            for part in m.halves[i].iter_mut() {
+                actor_loss_part(&h, i, &agent, &s.actor_batch, &s.actor_eps, part);
             }
-            combine_actor_parts(s, h.batch);
+            combine_actor_parts(s, &m.halves[i], h.batch);
             let got = s.actor_out.0 as f64;
             assert!((got - want).abs() < 1e-4, "agent {i}: loss {got} vs {want}");
             let grads = s.actor_grads.clone();
@@ -1216,7 +1255,7 @@ mod tests {
             stream_rng(5, Stream::Replay),
             stream_rng(5, Stream::Learner),
         );
-        m.gradient_step(&Compute::flex(), &buf, &buf, &mut replay, &mut noise)
+        m.gradient_step(&buf, &buf, &mut replay, &mut noise)
             .unwrap();
         let tau = f64::from(cfg.tau);
         let check =
@@ -1253,16 +1292,15 @@ mod tests {
         let cfg = tiny_config();
         let mut rng = stream_rng(3, Stream::Init);
         let buf = eight_transitions(|t| (t as f32 * 0.1, 0.1, -1.0));
-        let cx = Compute::flex();
         let mut replay = stream_rng(3, Stream::Replay);
         let mut noise = stream_rng(3, Stream::Learner);
 
         let mut m = Masac::new(&cfg, N, OBS, &mut rng);
-        m.gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)
+        m.gradient_step(&buf, &buf, &mut replay, &mut noise)
             .unwrap();
         m.agents[1].critics[1].params[0] = f32::NAN;
         let err = m
-            .gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)
+            .gradient_step(&buf, &buf, &mut replay, &mut noise)
             .unwrap_err();
         assert_eq!(err.network, "critic 2 of agent 1");
         assert_eq!(err.grad_step, 1);
@@ -1270,7 +1308,7 @@ mod tests {
         let mut m = Masac::new(&cfg, N, OBS, &mut rng);
         m.agents[2].actor.params[1] = f32::INFINITY;
         let err = m
-            .gradient_step(&cx, &buf, &buf, &mut replay, &mut noise)
+            .gradient_step(&buf, &buf, &mut replay, &mut noise)
             .unwrap_err();
         assert_eq!(err.network, "actor of agent 2");
         assert!(err.to_string().contains("not finite"), "{err}");

@@ -21,7 +21,7 @@ use crate::buffer::RowDims;
 use crate::buffer::{ReplayBuffer, TransitionSource};
 use crate::config::TrainConfig;
 use crate::masac::{AgentState, AgentStats, Divergence, Masac, ACT_DIM};
-use crate::nn::{actor_sample, Compute};
+use crate::nn::actor_sample;
 use crate::rng::{fill_normal, stream_rng, uniform_pm1, Draws, Rng, Stream};
 use firmware_sim::world::episode_rng;
 use firmware_sim::world::swarm::{SwarmTracker, SwarmWorld};
@@ -130,8 +130,6 @@ pub struct HookContext<'a> {
     pub real: &'a ReplayBuffer,
     /// The current agents (online actors for rollouts).
     pub masac: &'a Masac,
-    /// The compute device.
-    pub cx: &'a Compute,
     /// The model-sampling random stream.
     pub rng: &'a mut Rng,
     /// The replay stream in the state the gradient steps will start from (read-only: MAMBPO's
@@ -160,7 +158,6 @@ pub trait ModelHook: Send {
     fn final_checkpoint_metrics(
         &self,
         _masac: &Masac,
-        _cx: &Compute,
         _episode: u64,
     ) -> Result<Vec<(String, f64)>, String> {
         Ok(Vec::new())
@@ -221,8 +218,6 @@ pub struct EpisodeReport {
 pub struct Trainer {
     /// Resolved configuration.
     pub cfg: TrainConfig,
-    /// Compute device.
-    pub cx: Compute,
     /// The learner.
     pub masac: Masac,
     /// B_env.
@@ -255,7 +250,7 @@ pub struct Trainer {
 
 impl Trainer {
     /// A fresh run: networks initialised from the seed's init stream, empty buffer.
-    pub fn new(cfg: TrainConfig, cx: Compute) -> Result<Self, TrainError> {
+    pub fn new(cfg: TrainConfig) -> Result<Self, TrainError> {
         let world = build_world(&cfg)?;
         let (n_agents, obs_dim) = (world.n_robots(), world.obs_dim());
         let episode_len = world.episode_len();
@@ -286,7 +281,6 @@ impl Trainer {
             old_act: vec![0.0; dims.act],
             eps: [0.0; ACT_DIM],
             cfg,
-            cx,
         })
     }
 
@@ -334,11 +328,7 @@ impl Trainer {
 
     /// Continues a run from `state` with configuration `cfg` (which may differ from the saved
     /// one only in `episodes` and `threads`).
-    pub fn from_state(
-        cfg: TrainConfig,
-        cx: Compute,
-        state: TrainState,
-    ) -> Result<Self, TrainError> {
+    pub fn from_state(cfg: TrainConfig, state: TrainState) -> Result<Self, TrainError> {
         let comparable = TrainConfig {
             episodes: state.config.episodes,
             threads: state.config.threads,
@@ -352,7 +342,7 @@ impl Trainer {
                     .into(),
             ));
         }
-        let mut t = Self::new(cfg, cx)?;
+        let mut t = Self::new(cfg)?;
         let fresh = &t.masac.agents;
         let shapes_ok = state.agents.len() == t.n_agents
             && state.agents.iter().zip(fresh).all(|(a, b)| {
@@ -434,7 +424,6 @@ impl Trainer {
         for i in 0..self.n_agents {
             fill_normal(&mut self.exploration, &mut self.eps);
             actor_sample(
-                &self.cx,
                 &self.masac.agents[i].actor,
                 self.masac.clamp(),
                 &self.joint_obs[i * d..(i + 1) * d],
@@ -500,7 +489,6 @@ impl Trainer {
                     grad_steps: self.cfg.grad_steps,
                     real: &self.buffer,
                     masac: &self.masac,
-                    cx: &self.cx,
                     rng: &mut self.model_rng,
                     replay: &self.replay,
                 })
@@ -517,7 +505,7 @@ impl Trainer {
                     None => &self.buffer,
                 };
                 self.masac
-                    .gradient_step(&self.cx, ac, &self.buffer, replay, learner)?;
+                    .gradient_step(ac, &self.buffer, replay, learner)?;
             }
         }
         self.old_obs.copy_from_slice(&self.joint_obs);
@@ -531,7 +519,7 @@ impl Trainer {
     pub fn final_checkpoint_metrics(&self) -> Result<Vec<(String, f64)>, TrainError> {
         match self.model.as_ref() {
             Some(m) => m
-                .final_checkpoint_metrics(&self.masac, &self.cx, self.episode)
+                .final_checkpoint_metrics(&self.masac, self.episode)
                 .map_err(TrainError::Model),
             None => Ok(Vec::new()),
         }

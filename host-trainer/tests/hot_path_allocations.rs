@@ -7,7 +7,6 @@
 //! One test function: the counter is process-wide, and tests in one binary run in parallel.
 
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
-use host_trainer::nn::Compute;
 use host_trainer::trainer::Trainer;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -49,7 +48,7 @@ fn swarm(n: usize) -> ScenarioName {
 
 /// Allocations of each of `measured` episodes, after `settle` episodes past the warm-up.
 fn allocations_per_episode(cfg: TrainConfig, settle: u64, measured: u64) -> Vec<u64> {
-    let mut t = Trainer::new(cfg, Compute::flex()).unwrap();
+    let mut t = Trainer::new(cfg).unwrap();
     for _ in 0..settle {
         t.run_episode().unwrap();
     }

@@ -5,7 +5,6 @@
 
 use host_trainer::buffer::{Batch, TransitionSource};
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
-use host_trainer::nn::Compute;
 use host_trainer::trainer::Trainer;
 use serde::Deserialize;
 use std::path::Path;
@@ -93,10 +92,9 @@ fn compare_with(name: &str) {
         model_rollouts_per_grad_step: if small { 30 } else { 2000 },
         ..TrainConfig::default()
     };
-    let cx = Compute::flex();
-    let mut t = Trainer::new(cfg.clone(), cx.clone()).unwrap();
+    let mut t = Trainer::new(cfg.clone()).unwrap();
     if algo == Algo::Mambpo {
-        let hook = host_trainer::mambpo::make_hook(&cfg, t.obs_dim(), &cx).unwrap();
+        let hook = host_trainer::mambpo::make_hook(&cfg, t.obs_dim()).unwrap();
         t.set_model_hook(hook);
     }
     let dims = t.buffer.dims();

@@ -1,7 +1,6 @@
 //! Checkpoint–resume equality and thread-count independence on a short MASAC run.
 
 use host_trainer::config::{ScenarioName, TrainConfig};
-use host_trainer::nn::Compute;
 use host_trainer::run::checkpoint::{decode_state, encode_state};
 use host_trainer::trainer::{TrainState, Trainer};
 use std::path::Path;
@@ -29,7 +28,7 @@ fn without_wall_time(mut s: TrainState) -> TrainState {
 }
 
 fn run(cfg: &TrainConfig, episodes: u64) -> (Trainer, Vec<f64>) {
-    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
+    let mut t = Trainer::new(cfg.clone()).unwrap();
     let returns = (0..episodes)
         .map(|_| t.run_episode().unwrap().ret)
         .collect();
@@ -50,7 +49,7 @@ fn resumed_run_equals_uninterrupted_run() {
         let bytes = encode_state(&first.state(1.0));
         drop(first);
         let state = decode_state(Path::new("memory"), &bytes).unwrap();
-        let mut resumed = Trainer::from_state(cfg.clone(), Compute::flex(), state).unwrap();
+        let mut resumed = Trainer::from_state(cfg.clone(), state).unwrap();
         for _ in 0..3 {
             returns.push(resumed.run_episode().unwrap().ret);
         }
@@ -87,9 +86,7 @@ fn resume_rejects_a_changed_config() {
         gamma: 0.9,
         ..cfg.clone()
     };
-    let err = Trainer::from_state(changed, Compute::flex(), state.clone())
-        .err()
-        .unwrap();
+    let err = Trainer::from_state(changed, state.clone()).err().unwrap();
     assert!(err.to_string().contains("differs"), "{err}");
     // More episodes and another thread count are fine.
     let longer = TrainConfig {
@@ -97,5 +94,5 @@ fn resume_rejects_a_changed_config() {
         threads: 2,
         ..cfg
     };
-    assert!(Trainer::from_state(longer, Compute::flex(), state).is_ok());
+    assert!(Trainer::from_state(longer, state).is_ok());
 }

@@ -6,8 +6,7 @@ mod common;
 use common::assert_resume_equals_straight_run;
 
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
-use host_trainer::mambpo::make_hook;
-use host_trainer::nn::Compute;
+use host_trainer::mambpo::{make_hook, make_hook_with, MambpoSettings};
 use host_trainer::trainer::Trainer;
 
 fn tiny() -> TrainConfig {
@@ -35,8 +34,8 @@ fn tiny() -> TrainConfig {
 }
 
 fn trainer(cfg: &TrainConfig) -> Trainer {
-    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
-    t.set_model_hook(make_hook(cfg, t.obs_dim(), &t.cx).unwrap());
+    let mut t = Trainer::new(cfg.clone()).unwrap();
+    t.set_model_hook(make_hook(cfg, t.obs_dim()).unwrap());
     t
 }
 
@@ -83,8 +82,8 @@ fn resumed_mambpo_run_continues_exactly() {
     }
     let saved = first.state(0.0);
     drop(first);
-    let mut resumed = Trainer::from_state(cfg.clone(), Compute::flex(), saved.clone()).unwrap();
-    resumed.set_model_hook(make_hook(&cfg, resumed.obs_dim(), &resumed.cx).unwrap());
+    let mut resumed = Trainer::from_state(cfg.clone(), saved.clone()).unwrap();
+    resumed.set_model_hook(make_hook(&cfg, resumed.obs_dim()).unwrap());
     resumed.load_model_state(&saved.model_state).unwrap();
     let rest: Vec<String> = (0..3)
         .map(|_| fingerprint(&resumed.run_episode().unwrap()))
@@ -162,14 +161,17 @@ fn mambpo_killed_and_resumed_through_disk_equals_an_uninterrupted_run() {
 /// them on gives the checkpoints and returns of the same run with them off.
 #[test]
 fn rollout_shortcuts_do_not_change_a_run() {
-    let on = tiny();
-    let off = TrainConfig {
-        model_chosen_member_only: false,
-        model_drawn_rows_only: false,
-        ..tiny()
+    let cfg = tiny();
+    let mut a = trainer(&cfg);
+    let mut b = Trainer::new(cfg.clone()).unwrap();
+    let reference = MambpoSettings {
+        chosen_member_only: false,
+        drawn_rows_only: false,
+        critic_rows_only: false,
+        ..MambpoSettings::from_config(&cfg)
     };
-    let (mut a, mut b) = (trainer(&on), trainer(&off));
-    for _ in 0..on.episodes {
+    b.set_model_hook(make_hook_with(cfg.seed, reference, b.obs_dim()).unwrap());
+    for _ in 0..cfg.episodes {
         let (ra, rb) = (a.run_episode().unwrap(), b.run_episode().unwrap());
         assert_eq!(ra.ret, rb.ret, "episode {}", ra.episode);
         assert_eq!(ra.alpha, rb.alpha, "episode {}", ra.episode);

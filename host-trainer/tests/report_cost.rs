@@ -18,14 +18,17 @@ fn runs_are_priced_with_the_matching_benchmark() {
             "results":[{"threads":1,"ms_per_env_step":80.0},{"threads":2,"ms_per_env_step":50.0}]}"#,
     )
     .unwrap();
-    // MAMBPO file: the result whose shortcuts match the config's (1440 ms) is used.
+    // MAMBPO file: the result with every shortcut on, what training runs (1440 ms), is used,
+    // whatever the (retired) switches of the benchmarked config say.
     let mambpo = root.join("mambpo.json");
     std::fs::write(
         &mambpo,
         r#"{"config":{"algo":"mambpo","scenario":"simple_tag_coop","grad_steps":10,
                       "model_chosen_member_only":true,"model_drawn_rows_only":false},
             "results":[{"chosen_member_only":false,"drawn_rows_only":false,"ms_per_env_step":4000.0},
-                       {"chosen_member_only":true,"drawn_rows_only":false,"ms_per_env_step":1440.0}]}"#,
+                       {"chosen_member_only":true,"drawn_rows_only":false,"ms_per_env_step":2100.0},
+                       {"chosen_member_only":true,"drawn_rows_only":true,"critic_rows_only":false,"ms_per_env_step":1700.0},
+                       {"chosen_member_only":true,"drawn_rows_only":true,"critic_rows_only":true,"ms_per_env_step":1440.0}]}"#,
     )
     .unwrap();
     let f1 = read_bench(&masac).unwrap();

@@ -12,7 +12,7 @@ use firmware_sim::validate::{validate, TrajectoryFile};
 use firmware_sim::world::Scenario;
 use firmware_support::{export_to, firmware_sim_binary, scratch_dir, short_training};
 use host_trainer::config::ScenarioName;
-use host_trainer::nn::{Compute, Net};
+use host_trainer::nn::Net;
 
 /// The trainer's `W[in][out]` layers rewritten in the blob's `W[out][in]` order, written here
 /// independently of the exporter.
@@ -84,7 +84,7 @@ fn exported_policies_run_onboard_exactly_as_trained() {
         // (3) The same evaluation numbers as the trainer's evaluator on the same seeds.
         let mut swarm = swarm;
         let (onboard, _) = run_swarm(&mut swarm, 99, 20, false);
-        let trainer = host_trainer::eval::evaluate(&Compute::flex(), &ckpt, 20, 99).unwrap();
+        let trainer = host_trainer::eval::evaluate(&ckpt, 20, 99).unwrap();
         println!(
             "{scenario}: onboard return {:.6} success {:.3}; trainer return {:.6} success {:.3}",
             onboard.mean_return, onboard.success_rate, trainer.mean_return, trainer.success_rate

@@ -14,7 +14,6 @@ use firmware_sim::world::swarm::ScenarioSpec;
 use firmware_sim::world::PreyPolicy;
 use firmware_support::{export_to, firmware_sim_binary, scratch_dir};
 use host_trainer::config::{PreyPolicyName, ScenarioName, TrainConfig};
-use host_trainer::nn::Compute;
 use host_trainer::run::checkpoint::PolicyCheckpoint;
 use host_trainer::trainer::Trainer;
 use policy_core::blob;
@@ -35,7 +34,7 @@ fn train(scenario: ScenarioName, actor_hidden: usize, prey: PreyPolicyName) -> P
         grad_steps: 1,
         ..TrainConfig::default()
     };
-    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
+    let mut t = Trainer::new(cfg.clone()).unwrap();
     for _ in 0..cfg.episodes {
         t.run_episode().unwrap();
     }
@@ -170,7 +169,7 @@ fn a_trained_six_robot_swarm_runs_onboard_as_in_the_trainer() {
     );
     let onboard: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out_json).unwrap()).unwrap();
-    let trainer = host_trainer::eval::evaluate(&Compute::flex(), &ckpt, 12, 99).unwrap();
+    let trainer = host_trainer::eval::evaluate(&ckpt, 12, 99).unwrap();
     assert_eq!(onboard["n_robots"], 6);
     let onboard_return = onboard["mean_return"].as_f64().unwrap();
     assert!(

@@ -16,7 +16,7 @@
 
 use crate::config::TrainConfig;
 use crate::masac::PhaseTimes;
-use crate::nn::{forward_flops_per_row, Compute};
+use crate::nn::forward_flops_per_row;
 use crate::trainer::{TrainError, Trainer};
 use serde::Serialize;
 use std::time::Instant;
@@ -125,7 +125,7 @@ pub fn bench(
     let widths = crate::kernels::peak::available_widths();
     let mut peaks: Vec<Vec<f64>> = vec![Vec::new(); widths.len()];
     for _ in 0..repeats {
-        let mut t = Trainer::new(cfg.clone(), Compute::flex())?;
+        let mut t = Trainer::new(cfg.clone())?;
         for _ in 0..warm_episodes {
             t.run_episode()?;
         }

@@ -40,7 +40,7 @@ use crate::masac::{AgentState, ACT_DIM};
 
 /// The authors' recordings are of the paper's team of three.
 const N_AGENTS: usize = 3;
-use crate::nn::{Compute, Net};
+use crate::nn::Net;
 use crate::optim::AdamState;
 use crate::rng::{stream_rng, Draws, Stream};
 use crate::trainer::{TrainState, Trainer};
@@ -838,9 +838,8 @@ fn check(file: &VectorFile) -> Result<Report, ConformanceError> {
         )));
     }
     let cfg = config_for(file)?;
-    let cx = Compute::flex();
     let obs_dim = file.dims.obs;
-    let env_obs = Trainer::new(cfg.clone(), cx.clone())
+    let env_obs = Trainer::new(cfg.clone())
         .map_err(|e| ConformanceError::Mismatch(e.to_string()))?
         .obs_dim();
     if obs_dim != env_obs {
@@ -881,7 +880,6 @@ fn check(file: &VectorFile) -> Result<Report, ConformanceError> {
         check_calls(
             file,
             &cfg,
-            &cx,
             (dims, &shapes),
             initial_agents.clone(),
             buffer.clone(),
@@ -892,7 +890,6 @@ fn check(file: &VectorFile) -> Result<Report, ConformanceError> {
         check_model(
             model,
             &cfg,
-            &cx,
             obs_dim,
             dims,
             initial_agents,
@@ -912,7 +909,6 @@ fn check(file: &VectorFile) -> Result<Report, ConformanceError> {
 fn check_calls(
     file: &VectorFile,
     cfg: &TrainConfig,
-    cx: &Compute,
     (dims, shapes): (RowDims, &Shapes),
     initial: Vec<AgentState>,
     buffer: ReplayBuffer,
@@ -939,7 +935,7 @@ fn check_calls(
         model_state: Vec::new(),
         wall_time_s: 0.0,
     };
-    let mut trainer = Trainer::from_state(cfg.clone(), cx.clone(), state)
+    let mut trainer = Trainer::from_state(cfg.clone(), state)
         .map_err(|e| ConformanceError::Mismatch(e.to_string()))?;
     for (c, call) in file.calls.iter().enumerate() {
         if call.k != k + c as u64 {
@@ -1176,11 +1172,9 @@ fn members_from_docs<'a>(
         .collect()
 }
 
-#[allow(clippy::too_many_arguments)]
 fn check_model(
     doc: &ModelDoc,
     cfg: &TrainConfig,
-    cx: &Compute,
     obs_dim: usize,
     dims: RowDims,
     agents: Vec<AgentState>,
@@ -1231,13 +1225,17 @@ fn check_model(
     // from the recording.
     let fit_cfg = TrainConfig {
         model_train_steps: 1,
-        model_drawn_rows_only: false,
         model_rollouts_per_grad_step: doc.rollout.start_rows.len(),
         ..cfg.clone()
     };
-    let settings = MambpoSettings::from_config(&fit_cfg);
+    // The recorded rollout batch holds every one of its rows, as the authors generate them:
+    // the reference path of shortcut 2 generates them all too.
+    let settings = MambpoSettings {
+        drawn_rows_only: false,
+        ..MambpoSettings::from_config(&fit_cfg)
+    };
     let mut init = stream_rng(cfg.seed, Stream::Init);
-    let mut mambpo = Mambpo::new(settings, obs_dim, &mut init, cx)
+    let mut mambpo = Mambpo::new(settings, obs_dim, &mut init)
         .map_err(|e| ConformanceError::Trainer(e.to_string()))?;
     let set = |m: &mut Mambpo, values: Vec<Vec<f32>>| {
         m.model_mut()
@@ -1340,7 +1338,6 @@ fn check_model(
     let masac = crate::masac::Masac::from_agents(cfg, obs_dim, agents, 0);
     mambpo
         .generate_rollouts(
-            cx,
             &masac,
             real,
             &draws,

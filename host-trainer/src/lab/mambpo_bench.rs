@@ -25,7 +25,6 @@ use crate::buffer::TransitionSource;
 use crate::config::TrainConfig;
 use crate::lab::bench::{flops_per_grad_step, process_cpu_seconds, CORE_PEAK_GFLOPS};
 use crate::mambpo::{KeyedRollout, Mambpo, MambpoSettings};
-use crate::nn::Compute;
 use crate::rng::{stream_rng, Stream};
 use crate::trainer::Trainer;
 use rand_core::RngCore;
@@ -122,7 +121,7 @@ pub fn bench_mambpo(
         ..base.clone()
     };
     // Fill B_env past one batch (and past the model's training threshold).
-    let mut t = Trainer::new(cfg.clone(), Compute::flex()).map_err(|e| e.to_string())?;
+    let mut t = Trainer::new(cfg.clone()).map_err(|e| e.to_string())?;
     while t.buffer.len() <= cfg.batch_size.max(cfg.model_batch_size) {
         t.run_episode().map_err(|e| e.to_string())?;
     }
@@ -150,8 +149,8 @@ pub fn bench_mambpo(
         let mut runs = Vec::new();
         for rep in 0..repeats {
             let mut init = stream_rng(cfg.seed, Stream::Init);
-            let mut hook = Mambpo::new(settings.clone(), t.obs_dim(), &mut init, &t.cx)
-                .map_err(|e| e.to_string())?;
+            let mut hook =
+                Mambpo::new(settings.clone(), t.obs_dim(), &mut init).map_err(|e| e.to_string())?;
             let mut model_rng = stream_rng(cfg.seed + rep as u64, Stream::Model);
             let mut replay = stream_rng(cfg.seed + rep as u64, Stream::Replay);
             let mut learner = stream_rng(cfg.seed + rep as u64, Stream::Learner);
@@ -167,18 +166,12 @@ pub fn bench_mambpo(
             for _ in 0..env_steps {
                 let key = model_rng.next_u64();
                 let t1 = Instant::now();
-                hook.generate_rollouts(&t.cx, &t.masac, &t.buffer, &KeyedRollout(key), &replay, g)
+                hook.generate_rollouts(&t.masac, &t.buffer, &KeyedRollout(key), &replay, g)
                     .map_err(|e| e.to_string())?;
                 let t2 = Instant::now();
                 for _ in 0..g {
                     t.masac
-                        .gradient_step(
-                            &t.cx,
-                            hook.model_buffer(),
-                            &t.buffer,
-                            &mut replay,
-                            &mut learner,
-                        )
+                        .gradient_step(hook.model_buffer(), &t.buffer, &mut replay, &mut learner)
                         .map_err(|e| e.to_string())?;
                 }
                 ms_roll += (t2 - t1).as_secs_f64() * 1e3;

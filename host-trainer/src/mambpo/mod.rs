@@ -13,10 +13,13 @@
 //!
 //! # Exact shortcuts
 //! The reference fills B_model with M = 2000·G rows, evaluating all E members on every row and
-//! keeping one. Two shortcuts give the same training batches for a fraction of the work:
-//! * **chosen member only** (`model_chosen_member_only`): rows are grouped by their chosen member
+//! keeping one. Three shortcuts give the same training batches for a fraction of the work.
+//! Training always takes them; the reference paths run only in the tests that prove the
+//! equality and in `bench --algo mambpo`, which set the [`MambpoSettings`] switches (the run
+//! configuration's old switches are retired, `crate::config::AlwaysOn`).
+//! * **chosen member only** ([`MambpoSettings::chosen_member_only`]): rows are grouped by their chosen member
 //!   and each member runs only on its own rows (E× less model work);
-//! * **drawn rows only** (`model_drawn_rows_only`): the gradient steps draw their B_model indices
+//! * **drawn rows only** ([`MambpoSettings::drawn_rows_only`]): the gradient steps draw their B_model indices
 //!   from the replay stream, whose state the hook can read before they start. Replaying those
 //!   draws ([`drawn_model_indices`]) names the rows that will be used — about half of M for
 //!   G = 10 — and only those are generated. B_model still has M logical rows, so the batches'
@@ -31,7 +34,7 @@
 //! from its own generator seeded by `(rollout key, row index)`, with the key drawn once per call
 //! from the model stream. A row is therefore the same whichever subset is generated and however
 //! rows are grouped, so the shortcut and reference paths produce identical rows (the tests check
-//! this), and either switch can be turned off for comparison.
+//! this).
 
 pub mod model;
 mod model_buffer;
@@ -52,7 +55,6 @@ use crate::kernels::parallel::for_each_parallel;
 use crate::mambpo::model::{ModelError, ModelState, Prediction, WorldModel};
 use crate::mambpo::quality::{one_step_samples, ModelQualityReport};
 use crate::masac::{Masac, ACT_DIM};
-use crate::nn::Compute;
 use crate::rng::{splitmix64, Draws, Rng};
 use crate::trainer::{HookContext, ModelHook};
 use rand_core::{RngCore, SeedableRng};
@@ -116,13 +118,11 @@ impl Mambpo {
         settings: MambpoSettings,
         obs_dim: usize,
         init_rng: &mut impl RngCore,
-        cx: &Compute,
     ) -> Result<Self, ModelError> {
         let dims = RowDims::joint(settings.n_agents(), obs_dim, ACT_DIM);
         let mut model = WorldModel::new(dims.obs, dims.act, settings.model.clone(), init_rng)?;
         // One shard per core at most: shards beyond the cores would only share them unevenly.
         model.set_threads(settings.threads.min(crate::kernels::parallel::cores()))?;
-        model.set_kernels(cx.kernels());
         let train_batch = Batch::new(dims, settings.train_batch);
         let capacity = settings.rollouts_per_grad_step.max(1);
         Ok(Self {
@@ -219,7 +219,6 @@ impl Mambpo {
     /// drawn-rows shortcut only).
     pub fn generate_rollouts(
         &mut self,
-        cx: &Compute,
         masac: &Masac,
         real: &ReplayBuffer,
         source: &dyn RolloutDraws,
@@ -276,7 +275,7 @@ impl Mambpo {
 
         // The online actors' stochastic actions, and for the modelled rows a sample
         // `[ô' | r̂]` of their chosen member.
-        let act = rollout_actions(cx, masac, self.obs_dim, &obs, &draws, self.settings.threads);
+        let act = rollout_actions(masac, self.obs_dim, &obs, &draws, self.settings.threads);
         self.profile.rollout_flops +=
             n as f64 * masac.n_agents() as f64 * actor_flops_per_row(masac);
         let rows: Vec<usize> = (0..n).filter(|&r| modelled[r]).collect();
@@ -472,14 +471,21 @@ impl Mambpo {
 ///
 /// The ensemble is initialised from its own stream, derived from the run seed, so adding the
 /// model does not shift the actor-critic initialisation of the same seed.
-pub fn make_hook(
-    cfg: &TrainConfig,
+pub fn make_hook(cfg: &TrainConfig, obs_dim: usize) -> Result<Box<dyn ModelHook>, String> {
+    make_hook_with(cfg.seed, MambpoSettings::from_config(cfg), obs_dim)
+}
+
+/// [`make_hook`] with its settings given, for the tests and benches that compare the exact
+/// shortcuts with their reference paths (`settings` from [`MambpoSettings::from_config`] of a
+/// run with seed `seed`, switches changed).
+pub fn make_hook_with(
+    seed: u64,
+    settings: MambpoSettings,
     obs_dim: usize,
-    cx: &Compute,
 ) -> Result<Box<dyn ModelHook>, String> {
-    let mut init = Rng::seed_from_u64(splitmix64(cfg.seed ^ 0x4D4F_4445_4C49_4E49));
-    let hook = Mambpo::new(MambpoSettings::from_config(cfg), obs_dim, &mut init, cx)
-        .map_err(|e| format!("world model: {e}"))?;
+    let mut init = Rng::seed_from_u64(splitmix64(seed ^ 0x4D4F_4445_4C49_4E49));
+    let hook =
+        Mambpo::new(settings, obs_dim, &mut init).map_err(|e| format!("world model: {e}"))?;
     Ok(Box::new(hook))
 }
 
@@ -495,7 +501,7 @@ impl ModelHook for Mambpo {
             return Err(format!(
                 "{misses} B_model rows were drawn that the drawn-rows shortcut did not generate, \
                  or critic batches drew rows generated for actor batches only (its replay of the \
-                 batch sampling is out of date; set model_drawn_rows_only = false)"
+                 batch sampling is out of date: a bug of this build, please report it)"
             ));
         }
         let episode_len = self.settings.episode_len();
@@ -503,7 +509,7 @@ impl ModelHook for Mambpo {
         let episode = ctx.k / episode_len;
         if episode_start {
             // Before this call's training: the measured model is the checkpoint's.
-            if let Some(q) = self.checkpoint_quality(ctx.masac, ctx.cx, episode)? {
+            if let Some(q) = self.checkpoint_quality(ctx.masac, episode)? {
                 self.quality = Some(q);
             }
         }
@@ -514,7 +520,6 @@ impl ModelHook for Mambpo {
         if ctx.policy_due {
             let key = ctx.rng.next_u64();
             self.generate_rollouts(
-                ctx.cx,
                 ctx.masac,
                 ctx.real,
                 &KeyedRollout(key),
@@ -589,13 +594,12 @@ impl ModelHook for Mambpo {
     fn final_checkpoint_metrics(
         &self,
         masac: &Masac,
-        cx: &Compute,
         episode: u64,
     ) -> Result<Vec<(String, f64)>, String> {
         // The same measurement (streams from seed and episode) that the first learner call of
         // episode `episode` would make, were the run extended.
         Ok(self
-            .checkpoint_quality(masac, cx, episode)?
+            .checkpoint_quality(masac, episode)?
             .map(|q| q.metrics())
             .unwrap_or_default())
     }
@@ -607,14 +611,13 @@ impl Mambpo {
     fn checkpoint_quality(
         &self,
         masac: &Masac,
-        cx: &Compute,
         episode: u64,
     ) -> Result<Option<ModelQualityReport>, String> {
         if self.settings.r2_episodes == 0 || !episode.is_multiple_of(self.settings.checkpoint_every)
         {
             return Ok(None);
         }
-        self.measure_quality(masac, cx, episode)
+        self.measure_quality(masac, episode)
             .map(Some)
             .map_err(|e| e.to_string())
     }
@@ -625,7 +628,6 @@ impl Mambpo {
     pub fn measure_quality(
         &self,
         masac: &Masac,
-        cx: &Compute,
         episode: u64,
     ) -> Result<ModelQualityReport, ModelError> {
         let eval_seed = splitmix64(self.settings.seed ^ 0x0052_325F_4556_414C);
@@ -633,7 +635,6 @@ impl Mambpo {
         let samples = one_step_samples(
             &self.model,
             masac,
-            cx,
             self.settings.world,
             self.settings.r2_episodes,
             eval_seed,
@@ -699,17 +700,15 @@ mod tests {
         buf
     }
 
-    fn setup(cfg: &TrainConfig) -> (Mambpo, Masac, Compute) {
-        let cx = Compute::flex();
+    fn setup(cfg: &TrainConfig) -> (Mambpo, Masac) {
         let masac = Masac::new(cfg, N_AGENTS, OBS, &mut stream_rng(1, Stream::Init));
         let hook = Mambpo::new(
             MambpoSettings::from_config(cfg),
             OBS,
             &mut stream_rng(2, Stream::Init),
-            &cx,
         )
         .unwrap();
-        (hook, masac, cx)
+        (hook, masac)
     }
 
     /// A source that records which rows the batch sampling asks for (in order on one thread).
@@ -733,7 +732,7 @@ mod tests {
     #[test]
     fn drawn_indices_match_real_gradient_steps() {
         let cfg = small_config();
-        let (_, mut masac, cx) = setup(&cfg);
+        let (_, mut masac) = setup(&cfg);
         let real = real_buffer(70);
         let source = Recording {
             len: 80,
@@ -753,7 +752,7 @@ mod tests {
         let mut learner = stream_rng(3, Stream::Learner);
         for _ in 0..2 {
             masac
-                .gradient_step(&cx, &source, &real, &mut replay, &mut learner)
+                .gradient_step(&source, &real, &mut replay, &mut learner)
                 .unwrap();
         }
         assert_eq!(predicted.len(), 2 * 6 * 27);
@@ -767,25 +766,18 @@ mod tests {
         key: u64,
     ) -> (Mambpo, Rng, ReplayBuffer) {
         let cfg = TrainConfig {
-            model_chosen_member_only: chosen,
-            model_drawn_rows_only: drawn,
             // The shortcut paths also run on two threads: threads must not change rows either.
             threads: if chosen || drawn { 2 } else { 1 },
             ..cfg.clone()
         };
-        let (mut hook, masac, cx) = setup(&cfg);
+        let (mut hook, masac) = setup(&cfg);
+        hook.settings.chosen_member_only = chosen;
+        hook.settings.drawn_rows_only = drawn;
         hook.settings.critic_rows_only = critic_only;
         let real = real_buffer(50);
         let replay = stream_rng(4, Stream::Replay);
-        hook.generate_rollouts(
-            &cx,
-            &masac,
-            &real,
-            &KeyedRollout(key),
-            &replay,
-            cfg.grad_steps,
-        )
-        .unwrap();
+        hook.generate_rollouts(&masac, &real, &KeyedRollout(key), &replay, cfg.grad_steps)
+            .unwrap();
         (hook, replay, real)
     }
 
@@ -966,10 +958,10 @@ mod tests {
     #[test]
     fn rollout_buffer_composition() {
         let cfg = small_config();
-        let (mut hook, masac, cx) = setup(&cfg);
+        let (mut hook, masac) = setup(&cfg);
         let real = real_buffer(50);
         let replay = stream_rng(5, Stream::Replay);
-        hook.generate_rollouts(&cx, &masac, &real, &KeyedRollout(1), &replay, 2)
+        hook.generate_rollouts(&masac, &real, &KeyedRollout(1), &replay, 2)
             .unwrap();
         let d = dims();
         let stored = hook.model_buffer().storage();
@@ -1008,7 +1000,7 @@ mod tests {
             assert_eq!(is_real, i >= cfg.batch_size - cfg.real_rows, "row {i}");
         }
         // A new call replaces B_model (new key: new rows), same logical size.
-        hook.generate_rollouts(&cx, &masac, &real, &KeyedRollout(2), &replay, 2)
+        hook.generate_rollouts(&masac, &real, &KeyedRollout(2), &replay, 2)
             .unwrap();
         assert_eq!(hook.model_buffer().len(), 80);
         let mut b = Batch::new(d, 1);
@@ -1023,7 +1015,6 @@ mod tests {
             MambpoSettings::from_config(&cfg),
             OBS,
             &mut stream_rng(0, Stream::Init),
-            &Compute::flex(),
         )
         .unwrap();
         // 24 rows per episode: k = 250 has 240 rows (no), k = 500 has 480 (yes).
@@ -1043,13 +1034,12 @@ mod tests {
         let cfg = TrainConfig {
             model_rollouts_per_grad_step: 2000,
             grad_steps: 1,
-            model_drawn_rows_only: false,
             ..small_config()
         };
-        let (mut hook, masac, cx) = setup(&cfg);
+        let (mut hook, masac) = setup(&cfg);
+        hook.settings.drawn_rows_only = false;
         let real = real_buffer(50);
         hook.generate_rollouts(
-            &cx,
             &masac,
             &real,
             &KeyedRollout(5),
@@ -1096,16 +1086,15 @@ mod tests {
     #[test]
     fn quality_measurement_pools_one_step_per_episode() {
         let cfg = small_config();
-        let (hook, masac, cx) = setup(&cfg);
-        let q = hook.measure_quality(&masac, &cx, 250).unwrap();
+        let (hook, masac) = setup(&cfg);
+        let q = hook.measure_quality(&masac, 250).unwrap();
         assert_eq!(q.samples, 4);
         assert_eq!(q.r2_obs.len(), OBS * N_AGENTS);
-        let again = hook.measure_quality(&masac, &cx, 250).unwrap();
+        let again = hook.measure_quality(&masac, 250).unwrap();
         assert_eq!(format!("{q:?}"), format!("{again:?}"));
         let samples = one_step_samples(
             hook.model(),
             &masac,
-            &cx,
             hook.settings().world,
             6,
             9,
@@ -1127,7 +1116,7 @@ mod tests {
     #[test]
     fn model_loss_metric_is_the_mean_of_this_episodes_trainings() {
         let cfg = small_config();
-        let (mut hook, _, _) = setup(&cfg);
+        let (mut hook, _) = setup(&cfg);
         let real = real_buffer(50);
         let mut rng = stream_rng(7, Stream::Model);
         let loss_of = |m: &[(String, f64)]| {
@@ -1150,12 +1139,12 @@ mod tests {
     #[test]
     fn hook_state_round_trips_and_rejects_corruption() {
         let cfg = small_config();
-        let (mut hook, _, _) = setup(&cfg);
+        let (mut hook, _) = setup(&cfg);
         let real = real_buffer(50);
         hook.train_model(&real, &mut stream_rng(7, Stream::Model))
             .unwrap();
         let bytes = hook.save_state();
-        let (mut other, _, _) = setup(&cfg);
+        let (mut other, _) = setup(&cfg);
         other.load_state(&bytes).unwrap();
         assert_eq!(
             other.model().parameters().unwrap(),
@@ -1167,7 +1156,7 @@ mod tests {
             model_hidden: 17,
             ..cfg
         };
-        let (mut mismatched, _, _) = setup(&bigger);
+        let (mut mismatched, _) = setup(&bigger);
         assert!(mismatched.load_state(&bytes).is_err());
     }
 }

@@ -18,7 +18,7 @@
 
 use crate::mambpo::model::{ModelError, WorldModel};
 use crate::masac::{Masac, ACT_DIM};
-use crate::nn::{actor_deterministic, Compute};
+use crate::nn::actor_deterministic;
 use crate::rng::{index, standard_normal, Rng};
 use firmware_sim::world::episode_rng;
 use firmware_sim::world::swarm::{ScenarioSpec, SwarmWorld};
@@ -204,7 +204,6 @@ impl ModelQualityReport {
 pub fn one_step_samples(
     model: &WorldModel,
     masac: &Masac,
-    cx: &Compute,
     world: ScenarioSpec,
     episodes: u64,
     eval_seed: u64,
@@ -235,7 +234,7 @@ pub fn one_step_samples(
                     .map(|&v| v as f32)
                     .collect();
                 let mut a = [0.0f32; ACT_DIM];
-                actor_deterministic(cx, &masac.agents[i].actor, masac.clamp(), &o, 1, &mut a);
+                actor_deterministic(&masac.agents[i].actor, masac.clamp(), &o, 1, &mut a);
                 x[i * od..(i + 1) * od].copy_from_slice(&o);
                 x[o_dim + i * ACT_DIM..o_dim + (i + 1) * ACT_DIM].copy_from_slice(&a);
                 actions[i] = [a[0] as f64, a[1] as f64];

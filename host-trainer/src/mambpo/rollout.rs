@@ -2,7 +2,7 @@
 
 use crate::kernels::parallel::for_each_parallel;
 use crate::masac::{Masac, ACT_DIM};
-use crate::nn::{actor_sample, Compute};
+use crate::nn::actor_sample;
 use crate::rng::{fill_normal_pairs, index, splitmix64, Rng};
 use rand_core::SeedableRng;
 
@@ -77,7 +77,6 @@ pub(super) const ROLLOUT_ACTOR_ROWS: usize = 512;
 /// [`ROLLOUT_ACTOR_ROWS`], as tasks that balance over the threads and gather their own inputs;
 /// rows are independent, and the blocks do not depend on the thread count.
 pub(super) fn rollout_actions(
-    cx: &Compute,
     masac: &Masac,
     obs_dim: usize,
     obs: &[f32],
@@ -108,7 +107,6 @@ pub(super) fn rollout_actions(
         *agent_act = vec![0.0f32; k * ACT_DIM];
         let mut logp = crate::kernels::scratch::Buf::uninit(k);
         actor_sample(
-            cx,
             &masac.agents[*j].actor,
             masac.clamp(),
             &agent_obs,

@@ -23,13 +23,13 @@ pub struct MambpoSettings {
     pub ac_batch: usize,
     /// Real rows per actor-critic batch (25).
     pub real_rows: usize,
-    /// Shortcut 1: evaluate only each row's chosen member.
+    /// Shortcut 1: evaluate only each row's chosen member. Always on in training; off only in
+    /// the tests and the bench that compare it with the reference path.
     pub chosen_member_only: bool,
-    /// Shortcut 2: generate only the rows the gradient steps will draw.
+    /// Shortcut 2: generate only the rows the gradient steps will draw. As shortcut 1.
     pub drawn_rows_only: bool,
     /// Shortcut 3 (with shortcut 2): a drawn row that no critic batch draws gets its start
-    /// observation and actions only, without the model. Not a run-configuration field (the
-    /// checkpoint format stays as it is); on by default, off for the bench's comparison.
+    /// observation and actions only, without the model. As shortcut 1.
     pub critic_rows_only: bool,
     /// Episodes between checkpoints, where the one-step R² is measured (250).
     pub checkpoint_every: u64,
@@ -63,8 +63,10 @@ impl MambpoSettings {
             rollouts_per_grad_step: cfg.model_rollouts_per_grad_step,
             ac_batch: cfg.batch_size,
             real_rows: cfg.real_rows,
-            chosen_member_only: cfg.model_chosen_member_only,
-            drawn_rows_only: cfg.model_drawn_rows_only,
+            // The run configuration's `model_chosen_member_only` and `model_drawn_rows_only`
+            // are retired and always on (`crate::config::AlwaysOn`).
+            chosen_member_only: true,
+            drawn_rows_only: true,
             critic_rows_only: true,
             checkpoint_every: cfg.checkpoint_every,
             r2_episodes: cfg.model_r2_episodes,

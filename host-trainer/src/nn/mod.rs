@@ -6,11 +6,10 @@
 //!   `[in][out]` row-major, then bias). Initialisation, soft updates, optimiser steps,
 //!   checkpoints and export all work on this vector.
 //! - The kernel functions ([`actor_sample`], [`critic_value`], [`critic_loss_grad`],
-//!   [`actor_loss_grad`], ...) take host slices in and write host slices out. With
-//!   [`Kernels::Fused`] (the default, and the only choice without the `burn-oracle` feature)
-//!   they run the hand-written forward and backward passes of [`fused`]; with the feature's
-//!   `Kernels::Burn` they run the burn implementations of `oracle`, which the tests compare
-//!   against.
+//!   [`actor_loss_grad`], ...) take host slices in and write host slices out, and run the
+//!   hand-written forward and backward passes of [`fused`]. The burn implementations of
+//!   `oracle` (feature `burn-oracle`) compute the same functions; the tests compare the two.
+//!   Only the world model's ensemble chooses between them at run time ([`Kernels`]).
 //!
 //! Actor (SPEC §5): `obs → 128 → ReLU → 128 → ReLU`, heads μ and ρ (`128 → 2` each),
 //! `log σ = clamp(ρ, −20, 2)`, `u = μ + σ·ε`, `a = tanh u`,
@@ -20,7 +19,7 @@
 //!
 //! Within the folder the imports run one way: [`mlp`] and [`actor`] (types and element-wise
 //! maths) below [`fused`], [`ensemble`] and `oracle` (implementations), below this file (the
-//! choice between them).
+//! kernel functions the algorithms call).
 
 pub mod actor;
 pub mod ensemble;
@@ -34,10 +33,12 @@ pub use mlp::{forward_flops_per_row, Net};
 
 use actor::squash_terms;
 
-/// Which implementation runs the networks' forward and backward passes. Both compute the same
-/// definitions (SPEC §5, §6); they agree to rounding (tested), not bit for bit. Without the
-/// `burn-oracle` feature the fused kernels are the only ones; the feature adds burn's, for the
-/// tests that compare the two.
+/// Which implementation runs the world model's ensemble
+/// ([`crate::mambpo::model::WorldModel::set_kernels`]). Both compute the same definitions
+/// (SPEC §5, §6); they agree to rounding (tested), not bit for bit. Without the `burn-oracle`
+/// feature the fused kernels are the only ones; the feature adds burn's, for the tests that
+/// compare the two. The actor's and critics' kernel functions of this module always run the
+/// fused ones; their tests call [`fused`] and `oracle` directly.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Kernels {
     /// Hand-fused host kernels: matrix products through `gemm`, each layer's bias and
@@ -50,55 +51,25 @@ pub enum Kernels {
     Burn,
 }
 
-/// Which implementation the kernel functions use ([`Kernels`]): the fused host kernels, or with
-/// the `burn-oracle` feature burn's, for the tests that compare them.
-#[derive(Clone, Debug)]
-pub struct Compute {
-    kernels: Kernels,
-}
-
-impl Compute {
-    /// The CPU with the fused host kernels.
-    pub fn flex() -> Self {
-        Self {
-            kernels: Kernels::Fused,
-        }
-    }
-
-    /// The same device with `kernels` chosen.
-    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
-        self.kernels = kernels;
-        self
-    }
-
-    /// The implementation the kernels use.
-    pub fn kernels(&self) -> Kernels {
-        self.kernels
-    }
-}
-
-/// Runs the actor on `rows` observations and returns `(μ, log σ)` rows of 2, on the host.
-fn actor_heads(
-    cx: &Compute,
+/// Stochastic actions and their log-probabilities for `rows` observations (no gradient):
+/// `act[r] = tanh(μ + σ·eps[r])`, `logp[r] = log π(act[r] | obs[r])`.
+pub fn actor_sample(
     actor: &Net,
     clamp: LogStdClamp,
     obs: &[f32],
     rows: usize,
-    mu: &mut [f32],
-    log_std: &mut [f32],
+    eps: &[f32],
+    act: &mut [f32],
+    logp: &mut [f32],
 ) {
-    match cx.kernels {
-        Kernels::Fused => fused::actor_heads(actor, clamp, obs, rows, mu, log_std),
-        #[cfg(feature = "burn-oracle")]
-        Kernels::Burn => oracle::actor_heads(actor, clamp, obs, rows, mu, log_std),
-    }
+    sample_from_heads(fused::actor_heads, actor, clamp, obs, rows, eps, act, logp);
 }
 
-/// Stochastic actions and their log-probabilities for `rows` observations (no gradient):
-/// `act[r] = tanh(μ + σ·eps[r])`, `logp[r] = log π(act[r] | obs[r])`.
+/// [`actor_sample`] with the actor's `(μ, log σ)` from `heads` (the fused kernels', or in the
+/// tests burn's).
 #[allow(clippy::too_many_arguments)]
-pub fn actor_sample(
-    cx: &Compute,
+fn sample_from_heads(
+    heads: impl Fn(&Net, LogStdClamp, &[f32], usize, &mut [f32], &mut [f32]),
     actor: &Net,
     clamp: LogStdClamp,
     obs: &[f32],
@@ -109,7 +80,7 @@ pub fn actor_sample(
 ) {
     let mut mu = crate::kernels::scratch::Buf::uninit(rows * 2);
     let mut ls = crate::kernels::scratch::Buf::uninit(rows * 2);
-    actor_heads(cx, actor, clamp, obs, rows, &mut mu, &mut ls);
+    heads(actor, clamp, obs, rows, &mut mu, &mut ls);
     let mut u = crate::kernels::scratch::Buf::uninit(rows * 2);
     let mut terms = crate::kernels::scratch::Buf::uninit(rows * 2);
     squash_terms(
@@ -127,7 +98,18 @@ pub fn actor_sample(
 
 /// Deterministic actions `tanh(μ)` for `rows` observations.
 pub fn actor_deterministic(
-    cx: &Compute,
+    actor: &Net,
+    clamp: LogStdClamp,
+    obs: &[f32],
+    rows: usize,
+    act: &mut [f32],
+) {
+    deterministic_from_heads(fused::actor_heads, actor, clamp, obs, rows, act);
+}
+
+/// [`actor_deterministic`] with the actor's `(μ, log σ)` from `heads`.
+fn deterministic_from_heads(
+    heads: impl Fn(&Net, LogStdClamp, &[f32], usize, &mut [f32], &mut [f32]),
     actor: &Net,
     clamp: LogStdClamp,
     obs: &[f32],
@@ -135,52 +117,32 @@ pub fn actor_deterministic(
     act: &mut [f32],
 ) {
     let mut ls = vec![0.0; rows * 2];
-    actor_heads(cx, actor, clamp, obs, rows, act, &mut ls);
+    heads(actor, clamp, obs, rows, act, &mut ls);
     for a in act.iter_mut() {
         *a = a.tanh();
     }
 }
 
 /// Q-values of a critic for `rows` inputs `x = [o_joint | a_joint]` (no gradient).
-pub fn critic_value(cx: &Compute, critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
-    match cx.kernels {
-        Kernels::Fused => fused::critic_value(critic, x, rows, out),
-        #[cfg(feature = "burn-oracle")]
-        Kernels::Burn => oracle::critic_value(critic, x, rows, out),
-    }
+pub fn critic_value(critic: &Net, x: &[f32], rows: usize, out: &mut [f32]) {
+    fused::critic_value(critic, x, rows, out)
 }
 
 /// Critic regression loss `mean((Q(x) − y)²)` and its gradient w.r.t. the critic's parameters.
-pub fn critic_loss_grad(
-    cx: &Compute,
-    critic: &Net,
-    x: &[f32],
-    y: &[f32],
-    rows: usize,
-    grads: &mut [f32],
-) -> f32 {
-    match cx.kernels {
-        Kernels::Fused => fused::critic_loss_grad(critic, x, y, rows, grads),
-        #[cfg(feature = "burn-oracle")]
-        Kernels::Burn => oracle::critic_loss_grad(critic, x, y, rows, grads),
-    }
+pub fn critic_loss_grad(critic: &Net, x: &[f32], y: &[f32], rows: usize, grads: &mut [f32]) -> f32 {
+    fused::critic_loss_grad(critic, x, y, rows, grads)
 }
 
 /// The actor loss of SPEC §5 step 2 and its gradient w.r.t. the actor's parameters. The critics
 /// are constants (no parameter gradients), but the gradient flows through their action input.
 pub fn actor_loss_grad(
-    cx: &Compute,
     actor: &Net,
     clamp: LogStdClamp,
     critics: [&Net; 2],
     inp: &ActorLossInputs<'_>,
     grads: &mut [f32],
 ) -> ActorLossOut {
-    match cx.kernels {
-        Kernels::Fused => fused::actor_loss_grad(actor, clamp, critics, inp, grads),
-        #[cfg(feature = "burn-oracle")]
-        Kernels::Burn => oracle::actor_loss_grad(actor, clamp, critics, inp, grads),
-    }
+    fused::actor_loss_grad(actor, clamp, critics, inp, grads)
 }
 
 #[cfg(test)]
@@ -211,19 +173,18 @@ mod tests {
 
     #[test]
     fn critic_value_and_gradient_match_plain_computation() {
-        let cx = Compute::flex();
         let mut rng = stream_rng(5, Stream::Learner);
         let critic = Net::pytorch_init(&Net::critic_shapes(3, 4), &mut rng);
         let x = [0.3f32, -0.7, 1.1, -0.2, 0.5, 0.9];
         let y = [0.25f32, -0.5];
         let mut q = [0.0f32; 2];
-        critic_value(&cx, &critic, &x, 2, &mut q);
+        critic_value(&critic, &x, 2, &mut q);
         for r in 0..2 {
             let want = plain_forward(&critic, &x[r * 3..r * 3 + 3], 2, 2)[0];
             assert!((q[r] - want).abs() < 1e-5, "{} vs {want}", q[r]);
         }
         let mut grads = vec![0.0f32; critic.len()];
-        let loss = critic_loss_grad(&cx, &critic, &x, &y, 2, &mut grads);
+        let loss = critic_loss_grad(&critic, &x, &y, 2, &mut grads);
         let want_loss = ((q[0] - y[0]).powi(2) + (q[1] - y[1]).powi(2)) / 2.0;
         assert!((loss - want_loss).abs() < 1e-5);
         // Output bias gradient of mean((q−y)²) is mean(2(q−y)).
@@ -296,10 +257,6 @@ mod tests {
     #[cfg(feature = "burn-oracle")]
     #[test]
     fn fused_kernels_match_burn() {
-        let fused = Compute::flex();
-        assert_eq!(fused.kernels(), Kernels::Fused);
-        let burn = Compute::flex().with_kernels(Kernels::Burn);
-        assert_eq!(burn.kernels(), Kernels::Burn);
         let mut rng = stream_rng(11, Stream::Init);
         let (obs_dim, rows, agents) = (16, 64, 3);
         let in_dim = agents * obs_dim + agents * 2;
@@ -330,32 +287,36 @@ mod tests {
         };
 
         let mut q = [vec![0.0; rows], vec![0.0; rows]];
-        for (cx, out) in [&fused, &burn].into_iter().zip(q.iter_mut()) {
-            critic_value(cx, &critics[0], &x, rows, out);
+        {
+            let [qf, qb] = &mut q;
+            fused::critic_value(&critics[0], &x, rows, qf);
+            oracle::critic_value(&critics[0], &x, rows, qb);
         }
         close(&q[0], &q[1], 1e-5, "critic value");
 
         let mut g = [vec![0.0; critics[0].len()], vec![0.0; critics[0].len()]];
         let mut loss = [0.0f32; 2];
-        for ((cx, out), l) in [&fused, &burn].into_iter().zip(g.iter_mut()).zip(&mut loss) {
-            *l = critic_loss_grad(cx, &critics[0], &x, &y, rows, out);
+        {
+            let [gf, gb] = &mut g;
+            loss[0] = fused::critic_loss_grad(&critics[0], &x, &y, rows, gf);
+            loss[1] = oracle::critic_loss_grad(&critics[0], &x, &y, rows, gb);
         }
         close(&loss[..1], &loss[1..], 1e-5, "critic loss");
         close(&g[0], &g[1], 1e-4, "critic gradient");
 
         let mut act = [vec![0.0; rows * 2], vec![0.0; rows * 2]];
         let mut logp = [vec![0.0; rows], vec![0.0; rows]];
-        for ((cx, a), lp) in [&fused, &burn]
-            .into_iter()
-            .zip(act.iter_mut())
-            .zip(logp.iter_mut())
         {
-            actor_sample(cx, &actor, clamp, &obs, rows, &eps, a, lp);
+            let ([af, ab], [lf, lb]) = (&mut act, &mut logp);
+            sample_from_heads(fused::actor_heads, &actor, clamp, &obs, rows, &eps, af, lf);
+            sample_from_heads(oracle::actor_heads, &actor, clamp, &obs, rows, &eps, ab, lb);
         }
         close(&act[0], &act[1], 1e-5, "sampled action");
         close(&logp[0], &logp[1], 1e-5, "log-probability");
-        for (cx, a) in [&fused, &burn].into_iter().zip(act.iter_mut()) {
-            actor_deterministic(cx, &actor, clamp, &obs, rows, a);
+        {
+            let [af, ab] = &mut act;
+            deterministic_from_heads(fused::actor_heads, &actor, clamp, &obs, rows, af);
+            deterministic_from_heads(oracle::actor_heads, &actor, clamp, &obs, rows, ab);
         }
         close(&act[0], &act[1], 1e-5, "deterministic action");
 
@@ -378,17 +339,14 @@ mod tests {
             alpha: 0.7,
         };
         let mut ga = [vec![0.0; actor.len()], vec![0.0; actor.len()]];
-        let mut out = Vec::new();
-        for (cx, grads) in [&fused, &burn].into_iter().zip(ga.iter_mut()) {
-            out.push(actor_loss_grad(
-                cx,
-                &actor,
-                clamp,
-                [&critics[0], &critics[1]],
-                &inp,
-                grads,
-            ));
-        }
+        let out = {
+            let [gf, gb] = &mut ga;
+            let critics = [&critics[0], &critics[1]];
+            [
+                fused::actor_loss_grad(&actor, clamp, critics, &inp, gf),
+                oracle::actor_loss_grad(&actor, clamp, critics, &inp, gb),
+            ]
+        };
         close(&[out[0].loss], &[out[1].loss], 1e-5, "actor loss");
         close(
             &[out[0].mean_logp],

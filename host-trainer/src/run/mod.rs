@@ -21,7 +21,6 @@ pub mod plot;
 pub mod progress;
 
 use crate::config::TrainConfig;
-use crate::nn::Compute;
 use crate::trainer::{ModelHook, TrainError, Trainer};
 use checkpoint::{policy_file_name, PolicyCheckpoint};
 use metrics::{episode_line, read_returns, MetricsWriter};
@@ -69,16 +68,12 @@ pub struct RunOptions<'a> {
     pub progress_bar: bool,
     /// Episodes between plain progress lines.
     pub log_every: u64,
-    /// Where the networks run.
-    pub compute: Compute,
     /// Builds the model hook for `algo = mambpo` from the config and per-agent obs dim.
     pub model_hook: Option<&'a ModelHookFactory>,
 }
 
-/// Builds a model hook from the configuration, the per-agent observation dimension and the
-/// trainer's compute (whose kernels the model uses too).
-pub type ModelHookFactory =
-    dyn Fn(&TrainConfig, usize, &crate::nn::Compute) -> Result<Box<dyn ModelHook>, String>;
+/// Builds a model hook from the configuration and the per-agent observation dimension.
+pub type ModelHookFactory = dyn Fn(&TrainConfig, usize) -> Result<Box<dyn ModelHook>, String>;
 
 /// Path of the resume state in a run directory.
 pub fn resume_path(run: &Path) -> PathBuf {
@@ -164,7 +159,6 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
     cfg.validate().map_err(|e| RunError::Input(e.to_string()))?;
     check_memory(&cfg)?;
     let run = opts.out.as_path();
-    let cx = opts.compute.clone();
     let mut trainer = if opts.resume {
         let state = checkpoint::load_state(&resume_path(run))
             .map_err(|e| RunError::Input(e.to_string()))?;
@@ -177,10 +171,10 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
                 cfg.episodes
             )));
         }
-        let mut t = Trainer::from_state(cfg.clone(), cx, state.clone())
+        let mut t = Trainer::from_state(cfg.clone(), state.clone())
             .map_err(|e| RunError::Input(format!("{}: {e}", resume_path(run).display())))?;
         if let Some(make) = opts.model_hook {
-            t.set_model_hook(make(&t.cfg, t.obs_dim(), &t.cx).map_err(RunError::Input)?);
+            t.set_model_hook(make(&t.cfg, t.obs_dim()).map_err(RunError::Input)?);
             t.load_model_state(&state.model_state)
                 .map_err(|e| RunError::Input(e.to_string()))?;
         }
@@ -192,9 +186,9 @@ pub fn train_run(cfg: TrainConfig, opts: &RunOptions<'_>) -> Result<RunEnd, RunE
                 run.display()
             )));
         }
-        let mut t = Trainer::new(cfg.clone(), cx).map_err(|e| RunError::Input(e.to_string()))?;
+        let mut t = Trainer::new(cfg.clone()).map_err(|e| RunError::Input(e.to_string()))?;
         if let Some(make) = opts.model_hook {
-            t.set_model_hook(make(&t.cfg, t.obs_dim(), &t.cx).map_err(RunError::Input)?);
+            t.set_model_hook(make(&t.cfg, t.obs_dim()).map_err(RunError::Input)?);
         }
         t
     };

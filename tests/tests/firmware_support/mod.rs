@@ -2,7 +2,6 @@
 
 use host_trainer::config::{ScenarioName, TrainConfig};
 use host_trainer::export::{export, ExportSummary};
-use host_trainer::nn::Compute;
 use host_trainer::run::checkpoint::PolicyCheckpoint;
 use host_trainer::trainer::Trainer;
 use std::path::{Path, PathBuf};
@@ -34,7 +33,7 @@ pub fn short_training(scenario: ScenarioName, seed: u64) -> PolicyCheckpoint {
         ..TrainConfig::default()
     };
     assert_eq!(cfg.actor_hidden, 128, "the onboard actor type is 128/128");
-    let mut t = Trainer::new(cfg.clone(), Compute::flex()).unwrap();
+    let mut t = Trainer::new(cfg.clone()).unwrap();
     for _ in 0..cfg.episodes {
         t.run_episode().unwrap();
     }
@@ -50,15 +49,7 @@ pub fn short_training(scenario: ScenarioName, seed: u64) -> PolicyCheckpoint {
 
 /// Exports `ckpt` into `dir` with `episodes` closed-loop episodes of seed `seed`.
 pub fn export_to(ckpt: &PolicyCheckpoint, dir: &Path, episodes: u64, seed: u64) -> ExportSummary {
-    export(
-        &Compute::flex(),
-        ckpt,
-        dir,
-        episodes,
-        seed,
-        "integration test short run",
-    )
-    .unwrap()
+    export(ckpt, dir, episodes, seed, "integration test short run").unwrap()
 }
 
 /// The firmware-sim binary of the same build (`cargo test --workspace` builds it for its own

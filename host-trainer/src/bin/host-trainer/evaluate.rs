@@ -89,13 +89,9 @@ pub(crate) fn eval(
     }
     let ckpt = load_checkpoint(run, which)?;
     let progress = host_trainer::run::progress::Progress::new(episodes, 0, "ep");
-    let report = host_trainer::eval::evaluate_with_progress(
-        &host_trainer::nn::Compute::flex(),
-        &ckpt,
-        episodes,
-        seed,
-        |n| progress.set(n, String::new),
-    )
+    let report = host_trainer::eval::evaluate_with_progress(&ckpt, episodes, seed, |n| {
+        progress.set(n, String::new)
+    })
     .map_err(|e| input(anyhow!("{}: {e}", run.display())))?;
     progress.finish();
     let out = out.unwrap_or_else(|| {

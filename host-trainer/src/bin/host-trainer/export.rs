@@ -20,21 +20,15 @@ pub(crate) fn export(
         ckpt.episode,
         firmware_sim::provenance::git_commit()
     );
-    let summary = host_trainer::export::export(
-        &host_trainer::nn::Compute::flex(),
-        &ckpt,
-        out,
-        episodes,
-        seed,
-        &provenance,
-    )
-    .map_err(|e| match e {
-        host_trainer::export::ExportError::Write { .. } => input(e.into()),
-        other => Failure {
-            status: 1,
-            error: other.into(),
+    let summary = host_trainer::export::export(&ckpt, out, episodes, seed, &provenance).map_err(
+        |e| match e {
+            host_trainer::export::ExportError::Write { .. } => input(e.into()),
+            other => Failure {
+                status: 1,
+                error: other.into(),
+            },
         },
-    })?;
+    )?;
     for b in &summary.blobs {
         println!("wrote {}", b.display());
     }

@@ -52,6 +52,12 @@ pub(crate) fn apply_set(cfg: TrainConfig, assignments: &[String]) -> Result<Trai
         let mut path = key.trim().split('.');
         let top = path.next().unwrap_or_default();
         let inner: Vec<&str> = path.collect();
+        if TrainConfig::RETIRED_FIELDS.contains(&top) {
+            return Err(anyhow!(
+                "--set {a:?}: {}",
+                host_trainer::config::RETIRED_MESSAGE
+            ));
+        }
         if !known.contains_key(top) {
             return Err(anyhow!("--set {a:?}: unknown config field {top:?}"));
         }
@@ -159,7 +165,6 @@ pub(crate) fn train(
     resume: bool,
     o: &Overrides,
 ) -> Result<(), Failure> {
-    let compute = host_trainer::nn::Compute::flex();
     let base = if resume {
         run::load_run_config(&out)?
     } else {
@@ -190,7 +195,6 @@ pub(crate) fn train(
         out: out.clone(),
         resume,
         stop: &STOP,
-        compute,
         progress_bar: std::io::stderr().is_terminal(),
         log_every: 50,
         model_hook,

@@ -64,7 +64,7 @@ pub enum CostError {
 ///
 /// MASAC files hold one result per thread count: the 1-thread one is used (the manifests run one
 /// thread per run). MAMBPO files hold one result per combination of the model shortcuts: the
-/// combination the benchmarked configuration enables is used, i.e. what training would run.
+/// one with every shortcut on is used, i.e. what training runs.
 pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
     let text = std::fs::read_to_string(path).map_err(|source| CostError::Io {
         path: path.to_owned(),
@@ -82,11 +82,11 @@ pub fn read_bench(path: &Path) -> Result<BenchFigure, CostError> {
         .and_then(Value::as_array)
         .filter(|r| !r.is_empty())
         .ok_or_else(|| bad("no \"results\""))?;
-    let flag = |obj: &Value, key: &str| obj.get(key).and_then(Value::as_bool);
+    // A shortcut a result does not name (files from before it existed) counts as on.
+    let on = |obj: &Value, key: &str| obj.get(key).and_then(Value::as_bool).unwrap_or(true);
     let chosen = match algo {
         Algo::Mambpo => results.iter().find(|r| {
-            flag(r, "chosen_member_only") == flag(config, "model_chosen_member_only")
-                && flag(r, "drawn_rows_only") == flag(config, "model_drawn_rows_only")
+            on(r, "chosen_member_only") && on(r, "drawn_rows_only") && on(r, "critic_rows_only")
         }),
         Algo::Masac => results
             .iter()
