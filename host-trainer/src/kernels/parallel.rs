@@ -12,7 +12,7 @@
 //!   ([`crate::kernels::fpenv`]: subnormals flushed or kept), and a helper gets its own back
 //!   afterwards.
 //! - **At most one thread per core.** Threads beyond [`cores`] are not used: the split does not
-//!   change the results, and oversubscribed cores would take turns with the spinning hand-over.
+//!   change the results, and oversubscribed cores would take turns with the hand-over.
 //! - **Nesting is serial.** A call made while another is running (from inside a task, or from a
 //!   second thread such as a parallel test) runs its tasks serially on its own thread: the same
 //!   results, no deadlock.
@@ -23,22 +23,27 @@
 //! Tasks are split into contiguous chunks, one per thread. The calling thread runs the first
 //! chunk itself and hands each other chunk to a helper thread of a small persistent set.
 //!
-//! # Why helpers that spin, and not rayon's pool
+//! # Why own helpers, and not rayon's pool
 //! A gradient step has six parallel phases of 0.2–3 ms each, some 65 per env step. Through
-//! `rayon::scope` from the trainer's thread each phase paid about 100 µs on this 2-core VM
+//! `rayon::scope` from the trainer's thread each phase paid about 100 µs on a 2-core VM
 //! between the slowest chunk's work and the caller going on (the job is injected into the pool,
 //! a sleeping worker is woken, and the caller, asleep on a latch, is woken in turn): 5 % of a
-//! two-thread MAMBPO env step. Here the caller works on its own chunk instead of sleeping, and a
-//! helper that has just finished a chunk spins for `SPIN` (200 µs) before it parks, so that the
-//! next phase finds it awake. A helper only spins between phases that follow each other
-//! closely; once parked it costs nothing. `HOST_TRAINER_NO_SPIN=1` parks helpers at once and
-//! waits without spinning, to measure what the spinning buys (same results).
+//! two-thread MAMBPO env step. Here the caller works on its own chunk instead of sleeping, then
+//! yields its core until the helpers' chunks are done; a helper parks as soon as the caller has
+//! taken its result, and the next phase's hand-over unparks it.
+//!
+//! Helpers used to spin for 200 µs after each chunk before parking, so that the next phase
+//! would find them awake. An interleaved A/B on an idle 2-core VM (six pairs of `bench`,
+//! alternating order) did not show that it paid: MASAC G=1 on two threads took 26.94 ms per env
+//! step spinning against 26.82 ms parking at once, MAMBPO G=10 531.4 against 477.2 ms, and in no
+//! pair was spinning faster by more than 3.4 %. Against that spinning binary, this one's medians
+//! are within 1.1 % (six pairs; MAMBPO G=10 467.4 against 462.3 ms, pair ratios 1.00–1.26 on a
+//! machine whose pairs vary by that much). So helpers no longer spin.
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, TryLockError};
 use std::thread::Thread;
-use std::time::{Duration, Instant};
 
 /// Tasks a [`Tasks`] list holds without allocating: the two row halves of 32 agents.
 pub const INLINE_TASKS: usize = 64;
@@ -51,22 +56,10 @@ pub type Tasks<T> = smallvec::SmallVec<[T; INLINE_TASKS]>;
 /// Threads whose chunk bookkeeping stays on the stack; more cores than this allocate it.
 const INLINE_THREADS: usize = 16;
 
-/// How long a helper waits for its next chunk awake before it parks.
-const SPIN: Duration = Duration::from_micros(200);
-
-/// [`SPIN`], or zero under `HOST_TRAINER_NO_SPIN=1` (read once per process).
-fn spin() -> Duration {
-    static SPIN_NOW: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
-    *SPIN_NOW.get_or_init(|| match std::env::var_os("HOST_TRAINER_NO_SPIN") {
-        Some(v) if v == "1" => Duration::ZERO,
-        _ => SPIN,
-    })
-}
-
 /// Runs `f` on every item, using up to `threads` threads (1 = serial on the caller), and never
 /// more threads than the machine has cores: the split does not change the results, and with
-/// more threads than cores the spinning hand-over would take turns with the work (a two-thread
-/// MAMBPO env step took 287.8 ms on 4 threads against 129.8 ms on 2 on this 2-core VM).
+/// more threads than cores the hand-over would take turns with the work (a two-thread MAMBPO env
+/// step took 287.8 ms on 4 threads against 129.8 ms on 2 on a 2-core VM, with spinning helpers).
 pub fn for_each_parallel<T: Send, F: Fn(&mut T) + Sync>(items: &mut [T], threads: usize, f: F) {
     let threads = threads.min(cores()).clamp(1, items.len().max(1));
     if threads == 1 {
@@ -185,15 +178,13 @@ impl Slot {
         rx.recv().expect("a helper thread died before it started")
     }
 
-    /// The helper's loop: wait for a job (awake for [`SPIN`], then parked), run it, report.
+    /// The helper's loop: park until a job is published, run it, report.
     fn serve(&self) {
-        let spin = spin();
         loop {
-            let mut since = Instant::now();
             loop {
                 match self.state.load(Ordering::Acquire) {
                     WORK => break,
-                    IDLE if since.elapsed() > spin => {
+                    IDLE => {
                         if self
                             .state
                             .compare_exchange(IDLE, ASLEEP, Ordering::AcqRel, Ordering::Acquire)
@@ -203,8 +194,8 @@ impl Slot {
                                 std::thread::park();
                             }
                         }
-                        since = Instant::now();
                     }
+                    // DONE: the caller, still on its own chunk, has not taken the result yet.
                     _ => std::hint::spin_loop(),
                 }
             }
@@ -230,15 +221,10 @@ impl Slot {
 
     /// Waits for the published job to finish (DONE → IDLE); true if it panicked.
     fn wait(&self) -> bool {
-        let (since, spin) = (Instant::now(), spin());
         while self.state.load(Ordering::Acquire) != DONE {
-            // Spin while the helper is likely running; after `SPIN`, give the core to whoever
-            // else needs it (the helper itself, if the machine is busy and it was descheduled).
-            if since.elapsed() < spin {
-                std::hint::spin_loop();
-            } else {
-                std::thread::yield_now();
-            }
+            // Give the core to whoever else needs it: the helper itself, if the machine is
+            // busy and it was descheduled.
+            std::thread::yield_now();
         }
         self.state.store(IDLE, Ordering::Release);
         self.panicked.load(Ordering::Relaxed)
@@ -248,6 +234,7 @@ impl Slot {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     #[test]
     fn every_item_once_for_any_thread_count() {
@@ -301,7 +288,7 @@ mod tests {
                 assert_eq!(outer.iter().map(|x| x.1).collect::<Vec<_>>(), expected);
                 outer.iter().any(|x| x.2)
             });
-            // Longer than SPIN: the helpers park, and the next call must wake them.
+            // The helpers park after each call; the next call must wake them, also after a pause.
             std::thread::sleep(Duration::from_millis(pause));
         }
     }

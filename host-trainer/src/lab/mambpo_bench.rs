@@ -70,8 +70,9 @@ pub struct MambpoBenchResult {
     /// Median process CPU ms (user + system, all threads) per env step, same split as the wall
     /// time; on a shared machine `cpu / cores` bounds what an unloaded run would take.
     pub cpu_ms_per_env_step: f64,
-    /// Cores actually obtained: CPU time / wall time (median). The helper threads of
-    /// [`crate::kernels::parallel`] spin for up to 200 µs between phases, and that counts as CPU time.
+    /// Cores actually obtained: CPU time / wall time (median). A caller of
+    /// [`crate::kernels::parallel`] yields its core while it waits for the helpers, and a helper
+    /// spins while its finished result waits for the caller; both count as CPU time.
     pub cores_used: f64,
 }
 
