@@ -37,8 +37,8 @@
 //! alternating order) did not show that it paid: MASAC G=1 on two threads took 26.94 ms per env
 //! step spinning against 26.82 ms parking at once, MAMBPO G=10 531.4 against 477.2 ms, and in no
 //! pair was spinning faster by more than 3.4 %. Against that spinning binary, this one's medians
-//! are within 1.1 % (six pairs; MAMBPO G=10 467.4 against 462.3 ms, pair ratios 1.00–1.26 on a
-//! machine whose pairs vary by that much). So helpers no longer spin.
+//! are within 1.3 % (six pairs; MAMBPO G=10 467.4 against 462.3 ms, pair ratios 1.00–1.26 on a
+//! machine whose pairs vary by that much; `results/bench/spin-ab/`). So helpers no longer spin.
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU8, Ordering};
