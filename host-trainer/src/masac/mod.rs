@@ -323,27 +323,16 @@ impl Masac {
         let h = self.hyper;
         let rows = h.batch;
         let (n_ac, n_real) = (ac.len(), real.len());
+        // One batch: its rows from `replay_rng`, then its noise from `learner_rng`.
+        let mut draw = |idx: &mut Vec<usize>, eps: &mut [f32]| {
+            draw_batch_rows(n_ac, n_real, h.real_rows, rows, replay_rng, idx);
+            learner_rng.normals(eps);
+        };
         for s in self.scratch.iter_mut() {
-            draw_batch_rows(
-                n_ac,
-                n_real,
-                h.real_rows,
-                rows,
-                replay_rng,
-                &mut s.critic_idx,
-            );
-            learner_rng.normals(&mut s.target_eps);
+            draw(&mut s.critic_idx, &mut s.target_eps);
         }
         for s in self.scratch.iter_mut() {
-            draw_batch_rows(
-                n_ac,
-                n_real,
-                h.real_rows,
-                rows,
-                replay_rng,
-                &mut s.actor_idx,
-            );
-            learner_rng.normals(&mut s.actor_eps);
+            draw(&mut s.actor_idx, &mut s.actor_eps);
         }
         for s in self.scratch.iter_mut() {
             learner_rng.normals(&mut s.alpha_eps);
