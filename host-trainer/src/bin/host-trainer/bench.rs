@@ -215,6 +215,7 @@ pub(crate) fn write_bench_json(
     let mut doc = serde_json::json!({
         "command": provenance.command,
         "commit": provenance.commit,
+        "build_commit": provenance.build_commit,
         "dirty_tree": provenance.dirty_tree,
         "machine": provenance.machine,
         "loadavg_at_end": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),

@@ -15,9 +15,10 @@ pub(crate) fn export(
 ) -> Result<(), Failure> {
     let ckpt = load_checkpoint(run, which)?;
     let provenance = format!(
-        "host-trainer export {} --checkpoint {} (commit {})",
+        "host-trainer export {} --checkpoint {} (binary built from commit {}, run in checkout {})",
         run.display(),
         ckpt.episode,
+        firmware_sim::provenance::build_commit(),
         firmware_sim::provenance::git_commit()
     );
     let summary = host_trainer::export::export(&ckpt, out, episodes, seed, &provenance).map_err(

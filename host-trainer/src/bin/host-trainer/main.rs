@@ -259,7 +259,8 @@ fn main() -> ExitCode {
                 .chain(std::env::args().skip(1))
                 .collect::<Vec<_>>()
                 .join(" ");
-            let commit = Some(firmware_sim::provenance::git_commit()).filter(|c| c != "unknown");
+            let commit = Some(firmware_sim::provenance::build_commit().to_string())
+                .filter(|c| c != "unknown");
             host_trainer::lab::experiments::cli::report(&args, command, commit)
                 .map_err(experiment_failure)
         }

@@ -614,7 +614,7 @@ fn color(key: &GroupKey) -> &'static str {
 pub struct Provenance {
     /// The command that produced the report.
     pub command: String,
-    /// The git commit of the code, if known.
+    /// The commit the reporting binary was built from, if known.
     pub commit: Option<String>,
     /// The run directories read.
     pub run_dirs: Vec<PathBuf>,
@@ -627,7 +627,7 @@ pub fn summary_markdown(report: &Report, prov: &Provenance) -> String {
     let _ = writeln!(s, "Produced by `{}`", prov.command);
     let _ = writeln!(
         s,
-        "at commit `{}`, from {} run directories.\n",
+        "by the binary of commit `{}`, from {} run directories.\n",
         prov.commit.as_deref().unwrap_or("unknown"),
         prov.run_dirs.len()
     );
