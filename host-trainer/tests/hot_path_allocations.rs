@@ -4,7 +4,8 @@
 //! 1 or 2 threads, with MASAC or with MAMBPO's model training and rollouts. A gradient step, a
 //! rollout or a model fit that allocated would add to the count with every repetition.
 //!
-//! One test function: the counter is process-wide, and tests in one binary run in parallel.
+//! A `main` without libtest (`harness = false` in Cargo.toml): the counter is process-wide, so
+//! nothing else may run in the process, not even the harness's timers and reports.
 
 use host_trainer::config::{Algo, ScenarioName, TrainConfig};
 use host_trainer::trainer::Trainer;
@@ -93,7 +94,11 @@ fn mambpo(n: usize, threads: usize, grad_steps: u32) -> TrainConfig {
     }
 }
 
-#[test]
+fn main() {
+    training_allocates_per_episode_only_whatever_the_steps_swarm_and_threads();
+    println!("hot_path_allocations: ok");
+}
+
 fn training_allocates_per_episode_only_whatever_the_steps_swarm_and_threads() {
     let mut seen = Vec::new();
     for (algo, make) in [
